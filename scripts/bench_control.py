@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
-from impedance_diffusion.control.obstacle_field import ObstacleField
 from impedance_diffusion.control.state import SwarmState
 from impedance_diffusion.evaluation.campaign import astar_planner
-from impedance_diffusion.flight import FlightConfig, fly, initial_positions_m
+from impedance_diffusion.flight.loop import FlightConfig, fly, initial_positions_m
 from impedance_diffusion.retrieval.parameters import ParameterTable
 from impedance_diffusion.sim.simulator import SimulatedBackend
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario, SwarmSettings
 from impedance_diffusion.world.scenario_io import load_scenario
 

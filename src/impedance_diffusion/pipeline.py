@@ -17,7 +17,7 @@ import numpy as np
 
 from impedance_diffusion.atomic_io import write_json_atomic
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.flight import FlightConfig, FlightResult, fly
+from impedance_diffusion.flight.loop import FlightConfig, FlightResult, fly
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.retrieval.parameters import ParameterTable
 from impedance_diffusion.world.camera import OrthoTopCamera
@@ -111,7 +111,7 @@ def perceive_scenario(scenario: Scenario, reader_name: str = "default", retrieve
     """Render the scenario's top view, run the reader and the retrieval, associate to its obstacles."""
     from impedance_diffusion.perception.readers import make_reader
     from impedance_diffusion.retrieval.retriever import Retriever
-    from impedance_diffusion.semantics import perceive
+    from impedance_diffusion.semantics.perceive import perceive
 
     camera = OrthoTopCamera(
         scenario.arena.width_m, scenario.arena.height_m, PERCEPTION_IMAGE_PX, PERCEPTION_IMAGE_PX

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
-from impedance_diffusion.cli import main
+from impedance_diffusion.cli.main import main
 
 from ..conftest import PAPER_SCENARIOS
 

@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 
-from impedance_diffusion.cli import main
-from impedance_diffusion.flight import FlightConfig, fly
+from impedance_diffusion.cli.main import main
+from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.pipeline import perceive_scenario
 from impedance_diffusion.planning.scenario_planning import plan_astar
 from impedance_diffusion.world.scenario_io import load_scenario

@@ -11,7 +11,7 @@ import pytest
 import yaml
 from PIL import Image
 
-from impedance_diffusion.cli import main
+from impedance_diffusion.cli.main import main
 from impedance_diffusion.planning.scenario_planning import plan_astar
 from impedance_diffusion.world.scenario_io import load_scenario
 
@@ -51,7 +51,7 @@ def test_validate_bad_file_exit_2_one_line(tmp_path):
     data["obstacles"][0]["opening_m"] = -1
     bad.write_text(yaml.safe_dump(data))
     proc = subprocess.run(
-        [sys.executable, "-m", "impedance_diffusion.cli", "scenario", "validate", str(bad)],
+        [sys.executable, "-m", "impedance_diffusion.cli.main", "scenario", "validate", str(bad)],
         capture_output=True,
         text=True,
     )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from impedance_diffusion.cli import main
+from impedance_diffusion.cli.main import main
 
 
 def test_demo_flies_e6_with_perceived_parameters(tmp_path, monkeypatch):

@@ -16,7 +16,7 @@ from impedance_diffusion.evaluation.campaign import (
     load_campaign_entries,
     run_campaign,
 )
-from impedance_diffusion.flight import FlightConfig, fly
+from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
 from impedance_diffusion.sim.simulator import SimulatorConfig
 from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings

@@ -10,7 +10,7 @@ import torch
 from PIL import Image
 
 from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
-from impedance_diffusion.cli import main
+from impedance_diffusion.cli.main import main
 from impedance_diffusion.pipeline import plan_diffusion
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 from impedance_diffusion.planning.metrics import compute_path_metrics

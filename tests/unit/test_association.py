@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from impedance_diffusion.errors import InputError
-from impedance_diffusion.perception.association import PerceivedParameters, associate
 from impedance_diffusion.perception.base import DetectedObject
 from impedance_diffusion.retrieval.parameters import ParameterTable
 from impedance_diffusion.retrieval.retriever import PhraseResolution
+from impedance_diffusion.semantics.association import PerceivedParameters, associate
 from impedance_diffusion.world.scenario import Obstacle
 
 TABLE = ParameterTable.default()

@@ -14,7 +14,7 @@ from impedance_diffusion.backends.base import (
     safe_flight,
 )
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.flight import FlightConfig, fly
+from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
 from impedance_diffusion.world.scenario import Arena, Scenario
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from impedance_diffusion.backends.base import CollisionEvent
-from impedance_diffusion.control.obstacle_field import ObstacleField
-from impedance_diffusion.evaluation.flight_metrics import FlightLog, compute_flight_metrics
+from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Obstacle
 
 OBSTACLES = (

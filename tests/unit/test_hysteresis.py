@@ -5,10 +5,10 @@ import pytest
 
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
-from impedance_diffusion.control.obstacle_field import ObstacleField
 from impedance_diffusion.control.state import SwarmState
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Obstacle
 
 TABLE_I = {  # class: drone-drone (m, k, d), drone-obstacle (m, k, d), separation, deflection, tolerance

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from impedance_diffusion.control.obstacle_field import ObstacleField
 from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedance,
     ObstacleImpedanceConfig,
@@ -14,6 +13,7 @@ from impedance_diffusion.control.obstacle_impedance import (
     tangent_distance_m,
 )
 from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Motion, Obstacle
 
 DT = 1 / 24

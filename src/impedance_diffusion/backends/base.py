@@ -29,8 +29,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from impedance_diffusion.control.checks import check_non_negative, check_positive, set_checked
 from impedance_diffusion.errors import BackendError, field_error
+from impedance_diffusion.validation import check_non_negative, check_positive, set_checked
 from impedance_diffusion.world.scenario import Arena
 
 logger = logging.getLogger(__name__)

@@ -7,7 +7,7 @@ total artificial force
   distance);
 * repulsion, per obstacle, ``F_rep = k_rep (1/d_obs - 1/d_safe) / d_obs^2`` along the direction away from the
   obstacle when ``d_obs <= d_safe``, else 0. ``d_obs`` is measured to the nearest point of the obstacle's
-  footprint (see :mod:`~impedance_diffusion.control.obstacle_field`); the paper's point obstacles are the case
+  footprint (see :mod:`~impedance_diffusion.world.obstacle_field`); the paper's point obstacles are the case
   of a zero-size footprint. Repulsions of all obstacles within ``d_safe`` add up.
 
 The force is read as a velocity command (unit mobility: ``k_att`` in 1/s, ``k_rep`` in m^4/s), limited in
@@ -45,9 +45,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.control.checks import check_bool, check_choice, check_positive, set_checked
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.planning.path_utils import as_polyline, resample_by_spacing
+from impedance_diffusion.validation import check_bool, check_choice, check_positive, set_checked
 
 APF_MODES = ("reference", "measured")
 

@@ -37,7 +37,6 @@ from impedance_diffusion.control.apf import (
     goal_safety_radius_m,
     path_safety_radius_m,
 )
-from impedance_diffusion.control.checks import check_int, check_positive, set_checked
 from impedance_diffusion.control.formation import (
     FormationConfig,
     FormationImpedance,
@@ -46,7 +45,6 @@ from impedance_diffusion.control.formation import (
     formation_offsets_m,
 )
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
-from impedance_diffusion.control.obstacle_field import ObstacleField
 from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedance,
     ObstacleImpedanceConfig,
@@ -54,6 +52,8 @@ from impedance_diffusion.control.obstacle_impedance import (
 )
 from impedance_diffusion.control.state import ControlOutput, LinkLike, ParameterSource, SwarmState
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import check_int, check_positive, set_checked
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
 
 logger = logging.getLogger(__name__)

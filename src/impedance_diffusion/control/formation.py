@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.control.checks import (
+from impedance_diffusion.validation import (
     check_choice,
     check_int,
     check_non_negative,

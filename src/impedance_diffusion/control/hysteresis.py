@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.control.checks import check_positive, set_checked
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import check_positive, set_checked
 
 
 @dataclass(frozen=True)

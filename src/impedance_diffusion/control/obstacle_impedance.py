@@ -1,7 +1,7 @@
 """Drone--obstacle interaction impedance (the paper's "Drone-Obstacle Interaction Impedance").
 
 For a follower target ``x_j`` within the deflection radius ``d_def`` of an obstacle (distance ``d`` to the
-nearest footprint point, see :mod:`~impedance_diffusion.control.obstacle_field`):
+nearest footprint point, see :mod:`~impedance_diffusion.world.obstacle_field`):
 
 * penetration ``delta = d_def - d``;
 * ``delta'`` and ``delta''`` by backward finite differences over control steps, kept per follower--obstacle
@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.control.checks import (
+from impedance_diffusion.validation import (
     check_bool,
     check_choice,
     check_non_negative,

@@ -10,7 +10,7 @@ import yaml
 
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
-from impedance_diffusion.semantics import perceive
+from impedance_diffusion.semantics.perceive import perceive
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.control.checks import check_non_negative, check_positive, set_checked
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import check_non_negative, check_positive, set_checked
 
 GRAVITY_M_S2 = 9.81
 

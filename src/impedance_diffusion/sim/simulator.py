@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from impedance_diffusion.backends.base import CollisionEvent, PoseReading
-from impedance_diffusion.control.checks import check_non_negative, check_positive, check_range, set_checked
-from impedance_diffusion.control.obstacle_field import ObstacleField
 from impedance_diffusion.errors import BackendError, field_error
 from impedance_diffusion.sim.dynamics import DynamicsConfig, tracking_step
+from impedance_diffusion.validation import check_non_negative, check_positive, check_range, set_checked
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
 
 logger = logging.getLogger(__name__)

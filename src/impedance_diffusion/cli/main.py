@@ -19,7 +19,7 @@ Handler = Callable[[argparse.Namespace], int]
 
 
 def _add_scenario_verbs(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion import commands_world
+    from impedance_diffusion.cli import world as commands_world
 
     scenario = sub.add_parser("scenario", help="validate or render scenario files")
     verbs = scenario.add_subparsers(dest="scenario_verb", required=True)
@@ -47,7 +47,7 @@ def _add_scenario_verbs(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_plan_verb(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion import commands_plan
+    from impedance_diffusion.cli import plan as commands_plan
 
     plan = sub.add_parser("plan", help="plan a global path (A* or the diffusion planner)")
     source = plan.add_mutually_exclusive_group(required=True)
@@ -78,16 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _optional_verbs() -> list[Callable[[argparse._SubParsersAction], None]]:
-    registers = []
-    for module_name in ("commands_train", "commands_eval", "commands_fly", "commands_rag", "commands_demo"):
-        try:
-            module = __import__(f"impedance_diffusion.{module_name}", fromlist=["register"])
-        except ModuleNotFoundError as exc:
-            if exc.name != f"impedance_diffusion.{module_name}":
-                raise
-            continue
-        registers.append(module.register)
-    return registers
+    from impedance_diffusion.cli import demo, eval, fly, rag, train
+
+    return [train.register, eval.register, fly.register, rag.register, demo.register]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -16,9 +16,9 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from impedance_diffusion.control.obstacle_field import ObstacleField  # noqa: E402
-from impedance_diffusion.evaluation.flight_metrics import FlightLog, distances_over_time  # noqa: E402
+from impedance_diffusion.flight.metrics import FlightLog, distances_over_time  # noqa: E402
 from impedance_diffusion.world.geometry import Disc  # noqa: E402
+from impedance_diffusion.world.obstacle_field import ObstacleField  # noqa: E402
 from impedance_diffusion.world.scenario import Scenario  # noqa: E402
 
 CLASS_COLOURS = {

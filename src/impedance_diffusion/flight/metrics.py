@@ -25,7 +25,7 @@ import numpy as np
 
 from impedance_diffusion.backends.base import CollisionEvent
 from impedance_diffusion.control.formation import formation_offsets_m
-from impedance_diffusion.control.obstacle_field import ObstacleField
+from impedance_diffusion.world.obstacle_field import ObstacleField
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ import numpy as np
 from impedance_diffusion.atomic_io import write_json_atomic
 from impedance_diffusion.errors import InputError
 
-DEMO_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "e6_a.yaml"
+DEMO_SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "paper" / "e6_a.yaml"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,8 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from impedance_diffusion.commands_world import save_png
-    from impedance_diffusion.flight import FlightConfig, fly
+    from impedance_diffusion.cli.world import save_png
+    from impedance_diffusion.flight.loop import FlightConfig, fly
     from impedance_diffusion.pipeline import perceive_scenario, plan_diffusion
     from impedance_diffusion.planning.metrics import compute_path_metrics
     from impedance_diffusion.planning.outputs import write_plan_outputs

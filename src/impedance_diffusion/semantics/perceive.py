@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.perception.association import ObstacleAssignment, PerceivedParameters, associate
 from impedance_diffusion.perception.base import SceneDescription, SceneReader
 from impedance_diffusion.retrieval.retriever import PhraseResolution, Retriever
+from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters, associate
 from impedance_diffusion.world.scenario import Obstacle
 
 

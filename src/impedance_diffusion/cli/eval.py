@@ -11,7 +11,7 @@ from impedance_diffusion.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion.commands_plan import add_diffusion_arguments
+    from impedance_diffusion.cli.plan import add_diffusion_arguments
 
     evaluate = sub.add_parser("eval", help="evaluate planners, retrieval or perception")
     verbs = evaluate.add_subparsers(dest="eval_verb", required=True)
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _extra_eval_verbs():
     try:
-        from impedance_diffusion.commands_rag import register_eval
+        from impedance_diffusion.cli.rag import register_eval
     except ImportError:
         return []
     return [register_eval]
@@ -60,7 +60,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         cases = cases_from_movingai(args.movingai, args.crops_per_map)
     planner = None
     if args.planner == "diffusion":
-        from impedance_diffusion.commands_plan import load_diffusion_planner
+        from impedance_diffusion.cli.plan import load_diffusion_planner
 
         planner = load_diffusion_planner(args)
     result = evaluate_planner(args.planner, cases, planner, batch_size=args.batch_size)

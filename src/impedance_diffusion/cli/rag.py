@@ -114,8 +114,8 @@ def cmd_rag_query(args: argparse.Namespace) -> int:
 
 
 def cmd_perceive(args: argparse.Namespace) -> int:
-    from impedance_diffusion.commands_plan import _camera_from_arg, read_image
-    from impedance_diffusion.semantics import perceive
+    from impedance_diffusion.cli.plan import _camera_from_arg, read_image
+    from impedance_diffusion.semantics.perceive import perceive
 
     reader = make_reader(args.reader, reader_options(args))
     obstacles = ()

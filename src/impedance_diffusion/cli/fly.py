@@ -53,7 +53,7 @@ def _with_followers(scenario, followers: int | None):
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    from impedance_diffusion.flight import FlightConfig
+    from impedance_diffusion.flight.loop import FlightConfig
     from impedance_diffusion.pipeline import MissionConfig, run_mission
     from impedance_diffusion.world.scenario_io import load_scenario
 

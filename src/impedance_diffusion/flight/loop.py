@@ -31,21 +31,21 @@ from impedance_diffusion.backends.base import (
     SafetyStopError,
     safe_flight,
 )
-from impedance_diffusion.control.checks import (
+from impedance_diffusion.control.controller import ControllerConfig, SwarmController
+from impedance_diffusion.control.formation import formation_offsets_m
+from impedance_diffusion.control.state import ControlOutput, ParameterSource, SwarmState
+from impedance_diffusion.errors import field_error
+from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics
+from impedance_diffusion.planning.path_utils import as_polyline
+from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
+from impedance_diffusion.validation import (
     check_bool,
     check_int,
     check_non_negative,
     check_positive,
     set_checked,
 )
-from impedance_diffusion.control.controller import ControllerConfig, SwarmController
-from impedance_diffusion.control.formation import formation_offsets_m
-from impedance_diffusion.control.obstacle_field import ObstacleField
-from impedance_diffusion.control.state import ControlOutput, ParameterSource, SwarmState
-from impedance_diffusion.errors import field_error
-from impedance_diffusion.evaluation.flight_metrics import FlightLog, compute_flight_metrics
-from impedance_diffusion.planning.path_utils import as_polyline
-from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -373,7 +373,7 @@ def write_flight_outputs(
     write_text_atomic(files["trajectory"], trajectory_csv(log))
     write_json_atomic(files["metrics"], metrics)
     if config.write_plots or config.write_animation:
-        from impedance_diffusion.evaluation import flight_plots
+        from impedance_diffusion.flight import plots as flight_plots
 
         if config.write_plots:
             files["top_view"] = flight_plots.plot_top_view(log, scenario, path_m, out_dir / "top_view.png")
