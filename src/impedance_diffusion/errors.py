@@ -4,6 +4,10 @@ Every error a user can cause derives from :class:`ImpedanceDiffusionError`; the 
 on stderr and exit code 2.
 """
 
+from __future__ import annotations
+
+import re
+
 
 class ImpedanceDiffusionError(Exception):
     """Base class of every error the package raises on purpose."""
@@ -25,13 +29,39 @@ class BackendError(ImpedanceDiffusionError):
     """A flight backend failed (connection, stale poses, safety stop)."""
 
 
+MAX_VALUE_REPR_CHARS = 80
+"""Longest rendering of a bad value in an error message; longer ones are cut and end in ``...``."""
+
+
+def short_repr(value: object, limit: int = MAX_VALUE_REPR_CHARS) -> str:
+    """``repr(value)`` on one line, cut to at most ``limit`` characters.
+
+    Never raises: a value whose ``repr`` fails (or an integer too long to print) is described by its type.
+    """
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - any repr failure still needs a message
+        if isinstance(value, int):
+            return f"<int of {value.bit_length()} bits>"
+        return f"<{type(value).__name__}>"
+    text = re.sub(r"\s*\n\s*", " ", text)
+    if len(text) > limit:
+        text = text[: max(limit - 3, 0)] + "..."
+    return text
+
+
+def field_message(source: str, field: str, value: object, reason: str) -> str:
+    """The one-line message ``"{source}: field '{field}' = {value!r}: {reason}"`` (value cut by :func:`short_repr`)."""
+    return f"{source}: field '{field}' = {short_repr(value)}: {reason}"
+
+
 def field_error(source: str, field: str, value: object, reason: str) -> ConfigError:
     """Build a :class:`ConfigError` whose message names the source, the field and the bad value.
 
     Args:
         source: file path or other origin of the value (e.g. ``scenarios/paper/e1.yaml``).
         field: dotted field path (e.g. ``obstacles[2].radius_m``).
-        value: the offending value.
+        value: the offending value (its ``repr`` is cut to :data:`MAX_VALUE_REPR_CHARS` characters).
         reason: what is wrong, in a few words.
     """
-    return ConfigError(f"{source}: field '{field}' = {value!r}: {reason}")
+    return ConfigError(field_message(source, field, value, reason))
