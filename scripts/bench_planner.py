@@ -24,7 +24,7 @@ from impedance_diffusion.evaluation.planner_cases import (
     cases_from_split,
 )
 from impedance_diffusion.evaluation.planner_eval import evaluate_planner, table_iii
-from impedance_diffusion.planning.benchmarks import locate_benchmarks_dir
+from impedance_diffusion.planning.benchmarks import require_benchmarks_dir
 from impedance_diffusion.planning.diffusion.config import SamplerConfig
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 
@@ -85,7 +85,7 @@ def main() -> None:
         "test_side_by_side": lambda: cases_from_split(args.data, "test", args.n_reference),
         "test": lambda: cases_from_split(args.data, "test", args.n),
         "paper": lambda: cases_from_scenarios(Path(__file__).resolve().parents[1] / "scenarios" / "paper"),
-        "movingai": lambda: cases_from_movingai(locate_benchmarks_dir(), args.crops_per_map),
+        "movingai": lambda: cases_from_movingai(require_benchmarks_dir(), args.crops_per_map),
     }
     suites = {name: loaders[name]() for name in wanted}
     lines = ["| suite / planner | " + " | ".join(KEYS) + " |", "|---" * (len(KEYS) + 1) + "|"]

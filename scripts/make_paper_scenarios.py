@@ -1,4 +1,7 @@
-"""Write the paper's eight scenario types (E1-E8) and their 20 configurations to scenarios/paper/.
+"""Write the paper's eight scenario types (E1-E8) and their 20 configurations into the package.
+
+They go to src/impedance_diffusion/scenarios/paper/ and ship as package data; ``scenarios/paper`` at the
+repository root links there.
 
 Layouts follow Table III of the paper (the obstacles each experiment names) in a 3.5 x 3.5 m arena, laid out so
 that the A* path is 2.0-2.5 m long as in the paper. Run: python scripts/make_paper_scenarios.py
@@ -14,7 +17,7 @@ from impedance_diffusion.planning.metrics import path_length_m
 from impedance_diffusion.planning.scenario_planning import plan_astar
 from impedance_diffusion.world.scenario_io import parse_scenario, save_scenario
 
-OUT = Path(__file__).resolve().parents[1] / "scenarios" / "paper"
+OUT = Path(__file__).resolve().parents[1] / "src" / "impedance_diffusion" / "scenarios" / "paper"
 ARENA = {"width_m": 3.5, "height_m": 3.5, "altitude_m": 1.0}
 
 

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,18 +18,9 @@ from impedance_diffusion.planning.benchmarks import (
     read_transpath_xml,
 )
 
+from ..conftest import BENCHMARKS_DIR
 
-def _benchmarks_dir() -> Path | None:
-    env = os.environ.get("IMPDIFF_BENCHMARKS_DIR")
-    for cand in ([Path(env)] if env else []) + [
-        Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks"
-    ]:
-        if cand.is_dir():
-            return cand.resolve()
-    return None
-
-
-BENCH = _benchmarks_dir()
+BENCH = BENCHMARKS_DIR
 needs_bench = pytest.mark.skipif(
     BENCH is None,
     reason="benchmark data not found: set IMPDIFF_BENCHMARKS_DIR or place it at <repo>/../shared/benchmarks",

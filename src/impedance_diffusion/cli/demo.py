@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from impedance_diffusion.assets import demo_scenario
 from impedance_diffusion.atomic_io import write_json_atomic
 from impedance_diffusion.errors import InputError
 
-DEMO_SCENARIO = Path(__file__).resolve().parents[3] / "scenarios" / "paper" / "e6_a.yaml"
+DEMO_SCENARIO = demo_scenario()
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from impedance_diffusion.assets import paper_scenarios_dir
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
 from impedance_diffusion.semantics.perceive import perceive
@@ -20,8 +21,8 @@ PAPER_CONFIG_ACCURACY = 0.90
 
 
 def default_scenarios_dir() -> Path:
-    """``scenarios/paper`` of the source tree this package runs from."""
-    return Path(__file__).resolve().parents[3] / "scenarios" / "paper"
+    """The packaged paper scenarios (``impedance_diffusion/scenarios/paper``)."""
+    return paper_scenarios_dir()
 
 
 def config_accuracy(

@@ -105,25 +105,37 @@ class TransPathInstance:
 
 
 def locate_benchmarks_dir(explicit: str | os.PathLike[str] | None = None) -> Path | None:
-    """Find the benchmark data folder.
+    """Find the benchmark data folder (MovingAI maps under ``movingai/``, TransPath under ``transpath_ood/``).
 
-    Looks, in order, at ``explicit``, the ``IMPDIFF_BENCHMARKS_DIR`` environment variable and
-    ``<repository>/../shared/benchmarks`` next to a source checkout.
+    The data does not ship with the package: it is given as ``explicit`` or, when that is None, by the
+    ``IMPDIFF_BENCHMARKS_DIR`` environment variable.
 
     Returns:
-        The first existing folder, or None when none exists.
+        The resolved folder, or None when neither is given or the given folder does not exist.
     """
-    candidates: list[Path] = []
     if explicit is not None:
-        candidates.append(Path(explicit))
-    env = os.environ.get(BENCHMARKS_ENV_VAR)
-    if env:
-        candidates.append(Path(env))
-    candidates.append(Path(__file__).resolve().parents[3] / ".." / "shared" / "benchmarks")
-    for c in candidates:
-        if c.is_dir():
-            return c.resolve()
-    return None
+        candidate = Path(explicit)
+    else:
+        env = os.environ.get(BENCHMARKS_ENV_VAR)
+        if not env:
+            return None
+        candidate = Path(env)
+    return candidate.resolve() if candidate.is_dir() else None
+
+
+def require_benchmarks_dir(explicit: str | os.PathLike[str] | None = None) -> Path:
+    """Like :func:`locate_benchmarks_dir`, but a missing folder is an error.
+
+    Raises:
+        InputError: when neither ``explicit`` nor ``IMPDIFF_BENCHMARKS_DIR`` names an existing folder.
+    """
+    found = locate_benchmarks_dir(explicit)
+    if found is not None:
+        return found
+    given = explicit if explicit is not None else os.environ.get(BENCHMARKS_ENV_VAR)
+    if given:
+        raise InputError(f"benchmark data folder not found: {given}")
+    raise InputError(f"benchmark data folder not given: pass it explicitly or set {BENCHMARKS_ENV_VAR}")
 
 
 def _read_text(path: Path) -> str:
