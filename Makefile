@@ -5,7 +5,7 @@ PIP := $(VENV)/bin/pip
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: demo test lint venv clean
+.PHONY: demo test test-wheel lint venv clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ lint: venv
 
 test: venv lint
 	$(VENV)/bin/pytest -q
+
+# Builds the wheel, installs it into a fresh venv (torch first, as above) and runs it from an unrelated folder.
+test-wheel: venv
+	$(VENV)/bin/pytest -q -m wheel tests/integration/test_wheel.py
 
 clean:
 	rm -rf $(VENV) out
