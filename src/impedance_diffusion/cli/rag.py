@@ -151,7 +151,7 @@ def register_eval(verbs: argparse._SubParsersAction) -> None:
     rag = verbs.add_parser("rag", help="VLM-RAG accuracy: paper configurations, query set, detector")
     rag.add_argument("--json", required=True, help="output JSON")
     rag.add_argument(
-        "--scenarios", default=None, help="scenario folder (default: the paper's, from the repo)"
+        "--scenarios", default=None, help="scenario folder (default: the paper's, shipped with the package)"
     )
     rag.add_argument("--reader", choices=READER_NAMES, default="default")
     rag.add_argument("--detector-scenes", type=int, default=300, help="held-out renders for detector F1")
