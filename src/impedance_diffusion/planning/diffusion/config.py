@@ -7,36 +7,25 @@ resulting probability map into a path. All are frozen and validated on construct
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_range,
+    check_tuple,
+    config_from_dict,
+    config_to_dict,
+    set_checked,
+)
 
 SCHEDULERS = ("ddpm", "ddim", "dpm_solver")
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
-
-
-def _positive(source: str, name: str, value: float, *, allow_zero: bool = False) -> None:
-    is_number = isinstance(value, int | float) and not isinstance(value, bool)
-    if not is_number or not (value >= 0 if allow_zero else value > 0):
-        raise field_error(
-            source, name, value, "must be a non-negative number" if allow_zero else "must be > 0"
-        )
-
-
-def _integer(source: str, name: str, value: int, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise field_error(source, name, value, f"must be an integer >= {minimum}")
-
-
-def _from_dict(cls: type, data: dict[str, Any], source: str) -> Any:
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise field_error(source, unknown[0], data[unknown[0]], f"unknown field of {cls.__name__}")
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return cls(**kwargs)
 
 
 @dataclass(frozen=True)
@@ -81,19 +70,14 @@ class DiffusionModelConfig:
 
     def __post_init__(self) -> None:
         src = "DiffusionModelConfig"
-        _integer(src, "layers_per_block", self.layers_per_block, 1)
-        _integer(src, "norm_num_groups", self.norm_num_groups, 1)
-        _integer(src, "num_train_timesteps", self.num_train_timesteps, 2)
-        chans = self.block_out_channels
-        if (
-            not isinstance(chans, tuple)
-            or not chans
-            or any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in chans)
-        ):
-            raise field_error(src, "block_out_channels", chans, "must be a non-empty tuple of positive ints")
+        check_int(src, "layers_per_block", self.layers_per_block, 1)
+        check_int(src, "norm_num_groups", self.norm_num_groups, 1)
+        check_int(src, "num_train_timesteps", self.num_train_timesteps, 2)
+        chans = check_tuple(check_int, src, "block_out_channels", self.block_out_channels, 1)
+        set_checked(self, "block_out_channels", chans)
         if any(c % self.norm_num_groups for c in chans):
             raise field_error(src, "norm_num_groups", self.norm_num_groups, "must divide every block width")
-        _integer(src, "sample_size", self.sample_size, 8)
+        check_int(src, "sample_size", self.sample_size, 8)
         if self.sample_size % (2 ** (len(chans) - 1)):
             raise field_error(
                 src,
@@ -101,21 +85,16 @@ class DiffusionModelConfig:
                 self.sample_size,
                 f"must be divisible by 2**{len(chans) - 1} (one halving per extra level)",
             )
-        if self.attention_levels is not None and (
-            not isinstance(self.attention_levels, tuple) or len(self.attention_levels) != len(chans)
-        ):
-            raise field_error(
-                src,
-                "attention_levels",
-                self.attention_levels,
-                "must be None or a tuple of bools, one per block",
+        if self.attention_levels is not None:
+            levels = check_tuple(
+                check_bool, src, "attention_levels", self.attention_levels, length=len(chans)
             )
-        if self.beta_schedule not in BETA_SCHEDULES:
-            raise field_error(src, "beta_schedule", self.beta_schedule, f"must be one of {BETA_SCHEDULES}")
-        _positive(src, "clip_sample_range", self.clip_sample_range)
-        _positive(src, "start_sigma_px", self.start_sigma_px)
-        _positive(src, "goal_sigma_px", self.goal_sigma_px)
-        _positive(src, "trajectory_sigma_px", self.trajectory_sigma_px)
+            set_checked(self, "attention_levels", levels)
+        check_bool(src, "mid_attention", self.mid_attention)
+        check_bool(src, "endpoint_condition", self.endpoint_condition)
+        check_choice(src, "beta_schedule", self.beta_schedule, BETA_SCHEDULES)
+        for name in ("clip_sample_range", "start_sigma_px", "goal_sigma_px", "trajectory_sigma_px"):
+            set_checked(self, name, check_positive(src, name, getattr(self, name)))
 
     @property
     def mask_channels(self) -> int:
@@ -128,13 +107,13 @@ class DiffusionModelConfig:
         return 6 + (2 if self.endpoint_condition else 0)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form (tuples become lists)."""
-        return dataclasses.asdict(self)
+        """JSON-ready form (tuples become lists)."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "DiffusionModelConfig") -> DiffusionModelConfig:
         """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return _from_dict(cls, data, source)
+        return config_from_dict(cls, data, source)
 
 
 @dataclass(frozen=True)
@@ -161,15 +140,13 @@ class SamplerConfig:
 
     def __post_init__(self) -> None:
         src = "SamplerConfig"
-        if self.scheduler not in SCHEDULERS:
-            raise field_error(src, "scheduler", self.scheduler, f"must be one of {SCHEDULERS}")
-        _integer(src, "num_steps", self.num_steps, 1)
-        _integer(src, "num_candidates", self.num_candidates, 1)
-        _integer(src, "seed", self.seed, 0)
-        _integer(src, "max_batch_size", self.max_batch_size, 1)
-        _positive(src, "eta", self.eta, allow_zero=True)
-        if self.eta > 1:
-            raise field_error(src, "eta", self.eta, "must be in [0, 1]")
+        check_choice(src, "scheduler", self.scheduler, SCHEDULERS)
+        check_int(src, "num_steps", self.num_steps, 1)
+        check_int(src, "num_candidates", self.num_candidates, 1)
+        check_int(src, "seed", self.seed, 0)
+        check_int(src, "max_batch_size", self.max_batch_size, 1)
+        set_checked(self, "eta", check_range(src, "eta", self.eta, 0.0, 1.0))
+        check_bool(src, "inpaint", self.inpaint)
 
     @classmethod
     def reference(cls, num_candidates: int = 1, seed: int = 0) -> SamplerConfig:
@@ -177,13 +154,13 @@ class SamplerConfig:
         return cls(scheduler="ddpm", num_steps=100, num_candidates=num_candidates, seed=seed)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return dataclasses.asdict(self)
+        """JSON-ready form."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "SamplerConfig") -> SamplerConfig:
         """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return _from_dict(cls, data, source)
+        return config_from_dict(cls, data, source)
 
 
 @dataclass(frozen=True)
@@ -206,21 +183,19 @@ class ExtractionConfig:
 
     def __post_init__(self) -> None:
         src = "ExtractionConfig"
-        _positive(src, "eps", self.eps)
-        if self.eps >= 1:
-            raise field_error(src, "eps", self.eps, "must be in (0, 1)")
-        _positive(src, "step_cost", self.step_cost, allow_zero=True)
-        _integer(src, "smooth_window", self.smooth_window, 1)
+        set_checked(self, "eps", check_range(src, "eps", self.eps, 0.0, 1.0, low_open=True, high_open=True))
+        check_int(src, "smooth_window", self.smooth_window, 1)
         if self.smooth_window % 2 == 0:
             raise field_error(src, "smooth_window", self.smooth_window, "must be odd")
-        _positive(src, "spacing_px", self.spacing_px)
-        _positive(src, "length_penalty", self.length_penalty, allow_zero=True)
+        set_checked(self, "spacing_px", check_positive(src, "spacing_px", self.spacing_px))
+        for name in ("step_cost", "length_penalty"):
+            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return dataclasses.asdict(self)
+        """JSON-ready form."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "ExtractionConfig") -> ExtractionConfig:
         """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return _from_dict(cls, data, source)
+        return config_from_dict(cls, data, source)
