@@ -22,6 +22,7 @@ from impedance_diffusion.control.controller import ControllerConfig, SwarmContro
 from impedance_diffusion.control.state import SwarmState
 from impedance_diffusion.evaluation.campaign import astar_planner
 from impedance_diffusion.flight.loop import FlightConfig, fly, initial_positions_m
+from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.retrieval.parameters import ParameterTable
 from impedance_diffusion.sim.simulator import SimulatedBackend
 from impedance_diffusion.world.obstacle_field import ObstacleField
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", type=Path, default=Path("scenarios/paper/e6_a.yaml"))
     parser.add_argument("--index", type=Path, default=Path("scenarios/paper"))
     args = parser.parse_args(argv)
-    table = ParameterTable.default()
+    table = default_parameter_table()
     scenario = load_scenario(args.scenario)
     results = {
         "controller_1_plus_2": bench_controller(scenario, 2, args.steps, table),

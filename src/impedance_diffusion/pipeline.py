@@ -19,7 +19,7 @@ from impedance_diffusion.atomic_io import write_json_atomic
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.flight.loop import FlightConfig, FlightResult, fly
 from impedance_diffusion.planning.base import Plan
-from impedance_diffusion.retrieval.parameters import ParameterTable
+from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario import Scenario
@@ -140,7 +140,7 @@ def run_mission(
             "perceived: %s", ", ".join(f"{a.obstacle_name}={a.class_name}" for a in perception.assignments)
         )
     else:
-        parameters = ParameterTable.default()
+        parameters = default_parameter_table()
     planner_fn = planner_fn or make_planner_fn(config.planner)
     path_m = np.asarray(planner_fn(scenario), dtype=float)
     result = fly(scenario, path_m, parameters, config.flight, out_dir, rng, backend)

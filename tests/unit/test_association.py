@@ -6,12 +6,12 @@ import pytest
 
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.perception.base import DetectedObject
-from impedance_diffusion.retrieval.parameters import ParameterTable
+from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.retrieval.retriever import PhraseResolution
 from impedance_diffusion.semantics.association import PerceivedParameters, associate
 from impedance_diffusion.world.scenario import Obstacle
 
-TABLE = ParameterTable.default()
+TABLE = default_parameter_table()
 
 
 def _det(x: float, y: float, name: str) -> DetectedObject:

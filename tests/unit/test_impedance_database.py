@@ -11,7 +11,12 @@ import pytest
 import yaml
 
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.retrieval.database import default_database_path, load_database, parse_database
+from impedance_diffusion.retrieval.database import (
+    default_database_path,
+    default_parameter_table,
+    load_database,
+    parse_database,
+)
 from impedance_diffusion.retrieval.parameters import (
     UNKNOWN_CLASS,
     ImpedanceParameters,
@@ -110,7 +115,7 @@ def test_parameter_table_lookup_and_fallback(db):
     assert table.for_class("dog") is table.conservative
     assert table.for_class(UNKNOWN_CLASS) is table.conservative
     assert table.is_known("HUMAN") and not table.is_known("unknown")
-    assert ParameterTable.default()["gate"] == table["gate"]
+    assert default_parameter_table()["gate"] == table["gate"]
     with pytest.raises(KeyError):
         table["dog"]
     with pytest.raises(ConfigError, match="reserved"):

@@ -24,9 +24,9 @@ from impedance_diffusion.perception.parsing import (
     parse_json_objects,
     parse_molmo_points,
     parse_vlm_answer,
-    split_object_phrases,
     strip_point_tags,
 )
+from impedance_diffusion.text import split_object_phrases
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "vlm"
 W, H = 200, 100

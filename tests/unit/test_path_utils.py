@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from impedance_diffusion.errors import InputError
-from impedance_diffusion.planning.path_utils import (
+from impedance_diffusion.world.polyline import (
     as_polyline,
     chaikin_smooth,
     cumulative_length,

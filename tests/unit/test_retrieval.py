@@ -33,6 +33,7 @@ from impedance_diffusion.retrieval.retriever import (
     evaluate_queries,
     load_queries,
 )
+from impedance_diffusion.semantics.perceive import resolve_objects
 
 
 class BagOfWords:
@@ -182,7 +183,7 @@ def test_resolve_objects_uses_known_detector_classes(fake_retriever):
         DetectedObject("blob", 5.0, 6.0, class_name="not_a_class"),
         DetectedObject("a drone", 7.0, 8.0),
     ]
-    first, second, third, fourth = fake_retriever.resolve_objects(objects)
+    first, second, third, fourth = resolve_objects(fake_retriever, objects)
     assert (first.class_name, first.score) == ("gate", 1.0)
     assert second.class_name == "trolley" and second.matched_text == "a shopping cart"
     assert third.phrase == "blob" and third.class_name == "unknown" and not third.ignored

@@ -46,8 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.planning.path_utils import as_polyline, resample_by_spacing
 from impedance_diffusion.validation import check_bool, check_choice, check_positive, set_checked
+from impedance_diffusion.world.polyline import as_polyline, resample_by_spacing
 
 APF_MODES = ("reference", "measured")
 

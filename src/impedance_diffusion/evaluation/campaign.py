@@ -257,9 +257,9 @@ def run_campaign(
     check_int("run_campaign", "runs", runs, 1)
     config = config or CampaignConfig()
     if parameters is None:
-        from impedance_diffusion.retrieval.parameters import ParameterTable
+        from impedance_diffusion.retrieval.database import default_parameter_table
 
-        parameters = ParameterTable.default()
+        parameters = default_parameter_table()
     entries = load_campaign_entries(source)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

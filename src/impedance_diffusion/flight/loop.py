@@ -36,7 +36,6 @@ from impedance_diffusion.control.formation import formation_offsets_m
 from impedance_diffusion.control.state import ControlOutput, ParameterSource, SwarmState
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics
-from impedance_diffusion.planning.path_utils import as_polyline
 from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
 from impedance_diffusion.validation import (
     check_bool,
@@ -46,6 +45,7 @@ from impedance_diffusion.validation import (
     set_checked,
 )
 from impedance_diffusion.world.obstacle_field import ObstacleField
+from impedance_diffusion.world.polyline import as_polyline
 from impedance_diffusion.world.scenario import Scenario
 
 logger = logging.getLogger(__name__)

@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from impedance_diffusion.errors import InputError
-from impedance_diffusion.planning.path_utils import (
+from impedance_diffusion.world.polyline import (
     as_polyline,
     heading_changes_rad,
     moving_average_smooth,

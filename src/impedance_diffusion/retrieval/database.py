@@ -268,6 +268,11 @@ def load_database(
     return default.merged(user, allow_override=allow_override) if extend else user
 
 
+def default_parameter_table() -> ParameterTable:
+    """The :class:`ParameterTable` of the packaged default database (the paper's Table I)."""
+    return load_database().parameter_table()
+
+
 def parse_database(data: Any, source: str) -> ImpedanceDatabase:
     """Validate the parsed YAML ``data`` of a database file and build the :class:`ImpedanceDatabase`.
 

@@ -179,13 +179,6 @@ class ParameterTable(Mapping[str, ImpedanceParameters]):
         self._conservative = conservative if conservative is not None else most_cautious(table)
         self.version = version
 
-    @classmethod
-    def default(cls) -> ParameterTable:
-        """The table of the packaged default database (the paper's Table I)."""
-        from impedance_diffusion.retrieval.database import load_database
-
-        return load_database().parameter_table()
-
     @property
     def conservative(self) -> ImpedanceParameters:
         """The parameters used for unknown obstacles."""

@@ -19,12 +19,11 @@ from typing import Any
 import numpy as np
 
 from impedance_diffusion.errors import ConfigError, field_error
-from impedance_diffusion.perception.base import DetectedObject
-from impedance_diffusion.perception.parsing import split_object_phrases
 from impedance_diffusion.retrieval.database import ImpedanceDatabase, load_database, read_yaml
 from impedance_diffusion.retrieval.embedder import SentenceEmbedder, TextEmbedder
 from impedance_diffusion.retrieval.index import DescriptionIndex, load_or_build_index
 from impedance_diffusion.retrieval.parameters import UNKNOWN_CLASS, ImpedanceParameters, ParameterTable
+from impedance_diffusion.text import split_object_phrases
 
 logger = logging.getLogger(__name__)
 
@@ -268,10 +267,9 @@ class Retriever:
     def resolve_scene(self, text: str) -> SceneResolution:
         """Resolve every obstacle a free-text scene description mentions.
 
-        The text is split into object phrases (:func:`~impedance_diffusion.perception.parsing.
-        split_object_phrases`); each phrase is resolved; phrases that name no obstacle (see ``ignored``)
-        are dropped. The whole text is also matched against the scenario entries (reported, not used to
-        decide).
+        The text is split into object phrases (:func:`~impedance_diffusion.text.split_object_phrases`);
+        each phrase is resolved; phrases that name no obstacle (see ``ignored``) are dropped. The whole text
+        is also matched against the scenario entries (reported, not used to decide).
         """
         return self.resolve_scenes([text])[0]
 
@@ -301,25 +299,36 @@ class Retriever:
             results.append(SceneResolution(text=text, objects=tuple(objects), scenario=scenario))
         return results
 
-    def resolve_objects(self, objects: Sequence[DetectedObject]) -> list[PhraseResolution]:
-        """Resolve detected objects: a known ``class_name`` is used as is, else ``class_text`` is retrieved.
+    def resolve_labelled(
+        self, phrases: Sequence[str], class_names: Sequence[str | None]
+    ) -> list[PhraseResolution]:
+        """Resolve labelled phrases: a known class name is used as is, else its phrase is retrieved.
 
-        Returns one resolution per object, in order; check ``ignored`` to drop non-obstacles (e.g. a VLM
-        pointing at a drone).
+        This is how a detector's output is resolved: a detector that already names a class of the database
+        needs no retrieval (score 1.0); an empty or unknown name falls back to retrieving the phrase.
+
+        Args:
+            phrases: one text per item (e.g. a detector's or a VLM's label).
+            class_names: one class name per item (None or "" when the source names none), same length as
+                ``phrases``.
+
+        Returns:
+            One resolution per item, in order; check ``ignored`` to drop non-obstacles (e.g. a VLM pointing
+            at a drone).
         """
-        pending = [
-            i for i, o in enumerate(objects) if not (o.class_name and self.table.is_known(o.class_name))
-        ]
-        retrieved = dict(
-            zip(pending, self.resolve_many([objects[i].class_text for i in pending]), strict=True)
-        )
+        if isinstance(phrases, str) or isinstance(class_names, str):
+            raise TypeError("resolve_labelled() takes lists of strings")
+        if len(phrases) != len(class_names):
+            raise ValueError(f"got {len(phrases)} phrases but {len(class_names)} class names")
+        pending = [i for i, name in enumerate(class_names) if not (name and self.table.is_known(name))]
+        retrieved = dict(zip(pending, self.resolve_many([phrases[i] for i in pending]), strict=True))
         out = []
-        for i, obj in enumerate(objects):
-            if i in retrieved:
+        for i, (phrase, class_name) in enumerate(zip(phrases, class_names, strict=True)):
+            if i in retrieved or class_name is None:
                 out.append(retrieved[i])
             else:
-                name = obj.class_name.strip().lower()
-                out.append(PhraseResolution(obj.class_text, name, 1.0, "", self.table.for_class(name)))
+                name = class_name.strip().lower()
+                out.append(PhraseResolution(phrase, name, 1.0, "", self.table.for_class(name)))
         return out
 
 

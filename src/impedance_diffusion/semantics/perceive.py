@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.perception.base import SceneDescription, SceneReader
+from impedance_diffusion.perception.base import DetectedObject, SceneDescription, SceneReader
 from impedance_diffusion.retrieval.retriever import PhraseResolution, Retriever
 from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters, associate
 from impedance_diffusion.world.scenario import Obstacle
@@ -79,6 +79,15 @@ class Perception:
         return out
 
 
+def resolve_objects(retriever: Retriever, objects: Sequence[DetectedObject]) -> list[PhraseResolution]:
+    """Retrieval decision per detected object: a known ``class_name`` is used as is, else ``class_text``.
+
+    Returns one resolution per object, in order; check ``ignored`` to drop non-obstacles (e.g. a VLM pointing
+    at a drone).
+    """
+    return retriever.resolve_labelled([o.class_text for o in objects], [o.class_name for o in objects])
+
+
 def perceive(
     image: np.ndarray,
     reader: SceneReader,
@@ -92,7 +101,7 @@ def perceive(
     if pixels_to_metres is not None:
         scene = scene.with_metric_positions(pixels_to_metres)
     if scene.objects:
-        resolutions = tuple(retriever.resolve_objects(scene.objects))
+        resolutions = tuple(resolve_objects(retriever, scene.objects))
     else:
         resolutions = tuple(retriever.resolve_scene(scene.free_text).objects)
     assignments: tuple[ObstacleAssignment, ...] = ()
