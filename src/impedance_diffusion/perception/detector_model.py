@@ -16,7 +16,6 @@ metadata) and ``model.safetensors``. Nothing is ever unpickled.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import os
@@ -35,6 +34,15 @@ from impedance_diffusion.checkpoint_io import (
     write_checkpoint,
 )
 from impedance_diffusion.errors import CheckpointError, ConfigError, field_error
+from impedance_diffusion.validation import (
+    check_int,
+    check_range,
+    check_str,
+    check_tuple,
+    config_from_dict,
+    config_to_dict,
+    set_checked,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -43,21 +51,6 @@ FORMAT_VERSION = 1
 #: The paper's five obstacle classes, in the order of the heatmap channels.
 DETECTOR_CLASSES: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human")
 _HEAT_PRIOR = 0.01  # initial heatmap probability (CenterNet's focal-loss bias prior)
-
-
-def _positive_int(source: str, name: str, value: object, minimum: int = 1) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise field_error(source, name, value, f"must be an integer >= {minimum}")
-
-
-def _from_dict(cls: type, data: dict[str, Any], source: str) -> Any:
-    if not isinstance(data, dict):
-        raise field_error(source, cls.__name__, data, "must be a mapping")
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise field_error(source, unknown[0], data[unknown[0]], f"unknown field of {cls.__name__}")
-    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
 @dataclass(frozen=True)
@@ -82,19 +75,14 @@ class DetectorConfig:
 
     def __post_init__(self) -> None:
         src = "DetectorConfig"
-        _positive_int(src, "convs_per_level", self.convs_per_level, 0)
-        _positive_int(src, "head_channels", self.head_channels)
-        chans = self.channels
-        if (
-            not isinstance(chans, tuple)
-            or not chans
-            or any(isinstance(c, bool) or not isinstance(c, int) or c < 1 for c in chans)
-        ):
-            raise field_error(src, "channels", chans, "must be a non-empty tuple of positive ints")
+        check_int(src, "convs_per_level", self.convs_per_level, 0)
+        check_int(src, "head_channels", self.head_channels, 1)
+        chans = check_tuple(check_int, src, "channels", self.channels, 1)
+        set_checked(self, "channels", chans)
         strides = [2 ** (k + 1) for k in range(len(chans))]
         if self.output_stride not in strides:
             raise field_error(src, "output_stride", self.output_stride, f"must be one of {strides}")
-        _positive_int(src, "image_size_px", self.image_size_px, 8)
+        check_int(src, "image_size_px", self.image_size_px, 8)
         if self.image_size_px % strides[-1]:
             raise field_error(
                 src,
@@ -102,14 +90,10 @@ class DetectorConfig:
                 self.image_size_px,
                 f"must be divisible by the deepest stride {strides[-1]}",
             )
-        names = self.class_names
-        if (
-            not isinstance(names, tuple)
-            or not names
-            or any(not isinstance(n, str) or not n for n in names)
-            or len(set(names)) != len(names)
-        ):
-            raise field_error(src, "class_names", names, "must be a tuple of distinct non-empty strings")
+        names = check_tuple(check_str, src, "class_names", self.class_names)
+        if len(set(names)) != len(names):
+            raise field_error(src, "class_names", names, "must be distinct")
+        set_checked(self, "class_names", names)
 
     @property
     def num_classes(self) -> int:
@@ -126,13 +110,13 @@ class DetectorConfig:
         return int(math.log2(self.output_stride)) - 1
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form (tuples become lists)."""
-        return dataclasses.asdict(self)
+        """JSON-ready form (tuples become lists)."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "DetectorConfig") -> DetectorConfig:
         """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return _from_dict(cls, data, source)
+        return config_from_dict(cls, data, source)
 
 
 @dataclass(frozen=True)
@@ -151,20 +135,23 @@ class DecodeConfig:
 
     def __post_init__(self) -> None:
         src = "DecodeConfig"
-        thr = self.score_threshold
-        if isinstance(thr, bool) or not isinstance(thr, int | float) or not 0.0 < thr < 1.0:
-            raise field_error(src, "score_threshold", thr, "must be a number in (0, 1)")
-        _positive_int(src, "max_detections", self.max_detections)
-        _positive_int(src, "peak_kernel_cells", self.peak_kernel_cells)
+        thr = check_range(
+            src, "score_threshold", self.score_threshold, 0.0, 1.0, low_open=True, high_open=True
+        )
+        set_checked(self, "score_threshold", thr)
+        check_int(src, "max_detections", self.max_detections, 1)
+        check_int(src, "peak_kernel_cells", self.peak_kernel_cells, 1)
         if self.peak_kernel_cells % 2 == 0:
             raise field_error(src, "peak_kernel_cells", self.peak_kernel_cells, "must be odd")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """JSON-ready form."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "DecodeConfig") -> DecodeConfig:
-        return _from_dict(cls, data, source)
+        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
+        return config_from_dict(cls, data, source)
 
 
 def _conv(in_ch: int, out_ch: int, stride: int = 1) -> nn.Sequential:

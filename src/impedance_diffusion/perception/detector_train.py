@@ -42,6 +42,16 @@ from impedance_diffusion.perception.detector_model import DecodeConfig, Detector
 from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.training.csv_log import append_csv, prepare_csv
 from impedance_diffusion.training.state_io import load_training_state, save_training_state
+from impedance_diffusion.validation import (
+    check_bool,
+    check_int,
+    check_non_negative,
+    check_optional,
+    check_positive,
+    check_range,
+    config_to_dict,
+    set_checked,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -133,9 +143,7 @@ class DetectorTrainConfig:
             "eval_seed": 0,
         }
         for name, minimum in ints.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise field_error(src, name, value, f"must be an integer >= {minimum}")
+            check_int(src, name, getattr(self, name), minimum)
         if self.views_per_render > 8:
             raise field_error(
                 src, "views_per_render", self.views_per_render, "a top view has only 8 flips/rotations"
@@ -143,25 +151,20 @@ class DetectorTrainConfig:
         if self.batch_size % self.views_per_render:
             raise field_error(src, "batch_size", self.batch_size, "must be a multiple of views_per_render")
         for name in ("learning_rate", "sigma_scale", "min_sigma_cells"):
-            if not _positive_number(getattr(self, name)):
-                raise field_error(src, name, getattr(self, name), "must be a positive number")
+            set_checked(self, name, check_positive(src, name, getattr(self, name)))
         for name in ("weight_decay", "grad_clip_norm", "offset_weight", "stop_error_m"):
-            value = getattr(self, name)
-            if not (_positive_number(value) or value == 0):
-                raise field_error(src, name, value, "must be a non-negative number")
-        if self.stop_f1 is not None and not (_positive_number(self.stop_f1) and self.stop_f1 <= 1):
-            raise field_error(src, "stop_f1", self.stop_f1, "must be None or in (0, 1]")
-        if self.max_wall_s is not None and not _positive_number(self.max_wall_s):
-            raise field_error(src, "max_wall_s", self.max_wall_s, "must be None or a positive number")
+            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
+        stop_f1 = check_optional(check_range, src, "stop_f1", self.stop_f1, 0.0, 1.0, low_open=True)
+        set_checked(self, "stop_f1", stop_f1)
+        set_checked(self, "max_wall_s", check_optional(check_positive, src, "max_wall_s", self.max_wall_s))
+        check_bool(src, "progress", self.progress)
+        for name, kind in (("data", DetectorDataConfig), ("decode", DecodeConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise field_error(src, name, getattr(self, name), f"must be a {kind.__name__}")
 
     def to_dict(self) -> dict[str, Any]:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-
-def _positive_number(value: object) -> bool:
-    return (
-        not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value) and value > 0
-    )
+        """JSON-ready form (nested configs become mappings)."""
+        return config_to_dict(self)
 
 
 @dataclass(frozen=True)
