@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
-from impedance_diffusion.control.state import SwarmState
 from impedance_diffusion.evaluation.campaign import astar_planner
 from impedance_diffusion.flight.loop import FlightConfig, fly, initial_positions_m
 from impedance_diffusion.retrieval.database import default_parameter_table
@@ -43,18 +42,18 @@ def bench_controller(
     start = np.asarray(scenario.start_m, float)
     sim.reset(initial_positions_m(scenario, start, angles, ctl.initial_separation_m(start), field))
     r = sim.read_poses()
-    ctl.reset(SwarmState(r.positions_m, r.velocities_m_s, r.timestamp_s))
+    ctl.reset(r)
     times = []
     for _ in range(steps):
         r = sim.read_poses()
         centres = sim.read_obstacle_positions()
         t0 = time.perf_counter()
-        out = ctl.step(SwarmState(r.positions_m, r.velocities_m_s, r.timestamp_s), centres)
+        out = ctl.step(r, centres)
         times.append(time.perf_counter() - t0)
         sim.send_setpoints(out.setpoints_m)
         sim.advance(cfg.dt_s)
         if out.goal_reached:
-            ctl.reset(SwarmState(r.positions_m, r.velocities_m_s, r.timestamp_s))
+            ctl.reset(r)
     t = np.array(times) * 1e3
     return {
         "followers": followers,

@@ -6,7 +6,6 @@ import pytest
 from impedance_diffusion.backends.base import (
     Backend,
     Geofence,
-    PoseReading,
     PoseWatchdog,
     SafetyConfig,
     SafetyLayer,
@@ -16,6 +15,7 @@ from impedance_diffusion.backends.base import (
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.world.scenario import Arena, Scenario
 
 ARENA = Arena(3.0, 2.0, 1.0)
@@ -51,7 +51,7 @@ class FakeBackend:
     def reset(self, initial_positions_m):
         self.pos = np.array(initial_positions_m, float)
         self.sp = self.pos.copy()
-        self.reading = PoseReading(self.pos.copy(), np.zeros_like(self.pos), 0.0)
+        self.reading = SwarmState(self.pos.copy(), np.zeros_like(self.pos), 0.0)
         self.calls.append("reset")
 
     def send_setpoints(self, positions_m):
@@ -73,7 +73,7 @@ class FakeBackend:
         self.t += duration_s
         self.pos = self.sp + self.drift * (self.t / duration_s)
         if self.freeze_after_s is None or self.t <= self.freeze_after_s:
-            self.reading = PoseReading(self.pos.copy(), np.zeros_like(self.pos), self.t)
+            self.reading = SwarmState(self.pos.copy(), np.zeros_like(self.pos), self.t)
 
     def land(self):
         self.calls.append("land")
@@ -100,7 +100,7 @@ def test_geofence_clips_setpoints_and_flags_drones_outside():
 
 def test_watchdog_classifies_pose_age():
     dog = PoseWatchdog(SafetyConfig(stale_pose_timeout_s=0.25, stale_abort_s=1.0))
-    reading = PoseReading(np.zeros((1, 3)), np.zeros((1, 3)), 10.0)
+    reading = SwarmState(np.zeros((1, 3)), np.zeros((1, 3)), 10.0)
     assert dog.status(reading, 10.2) == "fresh"
     assert dog.status(reading, 10.3) == "stale"
     assert dog.status(reading, 11.1) == "abort"
@@ -108,7 +108,7 @@ def test_watchdog_classifies_pose_age():
 
 def test_safety_layer_holds_last_fresh_positions_while_stale_then_stops():
     layer = SafetyLayer(ARENA, SafetyConfig())
-    fresh = PoseReading(np.array([[1.0, 1.0, 1.0]]), np.zeros((1, 3)), 0.0)
+    fresh = SwarmState(np.array([[1.0, 1.0, 1.0]]), np.zeros((1, 3)), 0.0)
     assert layer.check(fresh, 0.0) == "fresh"
     np.testing.assert_allclose(layer.filter(np.array([[2.0, 1.0, 1.0]]), "fresh"), [[2.0, 1.0, 1.0]])
     assert layer.check(fresh, 0.5) == "stale"
@@ -116,7 +116,7 @@ def test_safety_layer_holds_last_fresh_positions_while_stale_then_stops():
     with pytest.raises(SafetyStopError) as info:
         layer.check(fresh, 1.5)
     assert info.value.reason == "stale_poses"
-    outside = PoseReading(np.array([[5.0, 1.0, 1.0]]), np.zeros((1, 3)), 2.0)
+    outside = SwarmState(np.array([[5.0, 1.0, 1.0]]), np.zeros((1, 3)), 2.0)
     with pytest.raises(SafetyStopError) as info:
         layer.check(outside, 2.0)
     assert info.value.reason == "geofence"

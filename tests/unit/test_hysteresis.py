@@ -5,9 +5,9 @@ import pytest
 
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
-from impedance_diffusion.control.state import SwarmState
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Obstacle
 

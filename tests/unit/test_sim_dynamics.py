@@ -88,8 +88,8 @@ def test_simulator_tracks_setpoints_at_the_physics_rate():
         sim.send_setpoints(start + [0.5, 0.0, 0.0])  # a stream of setpoints keeps the firmware flying
         sim.advance(1 / 24)
     reading = sim.read_poses()
-    assert reading.timestamp_s == pytest.approx(5.0) and sim.physics_steps == 1200
-    np.testing.assert_allclose(reading.positions_m, start + [0.5, 0.0, 0.0], atol=1e-3)
+    assert reading.t_s == pytest.approx(5.0) and sim.physics_steps == 1200
+    np.testing.assert_allclose(reading.pos_m, start + [0.5, 0.0, 0.0], atol=1e-3)
     with pytest.raises(BackendError, match="shape"):
         sim.send_setpoints(np.zeros((3, 3)))
 
@@ -101,14 +101,14 @@ def test_latency_noise_and_dropout():
         sim.send_setpoints(np.array([[2.0, 1.0, 1.0]]))
         sim.advance(1 / 24)
     reading = sim.read_poses()
-    assert reading.timestamp_s == pytest.approx(1.0 - 0.1, abs=H / 2)
-    assert reading.positions_m[0, 0] < sim.true_poses().positions_m[0, 0]
+    assert reading.t_s == pytest.approx(1.0 - 0.1, abs=H / 2)
+    assert reading.pos_m[0, 0] < sim.true_poses().pos_m[0, 0]
 
     noisy = SimulatedBackend(
         empty_scenario(), 1, SimulatorConfig(pose_noise_m=0.01), np.random.default_rng(1)
     )
     noisy.reset(np.array([[1.0, 1.0, 1.0]]))
-    samples = np.array([noisy.read_poses().positions_m[0] for _ in range(2000)])
+    samples = np.array([noisy.read_poses().pos_m[0] for _ in range(2000)])
     assert samples.std(axis=0) == pytest.approx([0.01] * 3, rel=0.1)
 
     lossy = SimulatedBackend(

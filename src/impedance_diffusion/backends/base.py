@@ -7,12 +7,16 @@ Crazyflies over cflib. The control code only ever sees this protocol:
 * ``reset(initial_positions_m)``: bring the N drones to hover at (N, 3) positions (simulators place them,
   hardware takes off and flies there);
 * ``send_setpoints(positions_m)``: (N, 3) position setpoints, leader first;
-* ``read_poses()``: latest :class:`PoseReading` (positions, velocities, timestamp in the backend clock);
+* ``read_poses()``: latest :class:`~impedance_diffusion.swarm_state.SwarmState` (positions, velocities,
+  timestamp in the backend clock), handed to the safety layer and the controller as it is;
 * ``read_obstacle_positions()``: (O, 2) obstacle centres if the backend tracks them (motion capture, the
   simulator), None to fall back to the scenario's motion model;
 * ``now_s()``: the backend clock; ``advance(duration_s)``: let that much time pass (a simulator integrates,
   hardware sleeps until then);
-* ``land()``: bring every drone down (or stop it) safely; ``close()``: release resources.
+* ``land()``: bring every drone down (or stop it) safely; ``close()``: release resources (closing twice is
+  harmless; flying a closed backend raises :class:`~impedance_diffusion.errors.BackendError`).
+
+Every implementation passes the shared suite ``tests/unit/test_backend_conformance.py``.
 
 Safety is independent of the backend (:class:`SafetyLayer`): setpoints are clipped to the arena (geofence), a
 drone found outside the arena stops the flight, stale poses make every drone hold its last known position and,
@@ -30,19 +34,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from impedance_diffusion.errors import BackendError, field_error
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import check_non_negative, check_positive, set_checked
 from impedance_diffusion.world.scenario import Arena
 
 logger = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class PoseReading:
-    """Measured poses: (N, 3) positions in m, (N, 3) velocities in m/s, timestamp in s (backend clock)."""
-
-    positions_m: np.ndarray
-    velocities_m_s: np.ndarray
-    timestamp_s: float
 
 
 @dataclass(frozen=True)
@@ -90,7 +86,7 @@ class Backend(Protocol):
 
     def send_setpoints(self, positions_m: np.ndarray) -> None: ...
 
-    def read_poses(self) -> PoseReading: ...
+    def read_poses(self) -> SwarmState: ...
 
     def read_obstacle_positions(self) -> np.ndarray | None: ...
 
@@ -114,7 +110,7 @@ class CollisionReporter(Protocol):
 class GroundTruthSource(Protocol):
     """A backend that knows the true poses (simulators), used for evaluation, never for control."""
 
-    def true_poses(self) -> PoseReading: ...
+    def true_poses(self) -> SwarmState: ...
 
 
 class SafetyStopError(BackendError):
@@ -193,8 +189,8 @@ class PoseWatchdog:
         self.timeout_s = config.stale_pose_timeout_s
         self.abort_s = config.stale_abort_s
 
-    def status(self, reading: PoseReading, now_s: float) -> str:
-        age = now_s - reading.timestamp_s
+    def status(self, reading: SwarmState, now_s: float) -> str:
+        age = reading.age_s(now_s)
         if age > self.abort_s:
             return "abort"
         return "stale" if age > self.timeout_s else "fresh"
@@ -214,18 +210,18 @@ class SafetyLayer:
         self.num_stale_steps = 0
         self.num_clipped_steps = 0
 
-    def check(self, reading: PoseReading, now_s: float) -> str:
+    def check(self, reading: SwarmState, now_s: float) -> str:
         """Watchdog status of ``reading``; raises :class:`SafetyStopError` on abort or a geofence breach."""
         status = self.watchdog.status(reading, now_s)
         if status == "abort":
-            raise SafetyStopError("stale_poses", f"poses are {now_s - reading.timestamp_s:.3f} s old")
+            raise SafetyStopError("stale_poses", f"poses are {reading.age_s(now_s):.3f} s old")
         if status == "fresh":
-            drone = self.geofence.violation(reading.positions_m)
+            drone = self.geofence.violation(reading.pos_m)
             if drone is not None:
                 raise SafetyStopError(
-                    "geofence", f"drone {drone} left the arena at {reading.positions_m[drone]}"
+                    "geofence", f"drone {drone} left the arena at {reading.pos_m[drone]}"
                 )
-            self.hold_m = np.asarray(reading.positions_m, float).copy()
+            self.hold_m = np.asarray(reading.pos_m, float).copy()
         else:
             self.num_stale_steps += 1
         return status

@@ -19,7 +19,9 @@ With ``ObstacleImpedanceConfig()`` (``horizon_s=None``, ``min_clearance_m=0``) t
 paper's literal equation with no projection; the default config uses a 0.3 s deflection horizon and a 0.15 m
 clearance, the settings that fly the paper's 20 configurations without contact.
 
-The parameters of every obstacle are looked up once, at construction, from a :class:`ParameterSource`.
+The parameters of every obstacle are looked up once, at construction, from a
+``ParameterSource`` (:mod:`~impedance_diffusion.control.parameter_source`). The measured poses are the
+backend's own :class:`~impedance_diffusion.swarm_state.SwarmState`, passed in unchanged.
 """
 
 from __future__ import annotations
@@ -50,8 +52,10 @@ from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedanceConfig,
     keep_clear,
 )
-from impedance_diffusion.control.state import ControlOutput, LinkLike, ParameterSource, SwarmState
+from impedance_diffusion.control.parameter_source import LinkLike, ParametersLike, ParameterSource
+from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import check_int, check_positive, set_checked
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
@@ -129,13 +133,9 @@ def _link_array(links: list[LinkLike]) -> np.ndarray:
     )
 
 
-def obstacle_parameters(parameters: ParameterSource, field_: ObstacleField) -> list:
-    """Each obstacle's parameters: per obstacle when the source knows obstacles by name (perception), else by
-    the obstacle's class."""
-    per_obstacle = getattr(parameters, "for_obstacle", None)
-    if per_obstacle is not None:
-        return [per_obstacle(o.name) for o in field_.obstacles]
-    return [parameters.for_class(kind) for kind in field_.kinds]
+def obstacle_parameters(parameters: ParameterSource, field_: ObstacleField) -> list[ParametersLike]:
+    """Each obstacle's parameters, in the field's order (see :meth:`ParameterSource.for_obstacle`)."""
+    return [parameters.for_obstacle(o.name, o.kind) for o in field_.obstacles]
 
 
 class SwarmController:
@@ -173,9 +173,7 @@ class SwarmController:
         moving = np.array([o.motion is not None for o in field_.obstacles], dtype=bool)
         self._waypoint_clearance = np.where(moving[None, :], np.inf, clearance)  # (M, O)
         per_obstacle = obstacle_parameters(parameters, field_)
-        self._soft = np.array(
-            [bool(getattr(p, "soft", s)) for p, s in zip(per_obstacle, field_.soft, strict=True)], dtype=bool
-        )
+        self._soft = np.array([bool(p.soft) for p in per_obstacle], dtype=bool)
         default = parameters.for_class(self.config.default_class)
         self._default = default
         self._tolerance = np.array([p.global_path_tolerance_m for p in per_obstacle], float)

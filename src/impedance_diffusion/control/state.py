@@ -1,4 +1,5 @@
-"""Named state passed between the backend, the safety layer and the swarm controller.
+"""What one step of the swarm controller returns (its input, the measured poses, is
+:class:`impedance_diffusion.swarm_state.SwarmState`).
 
 Drone index 0 is the leader; indices 1..N-1 are the followers, in the order of the scenario's formation
 angles.
@@ -7,28 +8,8 @@ angles.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
-
-
-@dataclass(frozen=True)
-class SwarmState:
-    """Poses of the whole swarm at one instant.
-
-    Attributes:
-        pos_m: (N, 3) positions in metres.
-        vel_m_s: (N, 3) velocities in m/s.
-        t_s: timestamp of the measurement in seconds (backend clock).
-    """
-
-    pos_m: np.ndarray
-    vel_m_s: np.ndarray
-    t_s: float
-
-    @property
-    def num_drones(self) -> int:
-        return int(self.pos_m.shape[0])
 
 
 @dataclass(frozen=True)
@@ -62,28 +43,3 @@ class ControlOutput:
     deflection_m: np.ndarray
     pair_deflection_m: np.ndarray
     goal_reached: bool
-
-
-class LinkLike(Protocol):
-    """A virtual mass--spring--damper link (e.g. ``retrieval.parameters.LinkImpedance``)."""
-
-    mass_kg: float
-    stiffness_n_per_m: float
-    damping_ns_per_m: float
-
-
-class ParametersLike(Protocol):
-    """Per-class impedance parameters (e.g. ``retrieval.parameters.ImpedanceParameters``)."""
-
-    drone_drone: LinkLike
-    drone_obstacle: LinkLike
-    separation_distance_m: float
-    obstacle_deflection_m: float
-    global_path_tolerance_m: float
-
-
-class ParameterSource(Protocol):
-    """Anything that maps an obstacle class to its parameters (e.g.
-    ``retrieval.parameters.ParameterTable``)."""
-
-    def for_class(self, name: str) -> ParametersLike: ...

@@ -21,7 +21,7 @@ import yaml
 from tqdm import tqdm
 
 from impedance_diffusion.atomic_io import write_json_atomic, write_text_atomic
-from impedance_diffusion.control.state import ParameterSource
+from impedance_diffusion.control.parameter_source import ParameterSource
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, field_error
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.validation import check_choice, check_int, check_non_negative, set_checked

@@ -33,10 +33,12 @@ from impedance_diffusion.backends.base import (
 )
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
 from impedance_diffusion.control.formation import formation_offsets_m
-from impedance_diffusion.control.state import ControlOutput, ParameterSource, SwarmState
+from impedance_diffusion.control.parameter_source import ParameterSource
+from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics
 from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import (
     check_bool,
     check_int,
@@ -159,67 +161,69 @@ def _mission_path(plan_path_m: np.ndarray, scenario: Scenario, tolerance_m: floa
     return path
 
 
-class _LogBuffer:
-    def __init__(self, steps: int, n: int, o: int) -> None:
-        f = n - 1
-        self.t = np.zeros(steps)
-        self.pos = np.zeros((steps, n, 3))
-        self.vel = np.zeros((steps, n, 3))
-        self.meas = np.zeros((steps, n, 3))
-        self.sp = np.zeros((steps, n, 3))
-        self.obs = np.zeros((steps, o, 2))
-        self.human = np.zeros((steps, f), bool)
-        self.defl = np.zeros((steps, f, 2))
-        self.pair = np.zeros((steps, f, o))
-        self.sep = np.zeros(steps)
-        self.active = np.full(steps, -1, int)
-        self.wp = np.zeros(steps, int)
-        self.stale = np.zeros(steps, bool)
-        self.k = 0
+class _FlightRecorder:
+    """Per-step arrays, preallocated for ``steps`` rows and named as the :class:`FlightLog` fields they become."""
 
-    def add(self, t, truth, meas, sp, obs, out: ControlOutput | None, stale: bool) -> None:
-        k = self.k
-        self.t[k], self.pos[k], self.vel[k], self.meas[k], self.sp[k], self.obs[k] = (
-            t,
-            truth.positions_m,
-            truth.velocities_m_s,
-            meas.positions_m,
-            sp,
-            obs,
-        )
-        if out is not None:
-            self.human[k], self.defl[k], self.pair[k] = (
-                out.human_mode,
-                out.deflection_m,
-                out.pair_deflection_m,
+    def __init__(self, steps: int, num_drones: int, num_obstacles: int) -> None:
+        n, f, o = num_drones, num_drones - 1, num_obstacles
+        self.arrays: dict[str, np.ndarray] = {
+            "t_s": np.zeros(steps),
+            "pos_m": np.zeros((steps, n, 3)),
+            "vel_m_s": np.zeros((steps, n, 3)),
+            "measured_pos_m": np.zeros((steps, n, 3)),
+            "setpoints_m": np.zeros((steps, n, 3)),
+            "obstacle_xy_m": np.zeros((steps, o, 2)),
+            "human_mode": np.zeros((steps, f), bool),
+            "deflection_m": np.zeros((steps, f, 2)),
+            "pair_deflection_m": np.zeros((steps, f, o)),
+            "separation_m": np.zeros(steps),
+            "active_obstacle": np.full(steps, -1, int),
+            "waypoint_index": np.zeros(steps, int),
+            "stale": np.zeros(steps, bool),
+        }
+        self.num_rows = 0
+
+    def add(
+        self,
+        *,
+        t_s: float,
+        truth: SwarmState,
+        measured: SwarmState,
+        setpoints_m: np.ndarray,
+        obstacle_xy_m: np.ndarray,
+        output: ControlOutput | None,
+        stale: bool,
+    ) -> None:
+        """Record one control step; ``output`` is the controller's latest (None before its first step)."""
+        row: dict[str, object] = {
+            "t_s": t_s,
+            "pos_m": truth.pos_m,
+            "vel_m_s": truth.vel_m_s,
+            "measured_pos_m": measured.pos_m,
+            "setpoints_m": setpoints_m,
+            "obstacle_xy_m": obstacle_xy_m,
+            "stale": stale,
+        }
+        if output is not None:
+            row.update(
+                human_mode=output.human_mode,
+                deflection_m=output.deflection_m,
+                pair_deflection_m=output.pair_deflection_m,
+                separation_m=output.separation_m,
+                active_obstacle=output.active_obstacle,
+                waypoint_index=output.waypoint_index,
             )
-            self.sep[k], self.active[k], self.wp[k] = (
-                out.separation_m,
-                out.active_obstacle,
-                out.waypoint_index,
-            )
-        self.stale[k] = stale
-        self.k += 1
+        for name, value in row.items():
+            self.arrays[name][self.num_rows] = value
+        self.num_rows += 1
 
     def freeze(self, angles_rad: np.ndarray, field_: ObstacleField) -> FlightLog:
-        k = self.k
+        """The recorded rows as a :class:`FlightLog`."""
         return FlightLog(
-            self.t[:k],
-            self.pos[:k],
-            self.vel[:k],
-            self.meas[:k],
-            self.sp[:k],
-            self.obs[:k],
-            self.human[:k],
-            self.defl[:k],
-            self.pair[:k],
-            self.sep[:k],
-            self.active[:k],
-            self.wp[:k],
-            self.stale[:k],
-            angles_rad,
-            tuple(o.name for o in field_.obstacles),
-            field_.kinds,
+            **{name: values[: self.num_rows] for name, values in self.arrays.items()},
+            angles_rad=angles_rad,
+            obstacle_names=tuple(o.name for o in field_.obstacles),
+            obstacle_kinds=field_.kinds,
         )
 
 
@@ -267,7 +271,7 @@ def fly(
     safety = SafetyLayer(scenario.arena, config.safety)
     dt = ccfg.dt_s
     steps = int(math.ceil(config.max_time_s / dt)) + 1
-    buf = _LogBuffer(steps, n, field_.num_obstacles)
+    recorder = _FlightRecorder(steps, n, field_.num_obstacles)
     failure: str | None = "timeout"
     time_to_goal: float | None = None
     collisions: list[CollisionEvent] = []
@@ -275,8 +279,7 @@ def fly(
     truth_source = backend if isinstance(backend, GroundTruthSource) else None
     with safe_flight(backend):
         backend.reset(initial)
-        first = backend.read_poses()
-        controller.reset(SwarmState(first.positions_m, first.velocities_m_s, first.timestamp_s))
+        controller.reset(backend.read_poses())
         out: ControlOutput | None = None
         for _ in range(steps):
             reading, now = backend.read_poses(), backend.now_s()
@@ -290,16 +293,22 @@ def fly(
             if obstacles is None:
                 obstacles = field_.centres_at(now)
             if status == "fresh":
-                out = controller.step(
-                    SwarmState(reading.positions_m, reading.velocities_m_s, reading.timestamp_s), obstacles
-                )
+                out = controller.step(reading, obstacles)
                 setpoints = out.setpoints_m
             else:
-                setpoints = reading.positions_m
+                setpoints = reading.pos_m
             sent = safety.filter(setpoints, status)
             backend.send_setpoints(sent)
             truth = truth_source.true_poses() if truth_source is not None else reading
-            buf.add(now, truth, reading, sent, obstacles, out, status != "fresh")
+            recorder.add(
+                t_s=now,
+                truth=truth,
+                measured=reading,
+                setpoints_m=sent,
+                obstacle_xy_m=obstacles,
+                output=out,
+                stale=status != "fresh",
+            )
             if reporter is not None:
                 collisions = reporter.collisions()
             if collisions and config.stop_on_collision:
@@ -312,7 +321,7 @@ def fly(
         if reporter is not None:
             collisions = reporter.collisions()
         backend.land()
-    log = buf.freeze(angles, field_)
+    log = recorder.freeze(angles, field_)
     success = failure is None
     metrics = compute_flight_metrics(
         log,

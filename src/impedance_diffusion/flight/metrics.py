@@ -25,12 +25,15 @@ import numpy as np
 
 from impedance_diffusion.backends.base import CollisionEvent
 from impedance_diffusion.control.formation import formation_offsets_m
+from impedance_diffusion.errors import field_error
 from impedance_diffusion.world.obstacle_field import ObstacleField
 
 
 @dataclass(frozen=True)
 class FlightLog:
     """Per-control-step record of a flight (T steps, N drones, F = N - 1 followers, O obstacles).
+
+    Built by keyword from named arrays; the shapes are checked on construction.
 
     Attributes:
         t_s: (T,) time.
@@ -66,8 +69,37 @@ class FlightLog:
     obstacle_names: tuple[str, ...]
     obstacle_kinds: tuple[str, ...]
 
+    def __post_init__(self) -> None:
+        t = np.shape(self.t_s)
+        if len(t) != 1:
+            raise field_error("FlightLog", "t_s", t, "must have shape (T,)")
+        (steps,) = t
+        n = np.shape(self.pos_m)[1] if np.ndim(self.pos_m) == 3 else -1
+        f, o = n - 1, len(self.obstacle_names)
+        expected = {
+            "pos_m": (steps, n, 3),
+            "vel_m_s": (steps, n, 3),
+            "measured_pos_m": (steps, n, 3),
+            "setpoints_m": (steps, n, 3),
+            "obstacle_xy_m": (steps, o, 2),
+            "human_mode": (steps, f),
+            "deflection_m": (steps, f, 2),
+            "pair_deflection_m": (steps, f, o),
+            "separation_m": (steps,),
+            "active_obstacle": (steps,),
+            "waypoint_index": (steps,),
+            "stale": (steps,),
+            "angles_rad": (f,),
+        }
+        for name, shape in expected.items():
+            if np.shape(getattr(self, name)) != shape:
+                raise field_error("FlightLog", name, np.shape(getattr(self, name)), f"must have shape {shape}")
+        if len(self.obstacle_kinds) != o:
+            raise field_error("FlightLog", "obstacle_kinds", self.obstacle_kinds, f"must name {o} obstacles")
+
     @property
     def num_steps(self) -> int:
+        """T, the number of control steps recorded."""
         return int(self.t_s.shape[0])
 
     def speeds_m_s(self) -> np.ndarray:

@@ -193,6 +193,10 @@ class ParameterTable(Mapping[str, ImpedanceParameters]):
         """Parameters of ``name`` (case and surrounding blanks ignored), the conservative set if unknown."""
         return self._params.get(name.strip().lower(), self._conservative)
 
+    def for_obstacle(self, obstacle_name: str, class_name: str) -> ImpedanceParameters:
+        """Parameters of one tracked obstacle: the table knows classes only, so ``for_class(class_name)``."""
+        return self.for_class(class_name)
+
     def is_known(self, name: str) -> bool:
         """Whether ``name`` (case and blanks ignored) is a class of the table."""
         return name.strip().lower() in self._params

@@ -94,15 +94,18 @@ class PerceivedParameters:
     """A parameter source built from perception: per-obstacle parameters, class lookups from the table.
 
     The swarm controller asks :meth:`for_obstacle` for each tracked obstacle; obstacles not in the
-    assignment (e.g. appeared later) get the conservative set.
+    assignment (e.g. appeared later) get the conservative set. Implements
+    ``control.parameter_source.ParameterSource``.
     """
 
     def __init__(self, assignments: Sequence[ObstacleAssignment], table: ParameterTable) -> None:
         self._by_name = {a.obstacle_name: a for a in assignments}
         self.table = table
 
-    def for_obstacle(self, name: str) -> ImpedanceParameters:
-        assignment = self._by_name.get(name)
+    def for_obstacle(self, obstacle_name: str, class_name: str = UNKNOWN_CLASS) -> ImpedanceParameters:
+        """Parameters perceived for ``obstacle_name``; ``class_name`` (the scenario's class) is not used:
+        perception decides, and an obstacle it never explained gets the conservative set."""
+        assignment = self._by_name.get(obstacle_name)
         return assignment.params if assignment is not None else self.table.conservative
 
     def class_of(self, name: str) -> str:
@@ -110,6 +113,7 @@ class PerceivedParameters:
         return assignment.class_name if assignment is not None else UNKNOWN_CLASS
 
     def for_class(self, name: str) -> ImpedanceParameters:
+        """The table's parameters of class ``name`` (the conservative set if unknown)."""
         return self.table.for_class(name)
 
     @property

@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from impedance_diffusion.backends.base import CollisionEvent, PoseReading
+from impedance_diffusion.backends.base import CollisionEvent
 from impedance_diffusion.errors import BackendError, field_error
 from impedance_diffusion.sim.dynamics import DynamicsConfig, tracking_step
+from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import check_non_negative, check_positive, check_range, set_checked
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
@@ -106,7 +107,7 @@ class SimulatedBackend:
         self._setpoint = np.zeros((num_drones, 3))
         self._last_setpoint_t = np.zeros(num_drones)
         self._history: deque[tuple[float, np.ndarray, np.ndarray]] = deque()
-        self._last_reading: PoseReading | None = None
+        self._last_reading: SwarmState | None = None
         self._events: list[CollisionEvent] = []
         self._contacts: set[tuple[int, str]] = set()
         self._is_reset = False
@@ -146,7 +147,7 @@ class SimulatedBackend:
         self._setpoint = p.copy()
         self._last_setpoint_t[:] = self._t
 
-    def read_poses(self) -> PoseReading:
+    def read_poses(self) -> SwarmState:
         self._require_ready()
         cfg = self.config
         if (
@@ -160,7 +161,7 @@ class SimulatedBackend:
             pos = pos + self._rng.normal(0.0, cfg.pose_noise_m, pos.shape)
         if cfg.velocity_noise_m_s > 0:
             vel = vel + self._rng.normal(0.0, cfg.velocity_noise_m_s, vel.shape)
-        self._last_reading = PoseReading(pos.copy(), vel.copy(), t)
+        self._last_reading = SwarmState(pos_m=pos.copy(), vel_m_s=vel.copy(), t_s=t)
         return self._last_reading
 
     def read_obstacle_positions(self) -> np.ndarray:
@@ -208,8 +209,8 @@ class SimulatedBackend:
     def collisions(self) -> list[CollisionEvent]:
         return list(self._events)
 
-    def true_poses(self) -> PoseReading:
-        return PoseReading(self._pos.copy(), self._vel.copy(), self._t)
+    def true_poses(self) -> SwarmState:
+        return SwarmState(pos_m=self._pos.copy(), vel_m_s=self._vel.copy(), t_s=self._t)
 
     # -- internals -------------------------------------------------------------------------------------------
     def _require_ready(self) -> None:
