@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
-from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_non_negative,
+    check_optional,
+    check_positive,
+    check_range,
+    check_tuple,
+    config_from_dict,
+    config_to_dict,
+    set_checked,
+)
 
 LR_SCHEDULES = ("cosine", "constant")
 MIXED_PRECISION = ("no", "fp16", "bf16")
@@ -80,16 +91,9 @@ class TrainRunConfig:
             ("num_workers", 0),
             ("val_batch_size", 1),
         ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise field_error(src, name, value, f"must be an integer >= {minimum}")
-        if self.max_steps is not None and (
-            isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1
-        ):
-            raise field_error(src, "max_steps", self.max_steps, "must be None or an integer >= 1")
-        for name in ("learning_rate",):
-            if not _number(getattr(self, name)) or getattr(self, name) <= 0:
-                raise field_error(src, name, getattr(self, name), "must be > 0")
+            check_int(src, name, getattr(self, name), minimum)
+        check_optional(check_int, src, "max_steps", self.max_steps, 1)
+        set_checked(self, "learning_rate", check_positive(src, "learning_rate", self.learning_rate))
         for name in (
             "weight_decay",
             "grad_clip_norm",
@@ -99,33 +103,21 @@ class TrainRunConfig:
             "lambda_path",
             "lambda_end",
         ):
-            if not _number(getattr(self, name)) or not getattr(self, name) >= 0:
-                raise field_error(src, name, getattr(self, name), "must be a number >= 0")
-        betas = self.adam_betas
-        if not (
-            isinstance(betas, tuple) and len(betas) == 2 and all(_number(b) and 0 <= b < 1 for b in betas)
-        ):
-            raise field_error(src, "adam_betas", betas, "must be a pair of numbers in [0, 1)")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise field_error(src, "lr_schedule", self.lr_schedule, f"must be one of {LR_SCHEDULES}")
-        if self.mixed_precision not in MIXED_PRECISION:
-            raise field_error(
-                src, "mixed_precision", self.mixed_precision, f"must be one of {MIXED_PRECISION}"
-            )
+            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
+        betas = check_tuple(
+            check_range, src, "adam_betas", self.adam_betas, 0.0, 1.0, length=2, high_open=True
+        )
+        set_checked(self, "adam_betas", betas)
+        check_choice(src, "lr_schedule", self.lr_schedule, LR_SCHEDULES)
+        check_choice(src, "mixed_precision", self.mixed_precision, MIXED_PRECISION)
+        for name in ("augment_dihedral", "progress"):
+            check_bool(src, name, getattr(self, name))
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return dataclasses.asdict(self)
+        """JSON-ready form."""
+        return config_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "TrainRunConfig") -> TrainRunConfig:
         """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise field_error(source, unknown[0], data[unknown[0]], "unknown field of TrainRunConfig")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
-
-
-def _number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+        return config_from_dict(cls, data, source)
