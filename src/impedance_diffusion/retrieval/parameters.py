@@ -13,17 +13,10 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import check_bool, check_positive, config_to_dict, set_checked
 
 UNKNOWN_CLASS = "unknown"
 """Class name reported when retrieval cannot identify an obstacle; it maps to the conservative set."""
-
-
-def _check_positive(source: str, field: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise field_error(source, field, value, "must be a number")
-    if not math.isfinite(value) or value <= 0.0:
-        raise field_error(source, field, value, "must be a finite number > 0")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -42,7 +35,7 @@ class LinkImpedance:
 
     def __post_init__(self) -> None:
         for name in ("mass_kg", "stiffness_n_per_m", "damping_ns_per_m"):
-            object.__setattr__(self, name, _check_positive("LinkImpedance", name, getattr(self, name)))
+            set_checked(self, name, check_positive("LinkImpedance", name, getattr(self, name)))
 
     @property
     def damping_ratio(self) -> float:
@@ -80,28 +73,12 @@ class ImpedanceParameters:
             if not isinstance(getattr(self, name), LinkImpedance):
                 raise field_error("ImpedanceParameters", name, getattr(self, name), "must be a LinkImpedance")
         for name in ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m"):
-            object.__setattr__(self, name, _check_positive("ImpedanceParameters", name, getattr(self, name)))
-        if not isinstance(self.soft, bool):
-            raise field_error("ImpedanceParameters", "soft", self.soft, "must be true or false")
+            set_checked(self, name, check_positive("ImpedanceParameters", name, getattr(self, name)))
+        check_bool("ImpedanceParameters", "soft", self.soft)
 
     def to_dict(self) -> dict[str, object]:
         """The parameters as a JSON/YAML-ready mapping (the database file's layout)."""
-        return {
-            "drone_drone": _link_dict(self.drone_drone),
-            "drone_obstacle": _link_dict(self.drone_obstacle),
-            "separation_distance_m": self.separation_distance_m,
-            "obstacle_deflection_m": self.obstacle_deflection_m,
-            "global_path_tolerance_m": self.global_path_tolerance_m,
-            "soft": self.soft,
-        }
-
-
-def _link_dict(link: LinkImpedance) -> dict[str, float]:
-    return {
-        "mass_kg": link.mass_kg,
-        "stiffness_n_per_m": link.stiffness_n_per_m,
-        "damping_ns_per_m": link.damping_ns_per_m,
-    }
+        return config_to_dict(self)
 
 
 def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParameters:
