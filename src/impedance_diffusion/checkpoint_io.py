@@ -1,28 +1,39 @@
-"""Checkpoint folders: ``config.json`` (with ``type`` and ``format_version``) + ``model.safetensors``.
+"""Checkpoint folders: ``config.json`` (with ``type`` and ``format_version``) + safetensors weights.
 
 Shared by every model the package ships. Nothing is ever unpickled: weights are read with safetensors only,
-and every mismatch is a :class:`~impedance_diffusion.errors.CheckpointError` naming the file.
+and every mismatch is a :class:`~impedance_diffusion.errors.CheckpointError` naming the file. Every file is
+written atomically through :mod:`impedance_diffusion.atomic_io`, so it gets the user's umask (0644 under 022).
 """
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 import torch
 from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
+from safetensors.torch import save as safetensors_bytes
 
+from impedance_diffusion.atomic_io import write_bytes_atomic, write_text_atomic
 from impedance_diffusion.errors import CheckpointError
 
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"
 
 
-def read_typed_config(path: str | os.PathLike, checkpoint_type: str, format_version: int) -> dict[str, Any]:
+def read_typed_config(
+    path: str | os.PathLike, checkpoint_type: str, format_version: int | Collection[int]
+) -> dict[str, Any]:
     """Read ``path/config.json`` and check its ``type`` and ``format_version``.
+
+    Args:
+        path: checkpoint folder.
+        checkpoint_type: the expected ``type``.
+        format_version: the supported version, or a collection of supported versions.
 
     Raises:
         CheckpointError: missing folder / file, invalid JSON, wrong type or unsupported version.
@@ -40,18 +51,27 @@ def read_typed_config(path: str | os.PathLike, checkpoint_type: str, format_vers
     if not isinstance(meta, dict) or meta.get("type") != checkpoint_type:
         found = meta.get("type") if isinstance(meta, dict) else type(meta).__name__
         raise CheckpointError(f"{cfg}: type is {found!r}, expected {checkpoint_type!r}")
-    if meta.get("format_version") != format_version:
-        raise CheckpointError(
-            f"{cfg}: format_version {meta.get('format_version')!r} is not supported (expected {format_version})"
-        )
+    supported = (format_version,) if isinstance(format_version, int) else tuple(format_version)
+    version = meta.get("format_version")
+    if isinstance(version, bool) or version not in supported:
+        expected = supported[0] if len(supported) == 1 else f"one of {sorted(supported)}"
+        raise CheckpointError(f"{cfg}: format_version {version!r} is not supported (expected {expected})")
     return meta
 
 
-def load_matching_state(folder: str | os.PathLike, model: torch.nn.Module) -> None:
-    """Load ``folder/model.safetensors`` into ``model``: same keys, same shapes, finite values, or an error."""
-    weights = Path(folder) / WEIGHTS_NAME
+def load_matching_state(
+    folder: str | os.PathLike, model: torch.nn.Module, weights_name: str = WEIGHTS_NAME
+) -> None:
+    """Load ``folder/weights_name`` into ``model``: same keys, same shapes, finite values, or an error.
+
+    Args:
+        folder: checkpoint folder.
+        model: the module whose ``state_dict`` the file must match exactly.
+        weights_name: ``/``-separated path of the safetensors file inside ``folder``.
+    """
+    weights = Path(folder) / weights_name
     if not weights.is_file():
-        raise CheckpointError(f"{folder}: missing {WEIGHTS_NAME}")
+        raise CheckpointError(f"{folder}: missing {weights_name}")
     try:
         state = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as exc:
@@ -75,6 +95,34 @@ def load_matching_state(folder: str | os.PathLike, model: torch.nn.Module) -> No
     model.load_state_dict(state)
 
 
+def write_safetensors(
+    path: str | os.PathLike, tensors: dict[str, torch.Tensor], metadata: dict[str, str] | None = None
+) -> Path:
+    """Write ``tensors`` (moved to CPU, made contiguous) as a safetensors file, atomically.
+
+    Returns:
+        The file path.
+    """
+    path = Path(path)
+    cpu = {k: v.detach().to("cpu").contiguous() for k, v in tensors.items()}
+    write_bytes_atomic(path, safetensors_bytes(cpu, metadata=metadata))
+    return path
+
+
+def write_typed_config(
+    path: str | os.PathLike, checkpoint_type: str, format_version: int, meta: dict[str, Any]
+) -> Path:
+    """Write ``path/config.json``: ``type``, ``format_version`` and then ``meta``, atomically.
+
+    Returns:
+        The file path.
+    """
+    config = {"type": checkpoint_type, "format_version": format_version, **meta}
+    target = Path(path) / CONFIG_NAME
+    write_text_atomic(target, json.dumps(config, indent=2) + "\n")
+    return target
+
+
 def write_checkpoint(
     path: str | os.PathLike,
     model: torch.nn.Module,
@@ -84,9 +132,6 @@ def write_checkpoint(
 ) -> Path:
     """Write ``model.safetensors`` and ``config.json`` (``type``, ``format_version`` and ``meta``) into ``path``."""
     folder = Path(path)
-    folder.mkdir(parents=True, exist_ok=True)
-    tensors = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
-    save_file(tensors, str(folder / WEIGHTS_NAME), metadata={"type": checkpoint_type})
-    config = {"type": checkpoint_type, "format_version": format_version, **meta}
-    (folder / CONFIG_NAME).write_text(json.dumps(config, indent=2) + "\n")
+    write_safetensors(folder / WEIGHTS_NAME, model.state_dict(), metadata={"type": checkpoint_type})
+    write_typed_config(folder, checkpoint_type, format_version, meta)
     return folder

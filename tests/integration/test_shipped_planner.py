@@ -11,10 +11,9 @@ from PIL import Image
 
 from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
 from impedance_diffusion.cli.main import main
-from impedance_diffusion.pipeline import plan_diffusion
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 from impedance_diffusion.planning.metrics import compute_path_metrics
-from impedance_diffusion.planning.scenario_planning import plan_astar
+from impedance_diffusion.planning.scenario_planning import plan_on_scenario, reference_plan
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
@@ -29,17 +28,17 @@ def planner() -> DiffusionPlanner:
 
 
 def test_checkpoint_is_small_and_safetensors_only():
-    files = sorted(p.name for p in TOPVIEW_CHECKPOINT.iterdir())
-    assert files == ["config.json", "model.safetensors"]
-    assert (TOPVIEW_CHECKPOINT / "model.safetensors").stat().st_size < 25 * 2**20
+    files = sorted(p.relative_to(TOPVIEW_CHECKPOINT).as_posix() for p in TOPVIEW_CHECKPOINT.rglob("*"))
+    assert files == ["config.json", "unet", "unet/config.json", "unet/diffusion_pytorch_model.safetensors"]
+    assert (TOPVIEW_CHECKPOINT / "unet" / "diffusion_pytorch_model.safetensors").stat().st_size < 25 * 2**20
 
 
 @pytest.mark.parametrize("name", ["e1_a", "e5_b", "e6_a", "e4_c"])
 def test_plans_go_around_obstacles(planner, name):
     scenario = load_scenario(PAPER_SCENARIOS / f"{name}.yaml")
-    plan = plan_diffusion(planner, scenario)
+    plan = plan_on_scenario(planner, scenario)
     metrics = compute_path_metrics(
-        plan.path_m, scenario.goal_m, scenario.clearance_fn(), plan_astar(scenario).path_m
+        plan.path_m, scenario.goal_m, scenario.clearance_fn(), reference_plan(scenario).path_m
     )
     assert metrics.goal_error_m < 1e-9
     assert metrics.collision_ratio <= 0.10
@@ -50,7 +49,7 @@ def test_plans_go_around_obstacles(planner, name):
 
 def test_same_seed_same_plan(planner):
     scenario = load_scenario(PAPER_SCENARIOS / "e3_a.yaml")
-    a, b = plan_diffusion(planner, scenario), plan_diffusion(planner, scenario)
+    a, b = plan_on_scenario(planner, scenario), plan_on_scenario(planner, scenario)
     assert np.array_equal(a.path_px, b.path_px)
 
 

@@ -124,9 +124,10 @@ def test_save_load_round_trip(tmp_path):
     model = TopViewDiffusionModel.from_config(TINY, seed=2)
     model.save_pretrained(tmp_path / "ckpt", sampler=SamplerConfig(num_steps=7), extra={"global_step": 3})
     meta = json.loads((tmp_path / "ckpt" / "config.json").read_text())
-    assert meta["type"] == CHECKPOINT_TYPE and meta["format_version"] == 1
+    assert meta["type"] == CHECKPOINT_TYPE and meta["format_version"] == 2
     assert meta["model"]["block_out_channels"] == [8, 16] and meta["extra"] == {"global_step": 3}
-    assert (tmp_path / "ckpt" / "model.safetensors").read_bytes()[:1] != b"\x80"  # not a pickle
+    weights = tmp_path / "ckpt" / "unet" / "diffusion_pytorch_model.safetensors"
+    assert weights.read_bytes()[:1] != b"\x80"  # not a pickle
     loaded = TopViewDiffusionModel.from_pretrained(tmp_path / "ckpt")
     assert loaded.config == TINY and sampler_defaults(tmp_path / "ckpt").num_steps == 7
     x = torch.randn(1, 3, 16, 16, generator=torch.Generator().manual_seed(0))
@@ -135,7 +136,7 @@ def test_save_load_round_trip(tmp_path):
 
 
 def _corrupt(folder, how):
-    cfg, weights = folder / "config.json", folder / "model.safetensors"
+    cfg, weights = folder / "config.json", folder / "unet" / "diffusion_pytorch_model.safetensors"
     if how == "missing_config":
         cfg.unlink()
     elif how == "bad_json":
@@ -169,7 +170,7 @@ def _corrupt(folder, how):
         ("wrong_version", "format_version 99"),
         ("bad_model_config", "norm_num_groups"),
         ("other_shape", "shape"),
-        ("missing_weights", "missing model.safetensors"),
+        ("missing_weights", "missing unet/diffusion_pytorch_model.safetensors"),
         ("truncated_weights", "cannot read weights"),
         ("pickle_weights", "cannot read weights"),
     ],

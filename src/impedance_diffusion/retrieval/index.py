@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from impedance_diffusion.atomic_io import write_bytes_atomic
+from impedance_diffusion.atomic_io import make_private_dir, write_bytes_atomic
 from impedance_diffusion.errors import ImpedanceDiffusionError
 from impedance_diffusion.retrieval.database import ImpedanceDatabase
 from impedance_diffusion.retrieval.embedder import TextEmbedder
@@ -158,10 +158,14 @@ class DescriptionIndex:
         return None
 
     def save(self, directory: str | Path) -> Path:
-        """Write ``index.faiss`` and ``metadata.json`` into ``directory`` (atomically, index first)."""
+        """Write ``index.faiss`` and ``metadata.json`` into ``directory`` (atomically, index first).
+
+        A ``directory`` that does not exist yet is created private to the user (0700); the files in it get
+        the user's umask.
+        """
         import faiss
 
-        directory = Path(directory)
+        directory = make_private_dir(directory)
         data = faiss.serialize_index(self.index).tobytes()
         metadata = {**self.metadata, "index_sha256": hashlib.sha256(data).hexdigest()}
         write_bytes_atomic(directory / INDEX_FILE, data)

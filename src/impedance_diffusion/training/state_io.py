@@ -1,4 +1,7 @@
-"""Resumable training state without pickles: optimizer tensors in safetensors, everything else in JSON."""
+"""Resumable training state without pickles: optimizer tensors in safetensors, everything else in JSON.
+
+Both files are written atomically with the user's umask (see :mod:`impedance_diffusion.atomic_io`).
+"""
 
 from __future__ import annotations
 
@@ -7,8 +10,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
+from impedance_diffusion.atomic_io import write_text_atomic
+from impedance_diffusion.checkpoint_io import write_safetensors
 from impedance_diffusion.errors import CheckpointError
 
 OPTIMIZER_FILE = "optimizer.safetensors"
@@ -18,14 +23,10 @@ STATE_FILE = "training_state.json"
 def save_training_state(folder: Path, optimizer: torch.optim.Optimizer, state: dict) -> None:
     """Write the optimizer's tensors and ``state`` (JSON-serialisable, plus the param groups) into ``folder``."""
     opt = optimizer.state_dict()
-    tensors = {
-        f"{idx}.{name}": value.detach().cpu().contiguous()
-        for idx, entry in opt["state"].items()
-        for name, value in entry.items()
-    }
-    save_file(tensors, str(folder / OPTIMIZER_FILE))
+    tensors = {f"{idx}.{name}": value for idx, entry in opt["state"].items() for name, value in entry.items()}
+    write_safetensors(folder / OPTIMIZER_FILE, tensors)
     state = dict(state, optimizer_param_groups=opt["param_groups"])
-    (folder / STATE_FILE).write_text(json.dumps(state, indent=2) + "\n")
+    write_text_atomic(folder / STATE_FILE, json.dumps(state, indent=2) + "\n")
 
 
 def load_training_state(

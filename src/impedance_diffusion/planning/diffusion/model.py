@@ -1,11 +1,20 @@
 """The top-view trajectory-mask denoiser: a diffusers ``UNet2DModel`` with spatial image conditioning.
 
-A checkpoint is a folder holding ``config.json`` (type, format version, model config, sampler defaults)
-and ``model.safetensors``. Nothing is ever unpickled.
+A checkpoint is a folder (format version 2)::
+
+    <folder>/config.json                             type, format version, model config, sampler defaults, extra
+    <folder>/unet/config.json                        the UNet2DModel config, as diffusers writes it
+    <folder>/unet/diffusion_pytorch_model.safetensors  the UNet2DModel weights, as diffusers names them
+
+so ``diffusers.UNet2DModel.from_pretrained(folder, subfolder="unet")`` opens the denoiser on its own.
+Format version 1 folders (``config.json`` + ``model.safetensors`` holding the ``unet.``-prefixed weights of
+:class:`TopViewDiffusionModel`) still load. Weights are read with safetensors only (never diffusers'
+loader, so no pickled ``.bin`` file is ever considered); nothing is ever unpickled.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from pathlib import Path
@@ -14,11 +23,14 @@ from typing import Any
 import torch
 from diffusers import UNet2DModel
 
+from impedance_diffusion.atomic_io import write_text_atomic
 from impedance_diffusion.checkpoint_io import (
     CONFIG_NAME,
+    WEIGHTS_NAME,
     load_matching_state,
     read_typed_config,
-    write_checkpoint,
+    write_safetensors,
+    write_typed_config,
 )
 from impedance_diffusion.errors import CheckpointError, ConfigError
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
@@ -26,7 +38,15 @@ from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, 
 logger = logging.getLogger(__name__)
 
 CHECKPOINT_TYPE = "impedance_diffusion.topview_planner"
-FORMAT_VERSION = 1
+#: The version :meth:`TopViewDiffusionModel.save_pretrained` writes (the diffusers layout in ``unet/``).
+FORMAT_VERSION = 2
+#: The first layout: ``model.safetensors`` beside ``config.json``; still read.
+LEGACY_FORMAT_VERSION = 1
+SUPPORTED_FORMAT_VERSIONS = (LEGACY_FORMAT_VERSION, FORMAT_VERSION)
+UNET_SUBFOLDER = "unet"
+UNET_CONFIG = f"{UNET_SUBFOLDER}/config.json"
+#: diffusers' file name for safetensors weights (``diffusers.utils.SAFETENSORS_WEIGHTS_NAME``).
+UNET_WEIGHTS = f"{UNET_SUBFOLDER}/diffusion_pytorch_model.safetensors"
 
 
 def _build_unet(config: DiffusionModelConfig) -> UNet2DModel:
@@ -106,7 +126,9 @@ class TopViewDiffusionModel(torch.nn.Module):
         sampler: SamplerConfig | None = None,
         extra: dict[str, Any] | None = None,
     ) -> Path:
-        """Write ``config.json`` and ``model.safetensors`` into the folder ``path`` (created if needed).
+        """Write a format-2 checkpoint into the folder ``path`` (created if needed).
+
+        ``config.json`` (this package's config) is written last, so a folder cut short never reads as complete.
 
         Args:
             path: checkpoint folder.
@@ -116,27 +138,36 @@ class TopViewDiffusionModel(torch.nn.Module):
         Returns:
             The folder path.
         """
+        folder = Path(path)
         meta = {
             "model": self.config.to_dict(),
             "sampler": (sampler or SamplerConfig()).to_dict(),
             "extra": extra or {},
         }
-        return write_checkpoint(path, self, CHECKPOINT_TYPE, FORMAT_VERSION, meta)
+        # same bytes as UNet2DModel.save_pretrained(folder / "unet", safe_serialization=True)
+        write_safetensors(folder / UNET_WEIGHTS, self.unet.state_dict(), metadata={"format": "pt"})
+        write_text_atomic(folder / UNET_CONFIG, self.unet.to_json_string())
+        write_typed_config(folder, CHECKPOINT_TYPE, FORMAT_VERSION, meta)
+        return folder
 
     @classmethod
     def from_pretrained(
         cls, path: str | os.PathLike, device: str | torch.device = "cpu"
     ) -> TopViewDiffusionModel:
-        """Load a checkpoint folder written by :meth:`save_pretrained`.
+        """Load a checkpoint folder of format 2 (written by :meth:`save_pretrained`) or format 1.
 
         Raises:
             CheckpointError: missing folder or files, corrupt JSON or weights, wrong type or version,
-                weights that do not match the configuration.
+                weights (or a ``unet/config.json``) that do not match the configuration.
         """
         folder = Path(path)
         meta = read_checkpoint_config(folder)
         model = cls(_model_config_from(meta, folder))
-        load_matching_state(folder, model)
+        if meta["format_version"] == LEGACY_FORMAT_VERSION:
+            load_matching_state(folder, model, WEIGHTS_NAME)
+        else:
+            load_matching_state(folder, model.unet, UNET_WEIGHTS)
+            _check_unet_config(folder, model.unet)
         model.eval()
         logger.info("loaded %s (%d parameters) from %s", CHECKPOINT_TYPE, model.num_parameters(), folder)
         return model.to(device)
@@ -151,7 +182,28 @@ def read_checkpoint_config(path: str | os.PathLike) -> dict[str, Any]:
     Raises:
         CheckpointError: missing folder / file, invalid JSON, wrong type or unsupported version.
     """
-    return read_typed_config(path, CHECKPOINT_TYPE, FORMAT_VERSION)
+    return read_typed_config(path, CHECKPOINT_TYPE, SUPPORTED_FORMAT_VERSIONS)
+
+
+def _check_unet_config(folder: Path, unet: UNet2DModel) -> None:
+    """``unet/config.json`` must agree with the UNet built from the package config on every shared key."""
+    path = folder / UNET_CONFIG
+    if not path.is_file():
+        raise CheckpointError(f"{folder}: missing {UNET_CONFIG}")
+    try:
+        stored = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: not valid JSON ({exc})") from exc
+    if not isinstance(stored, dict):
+        raise CheckpointError(f"{path}: expected a JSON object, got {type(stored).__name__}")
+    if stored.get("_class_name", "UNet2DModel") != "UNet2DModel":
+        raise CheckpointError(f"{path}: '_class_name' is {stored['_class_name']!r}, expected 'UNet2DModel'")
+    built = json.loads(unet.to_json_string())
+    for key in sorted(set(built) & set(stored)):
+        if not key.startswith("_") and built[key] != stored[key]:
+            raise CheckpointError(
+                f"{path}: '{key}' is {stored[key]!r}, the model configuration in {CONFIG_NAME} gives {built[key]!r}"
+            )
 
 
 def _model_config_from(meta: dict[str, Any], folder: Path) -> DiffusionModelConfig:
