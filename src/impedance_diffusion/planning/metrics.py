@@ -19,13 +19,13 @@ waypoints) to about 1.3 rad. Pass ``resample_spacing_m=None, smooth_window=1`` f
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.validation import check_non_negative, check_positive, config_to_dict
 from impedance_diffusion.world.polyline import (
     as_polyline,
     heading_changes_rad,
@@ -41,24 +41,17 @@ DEFAULT_SPACING_M = 0.02
 DEFAULT_TURN_SPACING_M = 0.05
 DEFAULT_TURN_SMOOTH_WINDOW = 5
 DEFAULT_MIN_SEGMENT_M = 1e-9
-
-
-def _number(value: float, name: str, *, allow_zero: bool) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        raise InputError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}")
-    return v
+_SOURCE = "path metrics"
 
 
 def _positive(value: float, name: str) -> float:
-    return _number(value, name, allow_zero=False)
+    """``value`` as a finite float > 0, else InputError naming ``name``."""
+    return check_positive(_SOURCE, name, value, error=InputError)
 
 
 def _non_negative(value: float, name: str) -> float:
-    return _number(value, name, allow_zero=True)
+    """``value`` as a finite float >= 0, else InputError naming ``name``."""
+    return check_non_negative(_SOURCE, name, value, error=InputError)
 
 
 def _clearance_at(points_m: np.ndarray, clearance_fn: ClearanceFn) -> np.ndarray:
@@ -177,7 +170,7 @@ class PathMetrics:
 
     def to_dict(self) -> dict[str, float | None]:
         """Plain dict with the field names as keys (JSON-serialisable)."""
-        return asdict(self)
+        return config_to_dict(self)
 
 
 def compute_path_metrics(
