@@ -8,7 +8,6 @@ with integer values at pixel centres, ``v`` growing downwards; the image spans `
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol, runtime_checkable
@@ -16,6 +15,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.validation import check_finite
 
 PAPER_PROMPT = (
     "Analyze the drone arena image and identify all the obstacles present on the white background "
@@ -29,11 +29,7 @@ def _input_error(source: str, name: str, value: object, reason: str) -> InputErr
 
 
 def _finite(source: str, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise _input_error(source, name, value, "must be a number")
-    if not math.isfinite(float(value)):
-        raise _input_error(source, name, value, "must be finite")
-    return float(value)
+    return check_finite(source, name, value, error=InputError)
 
 
 @dataclass(frozen=True)
