@@ -13,7 +13,6 @@ import base64
 import io
 import json
 import logging
-import math
 import os
 import time
 import urllib.error
@@ -27,6 +26,15 @@ import numpy as np
 from impedance_diffusion.errors import ImpedanceDiffusionError, field_error
 from impedance_diffusion.perception.base import PAPER_PROMPT, SceneDescription, check_image
 from impedance_diffusion.perception.parsing import parse_vlm_answer
+from impedance_diffusion.validation import (
+    check_choice,
+    check_int,
+    check_optional,
+    check_positive,
+    check_range,
+    check_str,
+    set_checked,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -76,39 +84,20 @@ class OpenAICompatConfig:
         if parsed.scheme not in ("http", "https") or not parsed.netloc:
             raise field_error(src, "base_url", self.base_url, "must be an http:// or https:// URL")
         for name in ("model", "prompt"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name).strip():
-                raise field_error(src, name, getattr(self, name), "must be a non-empty string")
-        if not _positive(self.timeout_s):
-            raise field_error(src, "timeout_s", self.timeout_s, "must be a finite number > 0")
+            check_str(src, name, getattr(self, name))
+        set_checked(self, "timeout_s", check_positive(src, "timeout_s", self.timeout_s))
         for name in ("max_response_bytes", "max_tokens"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise field_error(src, name, value, "must be an integer >= 1")
-        if (
-            isinstance(self.temperature, bool)
-            or not isinstance(self.temperature, int | float)
-            or not (0.0 <= self.temperature <= 2.0)
-        ):
-            raise field_error(src, "temperature", self.temperature, "must be in [0, 2]")
-        if self.coordinates not in ("percent", "normalized", "pixels"):
-            raise field_error(src, "coordinates", self.coordinates, "must be percent, normalized or pixels")
-        if self.image_format not in ("png", "jpeg"):
-            raise field_error(src, "image_format", self.image_format, "must be png or jpeg")
-        side = self.max_image_side_px
-        if side is not None and (isinstance(side, bool) or not isinstance(side, int) or side < 16):
-            raise field_error(src, "max_image_side_px", side, "must be None or an integer >= 16")
+            check_int(src, name, getattr(self, name), 1)
+        set_checked(self, "temperature", check_range(src, "temperature", self.temperature, 0.0, 2.0))
+        check_choice(src, "coordinates", self.coordinates, ("percent", "normalized", "pixels"))
+        check_choice(src, "image_format", self.image_format, ("png", "jpeg"))
+        check_optional(check_int, src, "max_image_side_px", self.max_image_side_px, 16)
 
     @property
     def endpoint(self) -> str:
         """The chat-completions URL."""
         root = self.base_url.rstrip("/")
         return f"{root}/chat/completions" if root.endswith("/v1") else f"{root}/v1/chat/completions"
-
-
-def _positive(value: object) -> bool:
-    return (
-        not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value) and value > 0
-    )
 
 
 def encode_image(
