@@ -1,4 +1,4 @@
-"""Shared test settings: offline model loading, repository paths, small scenarios."""
+"""Shared test settings: offline model loading, repository paths, the tiny model, one torch thread."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 
 import pytest
+
+from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
@@ -18,6 +20,21 @@ PAPER_SCENARIOS = REPO / "scenarios" / "paper"
 @pytest.fixture
 def repo() -> Path:
     return REPO
+
+
+#: The smallest diffusion UNet the tests build, train and sample with: 16 x 16 px, two levels (8, 16 channels).
+TINY_MODEL_CONFIG = DiffusionModelConfig(sample_size=16, block_out_channels=(8, 16), norm_num_groups=4)
+
+
+@pytest.fixture(scope="module")
+def one_thread():
+    """Torch on one thread for the whole test module (restored afterwards): reproducible, fair on shared CPUs."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 def _find_benchmarks_dir() -> Path | None:
