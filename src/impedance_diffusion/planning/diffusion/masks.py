@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.validation import check_int, check_positive, check_tuple
 
 START_CHANNEL = 0
 GOAL_CHANNEL = 1
@@ -22,16 +23,12 @@ _SEGMENT_CHUNK = 64  # segments processed at once (bounds memory at H * W * chun
 
 
 def _check_size(size_hw: tuple[int, int]) -> tuple[int, int]:
-    h, w = (int(s) for s in size_hw)
-    if h < 1 or w < 1:
-        raise InputError(f"mask size must be positive, got {size_hw!r}")
+    h, w = check_tuple(check_int, "mask", "size_hw", size_hw, 1, length=2, error=InputError)
     return h, w
 
 
 def _check_sigma(sigma_px: float) -> float:
-    if not np.isfinite(sigma_px) or sigma_px <= 0:
-        raise InputError(f"sigma_px must be a positive finite number, got {sigma_px!r}")
-    return float(sigma_px)
+    return check_positive("mask", "sigma_px", sigma_px, error=InputError)
 
 
 def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
