@@ -36,7 +36,11 @@ class SwarmState:
             raise field_error("SwarmState", "pos_m", pos.shape, "must have shape (N, 3)")
         if vel.shape != pos.shape:
             raise field_error("SwarmState", "vel_m_s", vel.shape, f"must have the shape of pos_m {pos.shape}")
-        if isinstance(self.t_s, bool) or not isinstance(self.t_s, numbers.Real) or not math.isfinite(self.t_s):
+        if (
+            isinstance(self.t_s, bool)
+            or not isinstance(self.t_s, numbers.Real)
+            or not math.isfinite(self.t_s)
+        ):
             raise field_error("SwarmState", "t_s", self.t_s, "must be a finite number")
         object.__setattr__(self, "pos_m", pos)
         object.__setattr__(self, "vel_m_s", vel)

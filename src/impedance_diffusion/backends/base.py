@@ -218,9 +218,7 @@ class SafetyLayer:
         if status == "fresh":
             drone = self.geofence.violation(reading.pos_m)
             if drone is not None:
-                raise SafetyStopError(
-                    "geofence", f"drone {drone} left the arena at {reading.pos_m[drone]}"
-                )
+                raise SafetyStopError("geofence", f"drone {drone} left the arena at {reading.pos_m[drone]}")
             self.hold_m = np.asarray(reading.pos_m, float).copy()
         else:
             self.num_stale_steps += 1

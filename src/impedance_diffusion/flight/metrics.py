@@ -93,7 +93,9 @@ class FlightLog:
         }
         for name, shape in expected.items():
             if np.shape(getattr(self, name)) != shape:
-                raise field_error("FlightLog", name, np.shape(getattr(self, name)), f"must have shape {shape}")
+                raise field_error(
+                    "FlightLog", name, np.shape(getattr(self, name)), f"must have shape {shape}"
+                )
         if len(self.obstacle_kinds) != o:
             raise field_error("FlightLog", "obstacle_kinds", self.obstacle_kinds, f"must name {o} obstacles")
 
