@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
-from impedance_diffusion.evaluation.campaign import astar_planner
 from impedance_diffusion.flight.loop import FlightConfig, fly, initial_positions_m
+from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.retrieval.parameters import ParameterTable
 from impedance_diffusion.sim.simulator import SimulatedBackend
@@ -85,10 +85,10 @@ def bench_flights(paths: list[Path], table: ParameterTable) -> dict[str, float]:
     """Closed-loop real-time factor over whole flights (A* plans, not timed; no output files)."""
     sim_s, wall_s = 0.0, 0.0
     cfg = FlightConfig(write_plots=False, write_animation=False, max_time_s=30.0)
-    planner = astar_planner()
+    planner = ScenarioAStarPlanner()
     for p in paths:
         sc = load_scenario(p)
-        plan = planner(sc)
+        plan = plan_on_scenario(planner, sc).path_m
         t0 = time.perf_counter()
         result = fly(sc, plan, table, cfg)
         wall_s += time.perf_counter() - t0

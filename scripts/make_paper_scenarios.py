@@ -14,7 +14,7 @@ from pathlib import Path
 import yaml
 
 from impedance_diffusion.planning.metrics import path_length_m
-from impedance_diffusion.planning.scenario_planning import plan_astar
+from impedance_diffusion.planning.scenario_planning import reference_plan
 from impedance_diffusion.world.scenario_io import parse_scenario, save_scenario
 
 OUT = Path(__file__).resolve().parents[1] / "src" / "impedance_diffusion" / "scenarios" / "paper"
@@ -288,7 +288,7 @@ def main() -> None:
             "obstacles": obstacles,
         }
         scenario = parse_scenario(data, f"{stem}.yaml")
-        length = path_length_m(plan_astar(scenario).path_m)
+        length = path_length_m(reference_plan(scenario).path_m)
         print(f"{stem}: A* {length:.2f} m, dynamic={scenario.is_dynamic}")
         save_scenario(scenario, OUT / f"{stem}.yaml")
         index.append(

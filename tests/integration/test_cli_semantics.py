@@ -9,7 +9,7 @@ import numpy as np
 from impedance_diffusion.cli.main import main
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.pipeline import perceive_scenario
-from impedance_diffusion.planning.scenario_planning import plan_astar
+from impedance_diffusion.planning.scenario_planning import reference_plan
 from impedance_diffusion.world.scenario_io import load_scenario
 
 from ..conftest import PAPER_SCENARIOS
@@ -43,7 +43,7 @@ def test_perceived_parameters_fly_e7_without_collision(tmp_path, monkeypatch):
     assert [a.class_name for a in perception.assignments] == [o.kind for o in scenario.obstacles]
     quiet = FlightConfig(write_plots=False, write_animation=False)
     result = fly(
-        scenario, plan_astar(scenario).path_m, perception.parameters, quiet, rng=np.random.default_rng(1)
+        scenario, reference_plan(scenario).path_m, perception.parameters, quiet, rng=np.random.default_rng(1)
     )
     assert result.success and result.metrics["collisions"] == 0
 

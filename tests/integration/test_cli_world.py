@@ -12,7 +12,7 @@ import yaml
 from PIL import Image
 
 from impedance_diffusion.cli.main import main
-from impedance_diffusion.planning.scenario_planning import plan_astar
+from impedance_diffusion.planning.scenario_planning import reference_plan
 from impedance_diffusion.world.scenario_io import load_scenario
 
 from ..conftest import PAPER_SCENARIOS
@@ -33,7 +33,7 @@ def test_index_lists_twenty_configurations_of_eight_types():
 @pytest.mark.parametrize("path", _paper_files()[0], ids=lambda p: p.stem)
 def test_paper_scenario_validates_and_astar_length_matches_the_paper(path):
     scenario = load_scenario(path)
-    plan = plan_astar(scenario)
+    plan = reference_plan(scenario)
     length = float(np.sum(np.linalg.norm(np.diff(plan.path_m, axis=0), axis=1)))
     assert 2.0 <= length <= 2.5 + 1e-6
     assert scenario.clearance_m(plan.path_m).min() > 0.05

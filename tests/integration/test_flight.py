@@ -12,11 +12,11 @@ from impedance_diffusion.control.controller import ControllerConfig
 from impedance_diffusion.control.obstacle_impedance import ObstacleImpedanceConfig
 from impedance_diffusion.evaluation.campaign import (
     CampaignConfig,
-    astar_planner,
     load_campaign_entries,
     run_campaign,
 )
 from impedance_diffusion.flight.loop import FlightConfig, fly
+from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
 from impedance_diffusion.sim.simulator import SimulatorConfig
 from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings
@@ -95,7 +95,7 @@ def test_open_flight_reaches_goal_and_writes_every_output(tmp_path):
 
 def test_cluttered_flight_is_collision_free_and_keeps_farther_from_the_human():
     sc = cluttered_scenario()
-    result = fly(sc, astar_planner()(sc), table(), QUIET)
+    result = fly(sc, plan_on_scenario(ScenarioAStarPlanner(), sc).path_m, table(), QUIET)
     m = result.metrics
     assert result.success and m["collisions"] == 0
     clearance = m["follower_min_clearance_m"]
@@ -165,7 +165,7 @@ def test_paper_literal_obstacle_impedance_gives_millimetre_pushes():
     literal = ControllerConfig(obstacle_impedance=ObstacleImpedanceConfig())  # h = dt, no safety projection
     result = fly(
         sc,
-        astar_planner()(sc),
+        plan_on_scenario(ScenarioAStarPlanner(), sc).path_m,
         table(),
         FlightConfig(controller=literal, write_plots=False, write_animation=False, stop_on_collision=False),
     )
@@ -174,7 +174,7 @@ def test_paper_literal_obstacle_impedance_gives_millimetre_pushes():
 
 def test_same_seed_same_bytes_with_noise_and_jitter(tmp_path):
     sc = cluttered_scenario()
-    path = astar_planner()(sc)
+    path = plan_on_scenario(ScenarioAStarPlanner(), sc).path_m
     cfg = FlightConfig(
         simulator=SimulatorConfig(pose_noise_m=0.001),
         start_jitter_m=0.03,
@@ -213,7 +213,7 @@ def test_campaign_from_index_writes_summary_and_report(tmp_path):
     summary = run_campaign(
         index,
         2,
-        astar_planner(),
+        ScenarioAStarPlanner(),
         out,
         seed=3,
         parameters=table(),
@@ -247,7 +247,7 @@ def test_follower_evaluation_point_flies_the_cluttered_scene():
     )
     result = fly(
         sc,
-        astar_planner()(sc),
+        plan_on_scenario(ScenarioAStarPlanner(), sc).path_m,
         table(),
         FlightConfig(controller=cfg, write_plots=False, write_animation=False),
     )

@@ -1,7 +1,9 @@
 """Flight campaigns: every scenario of a set flown several times with seeded variations.
 
-:func:`run_campaign` flies each scenario ``runs`` times along the path of a planner callable (scenario -> (M,
-2) path in metres; A* via :func:`astar_planner`, or a learned planner), each run with its own generator
+:func:`run_campaign` flies each scenario ``runs`` times along the path a
+:class:`~impedance_diffusion.planning.base.Planner` plans on it (through
+:func:`~impedance_diffusion.planning.scenario_planning.plan_on_scenario`: the A* policy, or a learned planner),
+each run with its own generator
 ``default_rng([seed, scenario_index, run])`` drawing the start jitter and the simulator's pose noise. It
 writes ``summary.json`` (aggregates and the per-run list) and ``report.md`` (ours beside the paper's figures).
 
@@ -12,7 +14,7 @@ the index), or a list of scenario files.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -24,13 +26,13 @@ from impedance_diffusion.atomic_io import write_json_atomic, write_text_atomic
 from impedance_diffusion.control.parameter_source import ParameterSource
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, field_error
 from impedance_diffusion.flight.loop import FlightConfig, fly
+from impedance_diffusion.planning.base import Planner
+from impedance_diffusion.planning.scenario_planning import plan_on_scenario
 from impedance_diffusion.validation import check_choice, check_int, check_non_negative, set_checked
 from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario
 
 logger = logging.getLogger(__name__)
-
-PlannerFn = Callable[[Scenario], np.ndarray]
 
 #: The paper's execution results (P1 = top-view planner), for the report.
 PAPER_RESULTS = {
@@ -105,49 +107,6 @@ def load_campaign_entries(source: str | Path | Sequence[str | Path]) -> list[Cam
     if not paths:
         raise ConfigError("campaign: no scenario files given")
     return [CampaignEntry(p, "", load_scenario(p)) for p in paths]
-
-
-def astar_planner(
-    size_px: int = 96,
-    inflations_m: Sequence[float] = (0.45, 0.4, 0.35, 0.3, 0.25, 0.2, 0.15, 0.1),
-    hard_margin_m: float = 0.08,
-) -> PlannerFn:
-    """A planner callable: A* on an occupancy grid of the scenario (``size_px`` square, one cell per pixel).
-
-    Obstacles are inflated by the first of ``inflations_m`` that leaves a path (the largest clearance the
-    scene allows); discs of that radius around the start and the goal are freed (except within
-    ``hard_margin_m`` of an obstacle) so a start or goal near an obstacle stays reachable. The path runs
-    exactly from start to goal.
-    """
-    from impedance_diffusion.planning.astar import AStarPlanner
-    from impedance_diffusion.world.camera import OrthoTopCamera, pixel_grid
-    from impedance_diffusion.world.render import occupancy_grid
-
-    planner = AStarPlanner()
-
-    def plan(scenario: Scenario) -> np.ndarray:
-        cam = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, size_px, size_px)
-        start_px = tuple(cam.metres_to_pixels(np.array([scenario.start_m]))[0])
-        goal_px = tuple(cam.metres_to_pixels(np.array([scenario.goal_m]))[0])
-        floor = cam.pixels_to_metres(pixel_grid(size_px, size_px)).reshape(size_px, size_px, 2)
-        hard = occupancy_grid(scenario, cam, hard_margin_m)
-        for inflation in inflations_m:
-            occupied = occupancy_grid(scenario, cam, inflation)
-            for p in (scenario.start_m, scenario.goal_m):
-                occupied[
-                    (np.hypot(floor[..., 0] - p[0], floor[..., 1] - p[1]) < inflation + 0.06) & ~hard
-                ] = False
-            try:
-                result = planner.plan_on_grid(occupied, start_px, goal_px, cam.pixels_to_metres)
-            except ImpedanceDiffusionError:
-                continue
-            path = np.asarray(result.path_m, float).copy()
-            path[0], path[-1] = scenario.start_m, scenario.goal_m
-            logger.debug("A* on %s: inflation %.2f m, %d points", scenario.name, inflation, len(path))
-            return path
-        raise ImpedanceDiffusionError(f"A*: no path for scenario {scenario.name}")
-
-    return plan
 
 
 def _run_record(
@@ -232,7 +191,7 @@ def summarise(records: list[dict]) -> dict[str, object]:
 def run_campaign(
     source: str | Path | Sequence[str | Path],
     runs: int,
-    planner_fn: PlannerFn,
+    planner: Planner,
     out_dir: str | Path,
     seed: int = 0,
     parameters: ParameterSource | None = None,
@@ -244,7 +203,7 @@ def run_campaign(
     Args:
         source: index YAML, one scenario file, or a list of scenario files.
         runs: runs per scenario (the paper: 5).
-        planner_fn: scenario -> (M, 2) global path in metres.
+        planner: global planner, run on each scenario by :func:`plan_on_scenario`.
         out_dir: output folder (created).
         seed: base seed; run k of scenario i uses ``default_rng([seed, i, k])``.
         parameters: impedance parameters; the packaged database (the paper's Table I) when None.
@@ -277,7 +236,7 @@ def run_campaign(
             error = None
             if path is None or config.plan_per_run:
                 try:
-                    path = np.asarray(planner_fn(entry.scenario), float)
+                    path = plan_on_scenario(planner, entry.scenario).path_m
                 except ImpedanceDiffusionError as exc:
                     logger.warning("planning failed for %s: %s", entry.scenario.name, exc)
                     path, error = None, "planning_failed"

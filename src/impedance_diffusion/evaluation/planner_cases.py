@@ -14,11 +14,12 @@ import numpy as np
 import yaml
 from scipy.ndimage import distance_transform_edt, label
 
+from impedance_diffusion.data.sample import TopviewSampleConfig
 from impedance_diffusion.data.shards import ShardReader
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
 from impedance_diffusion.planning.benchmarks import list_movingai_pairs, read_movingai_map
-from impedance_diffusion.planning.scenario_planning import plan_astar, scenario_camera, start_goal_px
+from impedance_diffusion.planning.scenario_planning import reference_plan, scenario_camera, start_goal_px
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
@@ -67,7 +68,8 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
         scene = reader.scene(i)
         scenario = parse_scenario(scene["scenario"], f"{data_dir}/{split}/scenes.json")
         h = np.asarray(item["camera_px_to_m"], dtype=float)
-        camera = HomographyCamera(tuple(map(tuple, np.linalg.inv(h))), 64, 64)
+        height_px, width_px = np.asarray(item["images"]).shape[:2]
+        camera = HomographyCamera(tuple(map(tuple, np.linalg.inv(h))), width_px, height_px)
         cases.append(
             PlannerCase(
                 name=f"{split}/{i}",
@@ -96,10 +98,11 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
         listed = [(p, p.stem) for p in sorted(folder.glob("*.yaml"))]
     if not listed:
         raise InputError(f"{folder}: no scenario files")
+    labels = TopviewSampleConfig()  # scenario cases are planned and measured like the data set's samples
     cases = []
     for path, group in listed:
         scenario = load_scenario(path)
-        camera = scenario_camera(scenario, 64)
+        camera = scenario_camera(scenario, labels.resolution_px)
         start, goal = start_goal_px(scenario, camera)
         cases.append(
             PlannerCase(
@@ -108,11 +111,11 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
                 image=render_topview(scenario, camera),
                 start_px=tuple(map(float, start)),
                 goal_px=tuple(map(float, goal)),
-                occupancy=occupancy_grid(scenario, camera, 0.10),
+                occupancy=occupancy_grid(scenario, camera, labels.inflate_m),
                 pixels_to_metres=camera.pixels_to_metres,
                 goal_m=scenario.goal_m,
                 clearance_fn=scenario.clearance_fn(),
-                reference_path_m=plan_astar(scenario).path_m,
+                reference_path_m=reference_plan(scenario).path_m,
             )
         )
     return cases
@@ -151,8 +154,13 @@ def cases_from_movingai(
     seed: int = 0,
     cell_m: float = 0.1,
     min_cells: int = 24,
+    crop_px: int | None = None,
 ) -> list[PlannerCase]:
-    """64x64 crops of the MovingAI maps with random start/goal pairs in one free region (never trained on)."""
+    """Square crops of the MovingAI maps with random start/goal pairs in one free region (never trained on).
+
+    ``crop_px`` is the crop side in cells (one cell per pixel); None = the data set's image size.
+    """
+    size = TopviewSampleConfig().resolution_px if crop_px is None else crop_px
     rng = np.random.default_rng(seed)
     cases = []
     for map_path, _ in list_movingai_pairs(Path(benchmarks_dir) / "movingai"):
@@ -160,9 +168,9 @@ def cases_from_movingai(
         made, tries = 0, 0
         while made < crops_per_map and tries < 200 * crops_per_map:
             tries += 1
-            r0 = int(rng.integers(0, grid.shape[0] - 64))
-            c0 = int(rng.integers(0, grid.shape[1] - 64))
-            blocked = grid[r0 : r0 + 64, c0 : c0 + 64].astype(bool)
+            r0 = int(rng.integers(0, grid.shape[0] - size))
+            c0 = int(rng.integers(0, grid.shape[1] - size))
+            blocked = grid[r0 : r0 + size, c0 : c0 + size].astype(bool)
             labels, count = label(~blocked)
             if count == 0:
                 continue
@@ -176,7 +184,7 @@ def cases_from_movingai(
             path = astar_grid(blocked, tuple(a), tuple(b))
             if path is None:
                 continue
-            camera = OrthoTopCamera(64 * cell_m, 64 * cell_m, 64, 64)
+            camera = OrthoTopCamera(size * cell_m, size * cell_m, size, size)
             start_px, goal_px = cells_rc_to_px(np.array([a, b]))
             cases.append(
                 PlannerCase(

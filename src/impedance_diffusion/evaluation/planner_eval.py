@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from tqdm import tqdm
@@ -43,9 +44,7 @@ def _plans(
                 plan = astar.plan_on_grid(case.occupancy, case.start_px, case.goal_px)
                 path_px = plan.path_px.copy()
                 path_px[0], path_px[-1] = case.start_px, case.goal_px  # exact query points, not cell centres
-                plans.append(
-                    Plan(path_px, None, plan.planner, plan.inference_ms, plan.confidence, None, plan.info)
-                )
+                plans.append(replace(plan, path_px=path_px))
             except InputError:
                 plans.append(None)
             bar.update()

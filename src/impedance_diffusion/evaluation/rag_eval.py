@@ -10,10 +10,9 @@ import yaml
 
 from impedance_diffusion.assets import paper_scenarios_dir
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.perception.base import SceneReader
+from impedance_diffusion.pipeline import DEFAULT_PERCEPTION_IMAGE_PX, perceive_scenario
 from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
-from impedance_diffusion.semantics.perceive import perceive
-from impedance_diffusion.world.camera import OrthoTopCamera
-from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
 
 #: The paper's VLM-RAG retrieval accuracy over its 20 configurations (18 of 20).
@@ -26,7 +25,10 @@ def default_scenarios_dir() -> Path:
 
 
 def config_accuracy(
-    reader, retriever: Retriever, scenarios_dir: str | Path | None = None, image_px: int = 128
+    reader: SceneReader,
+    retriever: Retriever,
+    scenarios_dir: str | Path | None = None,
+    image_px: int = DEFAULT_PERCEPTION_IMAGE_PX,
 ) -> dict:
     """Share of paper configurations where every obstacle gets its own class's parameter set.
 
@@ -41,9 +43,7 @@ def config_accuracy(
     rows = []
     for entry in entries:
         scenario = load_scenario(folder / entry["file"])
-        camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, image_px, image_px)
-        image = render_topview(scenario, camera)
-        result = perceive(image, reader, retriever, camera.pixels_to_metres, scenario.obstacles)
+        result = perceive_scenario(scenario, reader, retriever, image_px)
         wrong = [
             (a.obstacle_name, o.kind, a.class_name)
             for a, o in zip(result.assignments, scenario.obstacles, strict=True)

@@ -38,7 +38,11 @@ class Plan:
 
 @runtime_checkable
 class Planner(Protocol):
-    """Anything that plans a path on a top-view image."""
+    """Anything that plans a path on a top-view image.
+
+    A planner that plans on scenarios (:func:`~impedance_diffusion.planning.scenario_planning.plan_on_scenario`)
+    also states ``image_size_px``: the side of the square top view it wants, in pixels.
+    """
 
     name: str
 

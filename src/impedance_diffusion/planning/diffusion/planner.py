@@ -101,6 +101,11 @@ class DiffusionPlanner:
         self.pixels_to_metres = pixels_to_metres
         make_scheduler(model.config, self.sampler)  # fail now on steps > T
 
+    @property
+    def image_size_px(self) -> int:
+        """Side of the square image the network sees, pixels (the model config's ``sample_size``)."""
+        return int(self.model.config.sample_size)
+
     @classmethod
     def from_pretrained(
         cls,
