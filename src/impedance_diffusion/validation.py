@@ -10,7 +10,7 @@ one outside the signed 64-bit range fails :func:`check_int`. The error class is
 
 A frozen dataclass stores a normalised value from its ``__post_init__`` with :func:`set_checked`;
 :func:`config_from_dict` builds one from a JSON/YAML mapping and :func:`config_to_dict` turns one back into a
-JSON-ready mapping.
+JSON-ready mapping (:class:`DictConfigMixin` adds both as ``from_dict``/``to_dict`` methods).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from pathlib import PurePath
-from typing import Any, TypeVar
+from typing import Any, Self, TypeVar
 
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, field_message
 
@@ -347,3 +347,24 @@ def config_to_dict(obj: Any) -> Any:
     if hasattr(obj, "tolist") and type(obj).__module__ == "numpy":
         return obj.tolist()
     return obj
+
+
+class DictConfigMixin:
+    """``to_dict``/``from_dict`` for a frozen config dataclass, via :func:`config_to_dict`/:func:`config_from_dict`.
+
+    Usage: ``@dataclass(frozen=True) class MyConfig(DictConfigMixin): ...``.
+    """
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (tuples become lists, nested configs mappings)."""
+        return config_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str | None = None) -> Self:
+        """Build from :meth:`to_dict` output (or a JSON/YAML mapping); unknown fields raise ConfigError.
+
+        Args:
+            data: field name -> value; fields left out keep their defaults.
+            source: origin named in errors (a file path); defaults to the class name.
+        """
+        return config_from_dict(cls, data, source)

@@ -35,12 +35,11 @@ from impedance_diffusion.checkpoint_io import (
 )
 from impedance_diffusion.errors import CheckpointError, ConfigError, field_error
 from impedance_diffusion.validation import (
+    DictConfigMixin,
     check_int,
     check_range,
     check_str,
     check_tuple,
-    config_from_dict,
-    config_to_dict,
     set_checked,
 )
 
@@ -54,7 +53,7 @@ _HEAT_PRIOR = 0.01  # initial heatmap probability (CenterNet's focal-loss bias p
 
 
 @dataclass(frozen=True)
-class DetectorConfig:
+class DetectorConfig(DictConfigMixin):
     """Hyperparameters of the detector network (they travel with the checkpoint).
 
     Attributes:
@@ -109,18 +108,9 @@ class DetectorConfig:
         """Index of the encoder level the heads read."""
         return int(math.log2(self.output_stride)) - 1
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (tuples become lists)."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "DetectorConfig") -> DetectorConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)
-
 
 @dataclass(frozen=True)
-class DecodeConfig:
+class DecodeConfig(DictConfigMixin):
     """How heatmaps become detections (inference settings, stored with the checkpoint as defaults).
 
     Attributes:
@@ -143,15 +133,6 @@ class DecodeConfig:
         check_int(src, "peak_kernel_cells", self.peak_kernel_cells, 1)
         if self.peak_kernel_cells % 2 == 0:
             raise field_error(src, "peak_kernel_cells", self.peak_kernel_cells, "must be odd")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "DecodeConfig") -> DecodeConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)
 
 
 def _conv(in_ch: int, out_ch: int, stride: int = 1) -> nn.Sequential:

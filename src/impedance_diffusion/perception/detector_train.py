@@ -43,13 +43,13 @@ from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.training.csv_log import append_csv, prepare_csv
 from impedance_diffusion.training.state_io import load_training_state, save_training_state
 from impedance_diffusion.validation import (
+    DictConfigMixin,
     check_bool,
     check_int,
     check_non_negative,
     check_optional,
     check_positive,
     check_range,
-    config_to_dict,
     set_checked,
 )
 
@@ -76,7 +76,7 @@ RESUME_FREE_FIELDS = frozenset(
 
 
 @dataclass(frozen=True)
-class DetectorTrainConfig:
+class DetectorTrainConfig(DictConfigMixin):
     """One training run of the detector (the network's hyperparameters live in :class:`DetectorConfig`).
 
     Attributes:
@@ -161,10 +161,6 @@ class DetectorTrainConfig:
         for name, kind in (("data", DetectorDataConfig), ("decode", DecodeConfig)):
             if not isinstance(getattr(self, name), kind):
                 raise field_error(src, name, getattr(self, name), f"must be a {kind.__name__}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (nested configs become mappings)."""
-        return config_to_dict(self)
 
 
 @dataclass(frozen=True)

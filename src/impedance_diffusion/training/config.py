@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from impedance_diffusion.validation import (
+    DictConfigMixin,
     check_bool,
     check_choice,
     check_int,
@@ -14,8 +14,6 @@ from impedance_diffusion.validation import (
     check_positive,
     check_range,
     check_tuple,
-    config_from_dict,
-    config_to_dict,
     set_checked,
 )
 
@@ -27,7 +25,7 @@ RESUME_FREE_FIELDS = frozenset({"num_workers", "progress", "log_every_steps", "c
 
 
 @dataclass(frozen=True)
-class TrainRunConfig:
+class TrainRunConfig(DictConfigMixin):
     """One training run of the top-view denoiser.
 
     Attributes:
@@ -112,12 +110,3 @@ class TrainRunConfig:
         check_choice(src, "mixed_precision", self.mixed_precision, MIXED_PRECISION)
         for name in ("augment_dihedral", "progress"):
             check_bool(src, name, getattr(self, name))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "TrainRunConfig") -> TrainRunConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)

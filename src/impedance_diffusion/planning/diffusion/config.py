@@ -8,10 +8,10 @@ resulting probability map into a path. All are frozen and validated on construct
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.validation import (
+    DictConfigMixin,
     check_bool,
     check_choice,
     check_int,
@@ -19,8 +19,6 @@ from impedance_diffusion.validation import (
     check_positive,
     check_range,
     check_tuple,
-    config_from_dict,
-    config_to_dict,
     set_checked,
 )
 
@@ -29,7 +27,7 @@ BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
 
 
 @dataclass(frozen=True)
-class DiffusionModelConfig:
+class DiffusionModelConfig(DictConfigMixin):
     """Hyperparameters of the top-view trajectory-mask denoiser (a diffusers ``UNet2DModel``).
 
     The network sees the noisy 3-channel mask (start blob, goal blob, trajectory line; values in [-1, 1])
@@ -106,18 +104,9 @@ class DiffusionModelConfig:
         """Input channels of the UNet: noisy mask + RGB image (+ clean start/goal blobs)."""
         return 6 + (2 if self.endpoint_condition else 0)
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (tuples become lists)."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "DiffusionModelConfig") -> DiffusionModelConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)
-
 
 @dataclass(frozen=True)
-class SamplerConfig:
+class SamplerConfig(DictConfigMixin):
     """How to denoise: scheduler, number of steps, candidates per query, seed.
 
     Attributes:
@@ -153,18 +142,9 @@ class SamplerConfig:
         """The paper's mode: 100 DDPM steps."""
         return cls(scheduler="ddpm", num_steps=100, num_candidates=num_candidates, seed=seed)
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "SamplerConfig") -> SamplerConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)
-
 
 @dataclass(frozen=True)
-class ExtractionConfig:
+class ExtractionConfig(DictConfigMixin):
     """Probability map -> path extraction and candidate scoring.
 
     Attributes:
@@ -190,12 +170,3 @@ class ExtractionConfig:
         set_checked(self, "spacing_px", check_positive(src, "spacing_px", self.spacing_px))
         for name in ("step_cost", "length_penalty"):
             set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form."""
-        return config_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "ExtractionConfig") -> ExtractionConfig:
-        """Build from :meth:`to_dict` output; unknown fields raise ConfigError."""
-        return config_from_dict(cls, data, source)
