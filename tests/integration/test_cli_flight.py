@@ -80,7 +80,7 @@ def test_eval_planner_astar_on_paper_scenarios(tmp_path, capsys):
     out = tmp_path / "eval.json"
     assert (
         main(
-            ["eval", "planner", "--planner", "astar", "--scenarios", str(PAPER_SCENARIOS), "--json", str(out)]
+            ["eval", "planner", "--planner", "astar", "--scenarios", str(PAPER_SCENARIOS), "--out", str(out)]
         )
         == 0
     )
@@ -92,5 +92,5 @@ def test_eval_planner_astar_on_paper_scenarios(tmp_path, capsys):
 
 
 def test_eval_planner_needs_one_source(tmp_path, capsys):
-    assert main(["eval", "planner", "--planner", "astar", "--json", str(tmp_path / "x.json")]) == 2
+    assert main(["eval", "planner", "--planner", "astar", "--out", str(tmp_path / "x.json")]) == 2
     assert "exactly one of" in capsys.readouterr().err

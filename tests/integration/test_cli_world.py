@@ -51,13 +51,14 @@ def test_validate_bad_file_exit_2_one_line(tmp_path):
     data["obstacles"][0]["opening_m"] = -1
     bad.write_text(yaml.safe_dump(data))
     proc = subprocess.run(
-        [sys.executable, "-m", "impedance_diffusion.cli.main", "scenario", "validate", str(bad)],
+        [sys.executable, "-m", "impedance_diffusion", "scenario", "validate", str(bad)],
         capture_output=True,
         text=True,
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stdout + proc.stderr
-    lines = [line for line in proc.stdout.splitlines() if line.strip()]
+    assert proc.stdout == ""  # errors go to stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines == [f"impdiff: error: {bad}: field 'obstacles[0].opening_m' = -1.0: must be > 0"]
 
 

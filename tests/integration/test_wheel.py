@@ -141,7 +141,7 @@ def test_installed_wheel_runs_demo_and_rag_eval_from_an_unrelated_folder(dists, 
     assert json.loads((out / "metrics.json").read_text())["success"] is True
 
     result = work / "rag.json"
-    _run([str(bin_dir / "impdiff"), "eval", "rag", "--json", str(result)], work, env, 1800)
+    _run([str(bin_dir / "impdiff"), "eval", "rag", "--out", str(result)], work, env, 1800)
     scores = json.loads(result.read_text())
     assert len(scores["configs"]) == 20
     assert 0.0 <= scores["config_accuracy"] <= 1.0

@@ -1,4 +1,4 @@
-"""CLI handlers of `impdiff eval planner` (and the other evaluation verbs registered beside it)."""
+"""The evaluation verbs: `impdiff eval planner`, `impdiff eval rag`."""
 
 from __future__ import annotations
 
@@ -7,38 +7,61 @@ import json
 from pathlib import Path
 
 from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.cli.common import (
+    add_database_arguments,
+    add_diffusion_arguments,
+    add_json_flag,
+    add_planner_argument,
+    add_reader_arguments,
+    emit_result,
+    load_diffusion_planner,
+    make_retriever,
+    make_scene_reader,
+)
 from impedance_diffusion.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion.cli.plan import add_diffusion_arguments
-
+    """Register `eval` (planner, rag)."""
     evaluate = sub.add_parser("eval", help="evaluate planners, retrieval or perception")
-    verbs = evaluate.add_subparsers(dest="eval_verb", required=True)
+    verbs = evaluate.add_subparsers(dest="eval_verb", required=True, metavar="VERB")
+
     planner = verbs.add_parser(
         "planner", help="planner metrics on a split, the paper's scenarios or MovingAI"
     )
-    planner.add_argument("--planner", choices=("astar", "diffusion"), default="diffusion")
+    add_planner_argument(planner)
     planner.add_argument("--data", help="generated data folder (with --split)")
-    planner.add_argument("--split", default="test")
-    planner.add_argument("--n", type=int, default=None, help="first N samples of the split")
+    planner.add_argument("--split", default="test", help="split of --data")
+    planner.add_argument("--n", type=int, default=None, help="first N samples of the split (default: all)")
     planner.add_argument("--scenarios", help="scenario folder (e.g. scenarios/paper): prints Table III")
     planner.add_argument("--movingai", help="benchmarks folder holding movingai/ (64x64 crops)")
-    planner.add_argument("--crops-per-map", type=int, default=10)
-    planner.add_argument("--batch-size", type=int, default=16)
-    planner.add_argument("--json", required=True, help="output JSON")
+    planner.add_argument("--crops-per-map", type=int, default=10, help="MovingAI crops per map")
+    planner.add_argument("--batch-size", type=int, default=16, help="diffusion queries per batch")
+    _add_out_file(planner)
+    add_json_flag(planner)
     add_diffusion_arguments(planner)
     planner.set_defaults(handler=cmd_eval_planner)
-    for extra in _extra_eval_verbs():
-        extra(verbs)
+
+    rag = verbs.add_parser("rag", help="VLM-RAG accuracy: paper configurations, query set, detector")
+    rag.add_argument(
+        "--scenarios", default=None, help="scenario folder (default: the paper's, shipped with the package)"
+    )
+    rag.add_argument("--detector-scenes", type=int, default=300, help="held-out renders for detector F1")
+    _add_out_file(rag)
+    add_json_flag(rag)
+    add_reader_arguments(rag)
+    add_database_arguments(rag)
+    rag.set_defaults(handler=cmd_eval_rag)
 
 
-def _extra_eval_verbs():
-    try:
-        from impedance_diffusion.cli.rag import register_eval
-    except ImportError:
-        return []
-    return [register_eval]
+def _add_out_file(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default=None, help="write the full result to this JSON file (default: none)")
+
+
+def _report(args: argparse.Namespace, result: dict, text: str) -> None:
+    if args.out:
+        write_json_atomic(Path(args.out), result)
+    emit_result(args, result, text)
 
 
 def cmd_eval_planner(args: argparse.Namespace) -> int:
@@ -58,11 +81,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         cases = cases_from_scenarios(args.scenarios)
     else:
         cases = cases_from_movingai(args.movingai, args.crops_per_map)
-    planner = None
-    if args.planner == "diffusion":
-        from impedance_diffusion.cli.plan import load_diffusion_planner
-
-        planner = load_diffusion_planner(args)
+    planner = load_diffusion_planner(args) if args.planner == "diffusion" else None
     result = evaluate_planner(args.planner, cases, planner, batch_size=args.batch_size)
     if planner is not None:
         result["sampler"] = {
@@ -71,9 +90,24 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
             "num_candidates": planner.sampler.num_candidates,
             "checkpoint": args.checkpoint,
         }
+    text = json.dumps(result["aggregate"], indent=2)
     if args.scenarios:
         result["table_iii"] = table_iii(result)
-        print(result["table_iii"])
-    write_json_atomic(Path(args.json), result)
-    print(json.dumps(result["aggregate"], indent=2))
+        text = f"{result['table_iii']}\n{text}"
+    _report(args, result, text)
+    return 0
+
+
+def cmd_eval_rag(args: argparse.Namespace) -> int:
+    from impedance_diffusion.evaluation.rag_eval import evaluate_rag
+
+    result = evaluate_rag(
+        make_scene_reader(args),
+        make_retriever(args),
+        args.scenarios,
+        args.detector_scenes,
+        detector=args.reader == "default",
+    )
+    text = json.dumps({k: v for k, v in result.items() if not isinstance(v, list | dict)}, indent=2)
+    _report(args, result, text)
     return 0

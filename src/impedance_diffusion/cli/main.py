@@ -1,109 +1,134 @@
 """`impdiff`: the command line. A thin layer: parse arguments into configs, call the library, report.
 
-Every error the package raises on purpose becomes one line on stderr and exit code 2.
+Exit codes: 0 ok; 1 the job ran and failed (a flight that did not reach the goal, a campaign with failed runs);
+2 bad input (every error the package raises on purpose becomes one line on stderr; argparse usage errors too);
+130 interrupted. Logs and progress bars go to stderr; with ``--json`` stdout holds the result and nothing else.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import contextlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from importlib import metadata
 
+from impedance_diffusion.cli import demo, fly, plan, rag, train, world
+from impedance_diffusion.cli import eval as evaluation
+from impedance_diffusion.cli.common import RESULT_STREAM, CliParser
 from impedance_diffusion.errors import ImpedanceDiffusionError
 
-logger = logging.getLogger("impedance_diffusion")
+PACKAGE_LOGGER = "impedance_diffusion"
+THIRD_PARTY_LOGGERS = (
+    "PIL",
+    "faiss",
+    "sentence_transformers",
+    "transformers",
+    "huggingface_hub",
+    "diffusers",
+    "accelerate",
+    "torch",
+    "matplotlib",
+    "urllib3",
+    "httpx",
+    "httpcore",
+    "filelock",
+)
 
-Handler = Callable[[argparse.Namespace], int]
-
-
-def _add_scenario_verbs(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion.cli import world as commands_world
-
-    scenario = sub.add_parser("scenario", help="validate or render scenario files")
-    verbs = scenario.add_subparsers(dest="scenario_verb", required=True)
-    validate = verbs.add_parser("validate", help="validate scenario YAML files (exit 0, or 2 with the error)")
-    validate.add_argument("files", nargs="+")
-    validate.set_defaults(handler=commands_world.cmd_scenario_validate)
-    render = verbs.add_parser("render", help="render a scenario's top view to PNG")
-    render.add_argument("file")
-    render.add_argument("--out", required=True, help="output PNG")
-    render.add_argument("--size", type=int, default=64, help="image side in pixels (ortho camera)")
-    render.add_argument("--camera", choices=("ortho", "pinhole"), default="ortho")
-    render.set_defaults(handler=commands_world.cmd_scenario_render)
-
-    data = sub.add_parser("data", help="generate training data")
-    data_verbs = data.add_subparsers(dest="data_verb", required=True)
-    gen = data_verbs.add_parser("generate", help="write sharded samples (resumable, deterministic)")
-    gen.add_argument("--kind", choices=("topview",), default="topview")
-    gen.add_argument("--split", choices=("train", "val", "test", "all"), default="all")
-    gen.add_argument("--n", type=int, default=None, help="samples (default: the paper's split size)")
-    gen.add_argument("--out", required=True)
-    gen.add_argument("--seed", type=int, default=0)
-    gen.add_argument("--workers", type=int, default=2)
-    gen.add_argument("--shard-size", type=int, default=250)
-    gen.set_defaults(handler=commands_world.cmd_data_generate)
+# The verb groups, in the order `impdiff --help` lists them; each module registers its own parsers.
+VERB_MODULES: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    world.register,
+    plan.register,
+    train.register,
+    evaluation.register,
+    fly.register,
+    rag.register,
+    demo.register,
+)
 
 
-def _add_plan_verb(sub: argparse._SubParsersAction) -> None:
-    from impedance_diffusion.cli import plan as commands_plan
+def package_version() -> str:
+    """The installed package's version (the source tree's when it is not installed)."""
+    try:
+        return metadata.version("impedance-diffusion")
+    except metadata.PackageNotFoundError:
+        from impedance_diffusion import __version__
 
-    plan = sub.add_parser("plan", help="plan a global path (A* or the diffusion planner)")
-    source = plan.add_mutually_exclusive_group(required=True)
-    source.add_argument("--scenario", help="scenario YAML")
-    source.add_argument("--image", help="top-view image (diffusion planner only)")
-    plan.add_argument("--start", help="start pixel u,v (with --image)")
-    plan.add_argument("--goal", help="goal pixel u,v (with --image)")
-    plan.add_argument("--camera", help="with --image: 'ortho:WIDTH_M,HEIGHT_M' to also write metres")
-    plan.add_argument("--planner", choices=("astar", "diffusion"), default="astar")
-    plan.add_argument("--out", required=True, help="output folder")
-    commands_plan.add_diffusion_arguments(plan)
-    plan.set_defaults(handler=commands_plan.cmd_plan)
+        return __version__
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser (verbs are registered by the modules that implement them)."""
-    parser = argparse.ArgumentParser(
+    parser = CliParser(
         prog="impdiff",
         description="ImpedanceDiffusion: plan and fly drone-swarm missions from a single top-view image.",
+        epilog="exit codes: 0 ok, 1 the job ran and failed, 2 bad input, 130 interrupted",
+        root=True,
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action="version", version=f"impdiff {package_version()}")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    _add_scenario_verbs(sub)
-    _add_plan_verb(sub)
-    for register in _optional_verbs():
+    for register in VERB_MODULES:
         register(sub)
     return parser
 
 
-def _optional_verbs() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from impedance_diffusion.cli import demo, eval, fly, rag, train
+class _StderrHandler(logging.StreamHandler):
+    """A stream handler on whatever ``sys.stderr`` is when a record is written."""
 
-    return [train.register, eval.register, fly.register, rag.register, demo.register]
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
+def configure_logging(verbose: bool, quiet: bool) -> None:
+    """Log to stderr: INFO from this package (DEBUG with ``verbose``, WARNING with ``quiet``).
+
+    Third-party loggers (PIL, faiss, sentence_transformers, diffusers, ...) stay at WARNING either way.
+    """
+    root = logging.getLogger()
+    handler = next((h for h in root.handlers if isinstance(h, _StderrHandler)), None)
+    if handler is None:
+        handler = _StderrHandler()
+        root.addHandler(handler)
+    fmt = "%(levelname)s %(name)s: %(message)s" if verbose else "%(levelname)s %(message)s"
+    handler.setFormatter(logging.Formatter(fmt))
+    root.setLevel(logging.WARNING)
+    for name in THIRD_PARTY_LOGGERS:
+        logging.getLogger(name).setLevel(logging.WARNING)
+    level = logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO
+    logging.getLogger(PACKAGE_LOGGER).setLevel(level)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run `impdiff` on ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s"
+    verbose, quiet = getattr(args, "verbose", False), getattr(args, "quiet", False)
+    if verbose and quiet:
+        parser.error("-v/--verbose and -q/--quiet exclude each other")
+    configure_logging(verbose, quiet)
+    setattr(args, RESULT_STREAM, sys.stdout)
+    # With --json the result alone goes to stdout: anything else printed meanwhile is diverted to stderr.
+    divert = (
+        contextlib.redirect_stdout(sys.stderr) if getattr(args, "json", False) else contextlib.nullcontext()
     )
-    for noisy in ("faiss", "faiss.loader", "sentence_transformers"):
-        logging.getLogger(noisy).setLevel(logging.DEBUG if args.verbose else logging.WARNING)
     try:
-        return int(args.handler(args) or 0)
+        with divert:
+            return int(args.handler(args) or 0)
     except ImpedanceDiffusionError as exc:
         print(f"impdiff: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("impdiff: interrupted", file=sys.stderr)
         return 130
-
-
-def print_json(obj: object) -> None:
-    """Print ``obj`` as indented JSON on stdout."""
-    print(json.dumps(obj, indent=2, sort_keys=True))
 
 
 if __name__ == "__main__":

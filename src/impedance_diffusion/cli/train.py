@@ -1,29 +1,35 @@
-"""CLI handler of `impdiff train`: train (or resume) the top-view diffusion planner on a generated data set."""
+"""`impdiff train`: train (or resume) the top-view diffusion planner on a generated data set."""
 
 from __future__ import annotations
 
 import argparse
-import json
 
+from impedance_diffusion.cli.common import add_json_flag, emit_result
 from impedance_diffusion.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Register `train`."""
     train = sub.add_parser("train", help="train the top-view diffusion planner (resumes from OUT/last)")
     train.add_argument("--data", required=True, help="data folder with train/ and val/ splits")
     train.add_argument("--out", required=True, help="run folder (checkpoints, metrics.csv, val.csv)")
-    train.add_argument("--epochs", type=int, default=30)
-    train.add_argument("--batch-size", type=int, default=32)
-    train.add_argument("--lr", type=float, default=5e-4)
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--max-steps", type=int, default=None, help="stop after this many optimizer steps")
-    train.add_argument("--limit", type=int, default=None, help="use only the first N training samples")
+    train.add_argument("--epochs", type=int, default=30, help="epochs over the training split")
+    train.add_argument("--batch-size", type=int, default=32, help="samples per optimizer step")
+    train.add_argument("--lr", type=float, default=5e-4, help="learning rate")
+    train.add_argument("--seed", type=int, default=0, help="seed of initialisation, shuffling and noise")
+    train.add_argument(
+        "--max-steps", type=int, default=None, help="stop after this many optimizer steps (default: no limit)"
+    )
+    train.add_argument(
+        "--limit", type=int, default=None, help="use only the first N training samples (default: all)"
+    )
     train.add_argument("--val-limit", type=int, default=512, help="validation samples per epoch")
     train.add_argument("--channels", default="16,32,64,128", help="UNet block widths, comma separated")
     train.add_argument(
         "--checkpoint-every", type=int, default=250, help="optimizer steps between checkpoints"
     )
-    train.add_argument("--no-progress", action="store_true")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_flag(train)
     train.set_defaults(handler=cmd_train)
 
 
@@ -50,16 +56,12 @@ def cmd_train(args: argparse.Namespace) -> int:
     train_set = TopviewTorchDataset(args.data, "train", limit=args.limit)
     val_set = TopviewTorchDataset(args.data, "val", limit=args.val_limit)
     result = train(run, model_config, train_set, val_set, args.out)
-    print(
-        json.dumps(
-            {
-                "final_dir": str(result.final_dir),
-                "global_step": result.global_step,
-                "epochs_completed": result.epochs_completed,
-                "val_loss": result.val_loss,
-                "samples_per_s": result.samples_per_s,
-            },
-            indent=2,
-        )
-    )
+    summary = {
+        "final_dir": str(result.final_dir),
+        "global_step": result.global_step,
+        "epochs_completed": result.epochs_completed,
+        "val_loss": result.val_loss,
+        "samples_per_s": result.samples_per_s,
+    }
+    emit_result(args, summary)
     return 0

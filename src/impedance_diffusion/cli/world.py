@@ -1,40 +1,99 @@
-"""CLI handlers of the world verbs: scenario validate / render, data generate."""
+"""The world verbs: `impdiff scenario validate|render`, `impdiff data generate`."""
 
 from __future__ import annotations
 
 import argparse
-import io
+import sys
 
-import numpy as np
-from PIL import Image
-
-from impedance_diffusion.atomic_io import write_bytes_atomic
+from impedance_diffusion.cli.common import add_json_flag, emit_result, save_png
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError
 from impedance_diffusion.world.camera import OrthoTopCamera, PinholeCeilingCamera
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
 
 
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register `scenario` (validate, render) and `data` (generate)."""
+    scenario = sub.add_parser("scenario", help="validate or render scenario files")
+    verbs = scenario.add_subparsers(dest="scenario_verb", required=True, metavar="VERB")
+    validate = verbs.add_parser(
+        "validate", help="validate scenario YAML files (exit 0, or 2 with the errors)"
+    )
+    validate.add_argument("files", nargs="+", help="scenario YAML files")
+    add_json_flag(validate)
+    validate.set_defaults(handler=cmd_scenario_validate)
+    schema = verbs.add_parser("schema", help="print the JSON Schema (draft 2020-12) of scenario files")
+    schema.add_argument("--out", help="write the schema to this file instead of stdout")
+    schema.set_defaults(handler=cmd_scenario_schema)
+    render = verbs.add_parser("render", help="render a scenario's top view to PNG")
+    render.add_argument("file", help="scenario YAML")
+    render.add_argument("--out", required=True, help="output PNG")
+    render.add_argument("--size", type=int, default=64, help="image side in pixels (ortho camera)")
+    render.add_argument(
+        "--camera",
+        choices=("ortho", "pinhole"),
+        default="ortho",
+        help="orthographic top view or ceiling pinhole",
+    )
+    render.set_defaults(handler=cmd_scenario_render)
+
+    data = sub.add_parser("data", help="generate training data")
+    data_verbs = data.add_subparsers(dest="data_verb", required=True, metavar="VERB")
+    gen = data_verbs.add_parser("generate", help="write sharded samples (resumable, deterministic)")
+    gen.add_argument("--kind", choices=("topview",), default="topview", help="kind of samples")
+    gen.add_argument(
+        "--split", choices=("train", "val", "test", "all"), default="all", help="split(s) to write"
+    )
+    gen.add_argument(
+        "--n", type=int, default=None, help="samples per split (default: the paper's split size)"
+    )
+    gen.add_argument("--out", required=True, help="data folder")
+    gen.add_argument("--seed", type=int, default=0, help="base seed")
+    gen.add_argument("--workers", type=int, default=2, help="worker processes")
+    gen.add_argument("--shard-size", type=int, default=250, help="samples per shard")
+    add_json_flag(gen)
+    gen.set_defaults(handler=cmd_data_generate)
+
+
 def cmd_scenario_validate(args: argparse.Namespace) -> int:
-    failures = 0
+    results = []
     for path in args.files:
         try:
             scenario = load_scenario(path)
         except ImpedanceDiffusionError as exc:
-            print(f"impdiff: error: {exc}")
-            failures += 1
+            print(f"impdiff: error: {exc}", file=sys.stderr)
+            results.append({"file": path, "ok": False, "error": str(exc)})
             continue
-        print(
-            f"{path}: ok ({len(scenario.obstacles)} obstacles, {'dynamic' if scenario.is_dynamic else 'static'})"
+        results.append(
+            {
+                "file": path,
+                "ok": True,
+                "obstacles": len(scenario.obstacles),
+                "dynamic": scenario.is_dynamic,
+            }
         )
-    return 2 if failures else 0
+    lines = [
+        f"{r['file']}: ok ({r['obstacles']} obstacles, {'dynamic' if r['dynamic'] else 'static'})"
+        for r in results
+        if r["ok"]
+    ]
+    emit_result(args, results, "\n".join(lines))
+    return 0 if all(r["ok"] for r in results) else 2
 
 
-def save_png(path: str, image: np.ndarray) -> None:
-    """Write an RGB uint8 image as PNG atomically."""
-    buffer = io.BytesIO()
-    Image.fromarray(image).save(buffer, format="PNG")
-    write_bytes_atomic(path, buffer.getvalue())
+def cmd_scenario_schema(args: argparse.Namespace) -> int:
+    from impedance_diffusion.atomic_io import write_text_atomic
+    from impedance_diffusion.cli.common import RESULT_STREAM
+    from impedance_diffusion.world.scenario_schema import scenario_json_schema_text
+
+    text = scenario_json_schema_text()
+    stream = getattr(args, RESULT_STREAM, None) or sys.stdout
+    if args.out:
+        write_text_atomic(args.out, text)
+        print(f"wrote {args.out}", file=stream)
+    else:
+        stream.write(text)
+    return 0
 
 
 def cmd_scenario_render(args: argparse.Namespace) -> int:
@@ -55,12 +114,17 @@ def cmd_data_generate(args: argparse.Namespace) -> int:
     from impedance_diffusion.data.generate import DEFAULT_SPLIT_SIZES, GenerateConfig, generate_split
 
     splits = list(DEFAULT_SPLIT_SIZES) if args.split == "all" else [args.split]
+    result = {}
     for split in splits:
         n = args.n if args.n is not None else DEFAULT_SPLIT_SIZES[split]
         config = GenerateConfig(split, n, seed=args.seed, shard_size=args.shard_size, workers=args.workers)
         manifest = generate_split(args.out, config)
-        print(
-            f"{args.out}/{split}: {manifest['num_samples']} samples in {manifest['num_shards']} shards "
-            f"(mix {manifest['scene_mix']})"
-        )
+        result[split] = {k: manifest[k] for k in ("num_samples", "num_shards", "scene_mix")}
+        if not args.json:  # one line per split as it is done
+            print(
+                f"{args.out}/{split}: {manifest['num_samples']} samples in {manifest['num_shards']} shards "
+                f"(mix {manifest['scene_mix']})"
+            )
+    if args.json:
+        emit_result(args, {"out_dir": args.out, "splits": result})
     return 0

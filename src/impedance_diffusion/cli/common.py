@@ -1,0 +1,304 @@
+"""What every `impdiff` verb shares: the parser class, the global options, result printing, common option groups.
+
+A verb module exposes ``register(subparsers)`` and builds its parsers with the helpers here, so every verb has
+the same ``-v``/``-q``, the same ``--json`` contract (the result as JSON on stdout and nothing else there), the
+same ``--planner`` default and help text that shows each option's default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+from typing import Any
+
+import numpy as np
+
+from impedance_diffusion.errors import ConfigError, InputError
+
+PLANNERS = ("diffusion", "astar")
+DEFAULT_PLANNER = "diffusion"
+RESULT_STREAM = "result_stream"  # namespace attribute: where a verb's result goes (the real stdout)
+
+
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Appends ``(default: X)`` to an option's help; ``None`` and ``False`` defaults are left to the help text."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or default is None
+            or default is False
+            or default is argparse.SUPPRESS
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class CliParser(argparse.ArgumentParser):
+    """The parser class of `impdiff` and of all its verbs: help shows defaults; ``-v``/``-q`` on every level.
+
+    The root parser gives ``-v``/``-q`` their defaults; each verb repeats them with a suppressed default, so they
+    are accepted before or after the verb and a value given before the verb is not reset by the verb's parser.
+    """
+
+    def __init__(self, *args: Any, root: bool = False, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", DefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+        default: Any = False if root else argparse.SUPPRESS
+        group = self.add_argument_group("logging").add_mutually_exclusive_group()
+        group.add_argument(
+            "-v",
+            "--verbose",
+            action="store_true",
+            default=default,
+            help="debug logging from impedance_diffusion (third-party libraries stay at WARNING)",
+        )
+        group.add_argument(
+            "-q", "--quiet", action="store_true", default=default, help="only warnings and errors on stderr"
+        )
+
+
+def add_json_flag(parser: argparse.ArgumentParser) -> None:
+    """``--json``: the verb's result as JSON on stdout, nothing else on stdout (logs and progress on stderr)."""
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result as JSON on stdout and nothing else there (logs and progress go to stderr)",
+    )
+
+
+def to_json(obj: Any) -> str:
+    """``obj`` as indented, key-sorted JSON text."""
+    return json.dumps(obj, indent=2, sort_keys=True)
+
+
+def emit_result(args: argparse.Namespace, result: Any, text: str | None = None) -> None:
+    """Report a verb's result: as JSON with ``--json``, otherwise ``text`` (or the JSON when ``text`` is None).
+
+    Args:
+        args: the parsed arguments; ``args.json`` selects JSON, ``args.result_stream`` (set by ``main``) is
+            the real stdout while the verb's other output is diverted to stderr.
+        result: a JSON-serialisable result.
+        text: the human-readable report (nothing is printed when it is empty).
+    """
+    stream = getattr(args, RESULT_STREAM, None) or sys.stdout
+    if getattr(args, "json", False) or text is None:
+        print(to_json(result), file=stream)
+    elif text:
+        print(text, file=stream)
+
+
+def add_planner_argument(parser: argparse.ArgumentParser) -> None:
+    """``--planner``: the same choices and default on every verb (A* is the baseline you ask for)."""
+    parser.add_argument(
+        "--planner",
+        choices=PLANNERS,
+        default=DEFAULT_PLANNER,
+        help="global planner: the diffusion planner, or the A* baseline",
+    )
+
+
+def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str = "--seed") -> None:
+    """The diffusion planner's checkpoint and sampler overrides (read by :func:`diffusion_sampler`).
+
+    Args:
+        parser: the verb's parser.
+        seed_option: the sampler-seed option; ``--sampler-seed`` on verbs whose ``--seed`` seeds the flight.
+    """
+    from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
+
+    group = parser.add_argument_group("diffusion planner")
+    group.add_argument("--checkpoint", default=str(TOPVIEW_CHECKPOINT), help="checkpoint folder")
+    group.add_argument(
+        "--scheduler",
+        choices=("ddim", "dpm_solver", "ddpm"),
+        default=None,
+        help="denoising scheduler (default: the checkpoint's)",
+    )
+    group.add_argument(
+        "--steps", type=int, default=None, help="denoising steps (default: the checkpoint's; ddpm: 100)"
+    )
+    group.add_argument(
+        "--candidates", type=int, default=None, help="candidates sampled per query (default: the checkpoint's)"
+    )
+    group.add_argument(
+        seed_option,
+        dest="sampler_seed",
+        type=int,
+        default=None,
+        help="sampler seed (default: the checkpoint's)",
+    )
+
+
+def diffusion_sampler(args: argparse.Namespace):
+    """The sampler settings: the ``--checkpoint``'s defaults with the command line's overrides.
+
+    Raises:
+        CheckpointError: a missing or unreadable checkpoint.
+        ConfigError: invalid overrides.
+    """
+    from dataclasses import replace
+
+    from impedance_diffusion.planning.diffusion.model import sampler_defaults
+
+    sampler = sampler_defaults(args.checkpoint)
+    overrides: dict[str, Any] = {}
+    if args.sampler_seed is not None:
+        overrides["seed"] = args.sampler_seed
+    if args.scheduler is not None:
+        overrides["scheduler"] = args.scheduler
+        if args.scheduler == "ddpm" and args.steps is None:
+            overrides["num_steps"] = 100
+    if args.steps is not None:
+        overrides["num_steps"] = args.steps
+    if args.candidates is not None:
+        overrides["num_candidates"] = args.candidates
+    try:
+        return replace(sampler, **overrides)
+    except TypeError as exc:
+        raise ConfigError(f"sampler settings: {exc}") from None
+
+
+def diffusion_settings(args: argparse.Namespace):
+    """``(checkpoint folder, sampler settings)`` for ``--planner diffusion``, ``(None, None)`` otherwise."""
+    from pathlib import Path
+
+    if args.planner != "diffusion":
+        return None, None
+    return Path(args.checkpoint), diffusion_sampler(args)
+
+
+def make_cli_planner(args: argparse.Namespace):
+    """The :class:`~impedance_diffusion.planning.base.Planner` that ``--planner`` and the diffusion options name."""
+    from impedance_diffusion.planning.scenario_planning import make_planner
+
+    checkpoint, sampler = diffusion_settings(args)
+    return make_planner(args.planner, checkpoint, sampler)
+
+
+def load_diffusion_planner(args: argparse.Namespace, pixels_to_metres=None):
+    """The diffusion planner from ``--checkpoint`` with the sampler overrides given on the command line."""
+    from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+
+    return DiffusionPlanner.from_pretrained(
+        args.checkpoint, sampler=diffusion_sampler(args), pixels_to_metres=pixels_to_metres
+    )
+
+
+def parse_pixel(text: str | None, name: str) -> tuple[float, float]:
+    """``'u,v'`` -> ``(u_px, v_px)``; ``name`` is the option, for the error message."""
+    if text is None:
+        raise InputError(f"--{name} u,v is required with --image")
+    try:
+        u, v = (float(part) for part in text.split(","))
+    except ValueError:
+        raise InputError(f"--{name} = {text!r}: expected two numbers 'u,v'") from None
+    return u, v
+
+
+def parse_camera(text: str | None, image: np.ndarray):
+    """``'ortho:WIDTH_M,HEIGHT_M'`` -> an :class:`OrthoTopCamera` over ``image`` (H, W, 3); None -> None."""
+    from impedance_diffusion.world.camera import OrthoTopCamera
+
+    if text is None:
+        return None
+    kind, _, rest = text.partition(":")
+    if kind != "ortho":
+        raise ConfigError(f"--camera = {text!r}: expected 'ortho:WIDTH_M,HEIGHT_M'")
+    try:
+        width_m, height_m = (float(v) for v in rest.split(","))
+    except ValueError:
+        raise ConfigError(f"--camera = {text!r}: expected 'ortho:WIDTH_M,HEIGHT_M'") from None
+    return OrthoTopCamera(width_m, height_m, image.shape[1], image.shape[0])
+
+
+def read_image(path: str) -> np.ndarray:
+    """Read an image file as RGB uint8 (H, W, 3); RGBA, greyscale, palette and 16-bit images are converted."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as img:
+            img.load()
+            if img.mode in ("I;16", "I;16B", "I;16L", "I"):
+                arr = np.asarray(img, dtype=np.float64)
+                arr = (255.0 * arr / max(float(arr.max()), 1.0)).astype(np.uint8)
+                return np.stack([arr] * 3, axis=-1)
+            return np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except FileNotFoundError:
+        raise InputError(f"{path}: image file not found") from None
+    except (UnidentifiedImageError, OSError) as exc:
+        raise InputError(f"{path}: not a readable image ({exc})") from None
+
+
+def save_png(path: str, image: np.ndarray) -> None:
+    """Write an RGB uint8 image (H, W, 3) as PNG atomically."""
+    from PIL import Image
+
+    from impedance_diffusion.atomic_io import write_bytes_atomic
+
+    buffer = io.BytesIO()
+    Image.fromarray(image).save(buffer, format="PNG")
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def add_database_arguments(parser: argparse.ArgumentParser) -> None:
+    """The impedance database and its index cache (read by :func:`make_retriever`)."""
+    parser.add_argument(
+        "--database", default=None, help="impedance database YAML (extends the shipped one; default: shipped)"
+    )
+    parser.add_argument(
+        "--index-dir", default=None, help="index cache folder (default: $IMPDIFF_CACHE_DIR/rag)"
+    )
+
+
+def make_retriever(args: argparse.Namespace):
+    """The retriever over ``--database`` with its index cached in ``--index-dir``."""
+    from impedance_diffusion.retrieval.database import load_database
+    from impedance_diffusion.retrieval.retriever import Retriever
+
+    return Retriever(load_database(args.database), index_dir=args.index_dir)
+
+
+def add_reader_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--reader`` and the VLM readers' options (read by :func:`reader_options`)."""
+    from impedance_diffusion.perception.readers import READER_NAMES
+
+    parser.add_argument(
+        "--reader",
+        choices=READER_NAMES,
+        default="default",
+        help="scene reader (default: the embedded detector)",
+    )
+    group = parser.add_argument_group("VLM readers (molmo, openai)")
+    group.add_argument("--model-id", default=None, help="molmo: model id or local folder")
+    group.add_argument("--revision", default=None, help="molmo: pinned 40-hex commit of the remote code")
+    group.add_argument("--trust-remote-code", action="store_true", help="molmo: allow the model's own code")
+    group.add_argument("--allow-download", action="store_true", help="molmo: allow fetching the weights")
+    group.add_argument("--device", default="cuda", help="molmo: torch device")
+    group.add_argument("--base-url", default=None, help="openai: endpoint base URL (http(s)://host:port)")
+    group.add_argument("--model", default=None, help="openai: model name")
+    group.add_argument("--api-key-env", default=None, help="openai: environment variable holding the key")
+    group.add_argument("--timeout-s", type=float, default=60.0, help="openai: request timeout in seconds")
+
+
+def make_scene_reader(args: argparse.Namespace):
+    """The scene reader named by ``--reader`` with the VLM options from the command line."""
+    from impedance_diffusion.perception.readers import ReaderOptions, make_reader
+
+    options = ReaderOptions(
+        molmo_model_id=args.model_id,
+        molmo_revision=args.revision,
+        trust_remote_code=args.trust_remote_code,
+        allow_download=args.allow_download,
+        device=args.device,
+        openai_base_url=args.base_url,
+        openai_model=args.model,
+        openai_api_key_env=args.api_key_env,
+        timeout_s=args.timeout_s,
+    )
+    return make_reader(args.reader, options)
