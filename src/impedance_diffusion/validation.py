@@ -264,6 +264,10 @@ def _convert(hint: Any, value: Any, source: str, path: str) -> Any:
                 )
         # configs are frozen: a list with no tuple hint still becomes a tuple
         return tuple(_convert(Any, v, source, f"{path}[{i}]") for i, v in enumerate(value))
+    if isinstance(value, str):
+        for member in members:
+            if isinstance(member, type) and issubclass(member, PurePath):
+                return member(value)
     return value
 
 
@@ -301,8 +305,9 @@ def _from_mapping(cls: type[T], data: Any, source: str, prefix: str) -> T:
 def config_from_dict(cls: type[T], data: Mapping[str, Any], source: str | None = None) -> T:
     """Build the frozen dataclass ``cls`` from a mapping (the inverse of :func:`config_to_dict`).
 
-    Lists become tuples (recursively, following the field's type hint); a mapping given for a field whose
-    type is a dataclass (or ``DataclassType | None``) is built into it the same way. Fields left out keep
+    Lists become tuples (recursively, following the field's type hint), strings become paths for ``Path``
+    fields; a mapping given for a field whose type is a dataclass (or ``DataclassType | None``) is built into
+    it the same way. Fields left out keep
     their defaults. Validation is the dataclass's own (``__post_init__``).
 
     Args:
