@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -171,15 +170,16 @@ def test_deterministic_and_read_only():
         a.cells_rc[0, 0] = 5
 
 
-def test_speed_on_64x64():
+def test_random_64x64_grid_corner_to_corner():
+    """The case ``scripts/bench_astar.py`` times; here only the answer is checked."""
     rng = np.random.default_rng(3)
     occ = rng.random((64, 64)) < 0.2
     occ[0, 0] = occ[63, 63] = False
-    t0 = time.perf_counter()
-    for _ in range(5):
-        astar_grid(occ, (0, 0), (63, 63))
-    per_call_s = (time.perf_counter() - t0) / 5
-    assert per_call_s < 0.1
+    path = astar_grid(occ, (0, 0), (63, 63))
+    assert path is not None
+    assert tuple(path.cells_rc[0]) == (0, 0) and tuple(path.cells_rc[-1]) == (63, 63)
+    assert not occ[path.cells_rc[:, 0], path.cells_rc[:, 1]].any()
+    assert np.abs(np.diff(path.cells_rc, axis=0)).max() == 1  # 8-connected steps
 
 
 def test_pixel_conversions():

@@ -9,8 +9,6 @@ import dataclasses
 import hashlib
 import json
 import re
-import statistics
-import time
 
 import numpy as np
 import pytest
@@ -249,16 +247,10 @@ def test_typical_decisions(retriever, db):
     assert retriever.resolve_scene("The drones are at the bottom of the white background.").objects == ()
 
 
-def test_query_latency_after_load(retriever):
+def test_repeated_query_gives_the_same_hits(retriever):
+    """The case ``scripts/bench_retrieval.py`` times (uncached and cached); here only the answers are checked."""
     texts = [f"a {colour} office chair number {i}" for i, colour in enumerate(["red", "blue", "green"] * 7)]
     retriever.query(["warm up"])
-    times_ms = []
-    for text in texts:  # distinct texts: no cache hits
-        start = time.perf_counter()
-        retriever.query([text], k=3)
-        times_ms.append((time.perf_counter() - start) * 1e3)
-    # Well under 20 ms on an idle core; the bound leaves room for a loaded CI machine.
-    assert statistics.median(times_ms) < 150
-    start = time.perf_counter()
-    retriever.query([texts[0]], k=3)  # cached embedding
-    assert (time.perf_counter() - start) * 1e3 < 5
+    first = [retriever.query([text], k=3)[0] for text in texts]  # distinct texts: no cache hits
+    assert all(len(hits) == 3 and hits[0].class_name == "chair" for hits in first)
+    assert retriever.query([texts[0]], k=3)[0] == first[0]  # cached embedding, same answer
