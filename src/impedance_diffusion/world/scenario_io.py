@@ -18,39 +18,37 @@ from impedance_diffusion.atomic_io import write_text_atomic
 from impedance_diffusion.errors import ConfigError, field_error
 from impedance_diffusion.world.geometry import Disc, OrientedBox
 from impedance_diffusion.world.scenario import (
-    DEFAULT_SIZES_M,
-    OBSTACLE_KINDS,
     Arena,
     Motion,
     Obstacle,
     Scenario,
     SwarmSettings,
 )
-from impedance_diffusion.world.validation import (
-    check_keys,
-    join_path,
-    read_bool,
-    read_float,
-    read_int,
-    read_point,
-    read_str,
-    read_vector,
-    require_mapping,
+from impedance_diffusion.world.scenario_schema import (
+    MAX_FOLLOWERS,
+    SIZE_KEYS,
+    START_GOAL_CLEARANCE_M,
+    check_section_keys,
+    field_spec,
+    read_field,
+    read_section,
 )
+from impedance_diffusion.world.validation import join_path, require_mapping
 
-#: Start and goal must keep at least this clearance from every obstacle (drone radius plus margin).
-START_GOAL_CLEARANCE_M = 0.10
-MAX_FOLLOWERS = 64
+__all__ = [
+    "MAX_FOLLOWERS",
+    "START_GOAL_CLEARANCE_M",
+    "load_scenario",
+    "obstacle_list",
+    "parse_scenario",
+    "save_scenario",
+    "scenario_to_dict",
+]
 
-_SIZE_KEYS = {
-    "cylinder": ("radius_m", "height_m"),
-    "human": ("radius_m", "height_m"),
-    "chair": ("length_m", "width_m", "height_m"),
-    "trolley": ("length_m", "width_m", "height_m"),
-    "wall": ("length_m", "width_m", "height_m"),
-    "gate": ("opening_m", "post_radius_m", "height_m"),
-}
-_COMMON_OBSTACLE_KEYS = {"name", "kind", "x_m", "y_m", "yaw_rad", "color_rgb", "motion"}
+
+def _read(mapping: Mapping[str, Any], key: str, source: str, **kw: Any) -> Any:
+    """Read top-level ``key`` as its spec in :mod:`~impedance_diffusion.world.scenario_schema` says."""
+    return read_field(mapping, field_spec("scenario", key), source, "", **kw)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -73,15 +71,9 @@ def load_scenario(path: str | Path) -> Scenario:
 def parse_scenario(data: Any, source: str, default_name: str = "scenario") -> Scenario:
     """Validate a mapping (parsed YAML/JSON) into a :class:`Scenario`."""
     root = require_mapping(data, source, "")
-    check_keys(
-        root,
-        source,
-        "",
-        {"name", "description", "arena", "obstacles", "start_m", "goal_m", "swarm"},
-        {"arena", "start_m", "goal_m"},
-    )
-    name = read_str(root, "name", source, "", default_name)
-    description = read_str(root, "description", source, "", "")
+    check_section_keys(root, source, "", "scenario")
+    name = _read(root, "name", source, default=default_name)
+    description = _read(root, "description", source)
     arena = _parse_arena(root["arena"], source)
     raw_obstacles = root.get("obstacles", []) or []
     if not isinstance(raw_obstacles, list):
@@ -95,8 +87,8 @@ def parse_scenario(data: Any, source: str, default_name: str = "scenario") -> Sc
             raise field_error(source, f"obstacles[{i}].name", obstacle_name, "duplicate obstacle name")
     for i, obstacle in enumerate(obstacles):
         _check_inside_arena(obstacle, arena, source, join_path("obstacles", i))
-    start_m = read_point(root, "start_m", source, "")
-    goal_m = read_point(root, "goal_m", source, "")
+    start_m = _read(root, "start_m", source)
+    goal_m = _read(root, "goal_m", source)
     swarm = _parse_swarm(root.get("swarm", {}), source)
     scenario = Scenario(name, arena, obstacles, start_m, goal_m, swarm, description)
     for key, point in (("start_m", start_m), ("goal_m", goal_m)):
@@ -118,72 +110,25 @@ def parse_scenario(data: Any, source: str, default_name: str = "scenario") -> Sc
 
 
 def _parse_arena(value: Any, source: str) -> Arena:
-    mapping = require_mapping(value, source, "arena")
-    check_keys(mapping, source, "arena", {"width_m", "height_m", "altitude_m"}, {"width_m", "height_m"})
-    return Arena(
-        width_m=read_float(mapping, "width_m", source, "arena", positive=True),
-        height_m=read_float(mapping, "height_m", source, "arena", positive=True),
-        altitude_m=read_float(mapping, "altitude_m", source, "arena", 1.0, positive=True),
-    )
+    return Arena(**read_section(require_mapping(value, source, "arena"), "arena", source, "arena"))
 
 
 def _parse_obstacle(value: Any, source: str, path: str) -> Obstacle:
     mapping = require_mapping(value, source, path)
-    kind = read_str(mapping, "kind", source, path, choices=OBSTACLE_KINDS)
-    size_keys = _SIZE_KEYS[kind]
-    check_keys(mapping, source, path, _COMMON_OBSTACLE_KEYS | set(size_keys), {"name", "kind", "x_m", "y_m"})
-    sizes = {
-        key: read_float(mapping, key, source, path, DEFAULT_SIZES_M[kind][key], positive=True)
-        for key in size_keys
-    }
-    color = None
-    if "color_rgb" in mapping:
-        rgb = read_vector(mapping["color_rgb"], source, join_path(path, "color_rgb"), 3)
-        if any(c < 0 or c > 255 or c != int(c) for c in rgb):
-            raise field_error(
-                source, join_path(path, "color_rgb"), mapping["color_rgb"], "expected 3 integers 0-255"
-            )
-        color = tuple(int(c) for c in rgb)
+    kind = read_field(mapping, field_spec("obstacle", "kind"), source, path)
+    values = read_section(mapping, "obstacle", source, path, kind)
     motion = None
     if mapping.get("motion") is not None:
         motion = _parse_motion(mapping["motion"], source, join_path(path, "motion"))
-    return Obstacle(
-        name=read_str(mapping, "name", source, path),
-        kind=kind,
-        x_m=read_float(mapping, "x_m", source, path),
-        y_m=read_float(mapping, "y_m", source, path),
-        yaw_rad=read_float(mapping, "yaw_rad", source, path, 0.0),
-        color_rgb=color,
-        motion=motion,
-        **sizes,
-    )
+    return Obstacle(**values, motion=motion)
 
 
 def _parse_motion(value: Any, source: str, path: str) -> Motion:
-    mapping = require_mapping(value, source, path)
-    check_keys(mapping, source, path, {"waypoints_m", "speed_m_s", "loop"}, {"waypoints_m", "speed_m_s"})
-    raw = mapping["waypoints_m"]
-    if not isinstance(raw, list) or not raw:
-        raise field_error(source, join_path(path, "waypoints_m"), raw, "expected a non-empty list of [x, y]")
-    waypoints = tuple(
-        read_point({"p": p}, "p", source, join_path(join_path(path, "waypoints_m"), i))
-        for i, p in enumerate(raw)
-    )
-    return Motion(
-        waypoints_m=waypoints,
-        speed_m_s=read_float(mapping, "speed_m_s", source, path, positive=True, maximum=5.0),
-        loop=read_bool(mapping, "loop", source, path, True),
-    )
+    return Motion(**read_section(require_mapping(value, source, path), "motion", source, path))
 
 
 def _parse_swarm(value: Any, source: str) -> SwarmSettings:
-    mapping = require_mapping(value, source, "swarm")
-    check_keys(mapping, source, "swarm", {"num_followers", "formation_angles_deg"})
-    n = read_int(mapping, "num_followers", source, "swarm", 2, minimum=0, maximum=MAX_FOLLOWERS)
-    angles = None
-    if mapping.get("formation_angles_deg") is not None:
-        angles = read_vector(mapping["formation_angles_deg"], source, "swarm.formation_angles_deg", n)
-    return SwarmSettings(num_followers=n, formation_angles_deg=angles)
+    return SwarmSettings(**read_section(require_mapping(value, source, "swarm"), "swarm", source, "swarm"))
 
 
 def _primitive_extent(primitive: Disc | OrientedBox) -> tuple[float, float, float, float]:
@@ -221,7 +166,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         item: dict[str, Any] = {"name": o.name, "kind": o.kind, "x_m": o.x_m, "y_m": o.y_m}
         if o.yaw_rad:
             item["yaw_rad"] = o.yaw_rad
-        for key in _SIZE_KEYS[o.kind]:
+        for key in SIZE_KEYS[o.kind]:
             item[key] = getattr(o, key)
         if o.color_rgb is not None:
             item["color_rgb"] = list(o.color_rgb)

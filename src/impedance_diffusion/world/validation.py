@@ -11,8 +11,16 @@ from collections.abc import Mapping
 from typing import Any
 
 from impedance_diffusion.errors import field_error
+from impedance_diffusion.validation import check_non_negative, check_positive
 
-_MISSING = object()
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "MISSING"
+
+
+#: Default of a key that must be given.
+MISSING: Any = _Missing()
 
 
 def join_path(parent: str, key: str | int) -> str:
@@ -46,15 +54,27 @@ def _present(mapping: Mapping[str, Any], key: str, source: str, field: str, defa
     """Whether ``key`` is given; a missing key without a default is an error."""
     if key in mapping:
         return True
-    if default is _MISSING:
+    if default is MISSING:
         raise field_error(source, field, None, "required key is missing")
     return False
 
 
-def _check_range(value: float, source: str, field: str, minimum: float | None, maximum: float | None) -> None:
-    if minimum is not None and value < minimum:
+def _check_range(
+    value: float,
+    source: str,
+    field: str,
+    minimum: float | None,
+    maximum: float | None,
+    positive: bool = False,
+) -> None:
+    """Bounds of an already type-checked, finite number (the shared helpers also reject NaN and inf)."""
+    if positive:
+        check_positive(source, field, value)
+    if minimum == 0:
+        check_non_negative(source, field, value)
+    elif minimum is not None and not value >= minimum:
         raise field_error(source, field, value, f"must be >= {minimum}")
-    if maximum is not None and value > maximum:
+    if maximum is not None and not value <= maximum:
         raise field_error(source, field, value, f"must be <= {maximum}")
 
 
@@ -63,7 +83,7 @@ def read_float(
     key: str,
     source: str,
     path: str,
-    default: Any = _MISSING,
+    default: Any = MISSING,
     *,
     minimum: float | None = None,
     maximum: float | None = None,
@@ -79,9 +99,7 @@ def read_float(
     value = float(value)
     if not math.isfinite(value):
         raise field_error(source, field, value, "must be finite (no NaN or inf)")
-    if positive and value <= 0:
-        raise field_error(source, field, value, "must be > 0")
-    _check_range(value, source, field, minimum, maximum)
+    _check_range(value, source, field, minimum, maximum, positive)
     return value
 
 
@@ -90,7 +108,7 @@ def read_int(
     key: str,
     source: str,
     path: str,
-    default: Any = _MISSING,
+    default: Any = MISSING,
     *,
     minimum: int | None = None,
     maximum: int | None = None,
@@ -111,7 +129,7 @@ def read_str(
     key: str,
     source: str,
     path: str,
-    default: Any = _MISSING,
+    default: Any = MISSING,
     *,
     choices: tuple[str, ...] | None = None,
 ) -> str:
@@ -127,7 +145,7 @@ def read_str(
     return value
 
 
-def read_bool(mapping: Mapping[str, Any], key: str, source: str, path: str, default: Any = _MISSING) -> bool:
+def read_bool(mapping: Mapping[str, Any], key: str, source: str, path: str, default: Any = MISSING) -> bool:
     """Read ``true`` or ``false``."""
     field = join_path(path, key)
     if not _present(mapping, key, source, field, default):
@@ -149,7 +167,7 @@ def read_vector(value: Any, source: str, field: str, length: int) -> tuple[float
 
 
 def read_point(
-    mapping: Mapping[str, Any], key: str, source: str, path: str, default: Any = _MISSING
+    mapping: Mapping[str, Any], key: str, source: str, path: str, default: Any = MISSING
 ) -> tuple[float, float]:
     """Read ``[x, y]``."""
     field = join_path(path, key)
