@@ -27,7 +27,10 @@ def cached_query_ms(retriever: Retriever, repeats: int) -> dict[str, float]:
         t0 = time.perf_counter()
         retriever.query([text], k=3)
         times.append((time.perf_counter() - t0) * 1e3)
-    return {"cached_query_ms_median": float(np.median(times)), "cached_query_ms_p95": float(np.percentile(times, 95))}
+    return {
+        "cached_query_ms_median": float(np.median(times)),
+        "cached_query_ms_p95": float(np.percentile(times, 95)),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,5 +52,7 @@ BENCHMARKS_DIR = _find_benchmarks_dir()
 def benchmarks_dir() -> Path:
     """The benchmark data folder; skips the test when it is absent."""
     if BENCHMARKS_DIR is None:
-        pytest.skip("benchmark data not found: set IMPDIFF_BENCHMARKS_DIR or place it at <repo>/../shared/benchmarks")
+        pytest.skip(
+            "benchmark data not found: set IMPDIFF_BENCHMARKS_DIR or place it at <repo>/../shared/benchmarks"
+        )
     return BENCHMARKS_DIR

@@ -59,17 +59,11 @@ TINY_RUN = DetectorTrainConfig(
 )
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def reader() -> EmbeddedReader:
-    torch.set_num_threads(1)
+def reader(one_thread) -> EmbeddedReader:
     return EmbeddedReader.from_pretrained()
 
 

@@ -20,16 +20,12 @@ from impedance_diffusion.planning.diffusion.model import (
 )
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner, to_rgb_uint8
 
-TINY = DiffusionModelConfig(sample_size=16, block_out_channels=(8, 16), norm_num_groups=4)
-TINY64 = DiffusionModelConfig(sample_size=64, block_out_channels=(8, 16), norm_num_groups=4)
+from ..conftest import TINY_MODEL_CONFIG as TINY
+
+TINY64 = DiffusionModelConfig(**{**TINY.to_dict(), "sample_size": 64})
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 # --- configuration --------------------------------------------------------------------------------

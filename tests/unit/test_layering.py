@@ -17,7 +17,16 @@ import pytest
 PACKAGE = "impedance_diffusion"
 SRC = Path(__file__).resolve().parents[2] / "src" / PACKAGE
 
-FOUNDATION = ("__init__", "errors", "validation", "atomic_io", "checkpoint_io", "assets", "text", "swarm_state")
+FOUNDATION = (
+    "__init__",
+    "errors",
+    "validation",
+    "atomic_io",
+    "checkpoint_io",
+    "assets",
+    "text",
+    "swarm_state",
+)
 """Root helpers and shared types every layer may use."""
 
 LAYERS: dict[str, tuple[str, ...]] = {
@@ -168,7 +177,9 @@ def _cycles(graph: dict[str, list[tuple[str, int]]]) -> list[list[str]]:
 def test_layer_table_lists_lower_units_first():
     seen: set[str] = set()
     for unit, below in LAYERS.items():
-        assert set(below) <= seen, f"{unit} sits on {sorted(set(below) - seen)}, which are not listed below it"
+        assert set(below) <= seen, (
+            f"{unit} sits on {sorted(set(below) - seen)}, which are not listed below it"
+        )
         seen.add(unit)
 
 

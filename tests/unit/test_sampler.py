@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
+from impedance_diffusion.planning.diffusion.config import SamplerConfig
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
 from impedance_diffusion.planning.diffusion.sampler import (
     make_scheduler,
@@ -13,15 +13,9 @@ from impedance_diffusion.planning.diffusion.sampler import (
     scheduler_name,
 )
 
-TINY = DiffusionModelConfig(sample_size=16, block_out_channels=(8, 16), norm_num_groups=4)
+from ..conftest import TINY_MODEL_CONFIG as TINY
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 class RecordingModel(torch.nn.Module):

@@ -23,15 +23,9 @@ from impedance_diffusion.training.loop import (
     train,
 )
 
-TINY = DiffusionModelConfig(sample_size=16, block_out_channels=(8, 16), norm_num_groups=4)
+from ..conftest import TINY_MODEL_CONFIG as TINY
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 class LineDataset(Dataset):
