@@ -20,9 +20,9 @@ from impedance_diffusion.world.scenario import (
     Scenario,
     SwarmSettings,
 )
+from impedance_diffusion.world.scenario_fields import SECTIONS
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
 from impedance_diffusion.world.scenario_schema import (
-    SECTIONS,
     field_table_markdown,
     index_json_schema,
     scenario_json_schema,

@@ -24,7 +24,7 @@ from impedance_diffusion.world.scenario import (
     Scenario,
     SwarmSettings,
 )
-from impedance_diffusion.world.scenario_schema import (
+from impedance_diffusion.world.scenario_fields import (
     MAX_FOLLOWERS,
     SIZE_KEYS,
     START_GOAL_CLEARANCE_M,
