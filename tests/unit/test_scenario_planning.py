@@ -213,3 +213,14 @@ def test_missing_checkpoint_is_a_one_line_error(tmp_path, capsys, verb):
     assert main([*args, "--planner", "diffusion", "--checkpoint", missing]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "checkpoint folder does not exist" in err
+
+
+def test_reference_plan_uses_the_data_sets_grid_and_inflation():
+    from impedance_diffusion.data.sample import TopviewSampleConfig
+    from impedance_diffusion.planning.scenario_planning import REFERENCE_IMAGE_PX, REFERENCE_INFLATE_M
+
+    labels = TopviewSampleConfig()
+    assert (labels.resolution_px, labels.inflate_m) == (REFERENCE_IMAGE_PX, REFERENCE_INFLATE_M)
+    scenario = load_scenario(PAPER_SCENARIOS / "e1_a.yaml")
+    plan = reference_plan(scenario)
+    assert plan.info["image_size_px"] == labels.resolution_px and tuple(plan.path_m[-1]) == scenario.goal_m

@@ -115,7 +115,7 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
                 pixels_to_metres=camera.pixels_to_metres,
                 goal_m=scenario.goal_m,
                 clearance_fn=scenario.clearance_fn(),
-                reference_path_m=reference_plan(scenario).path_m,
+                reference_path_m=reference_plan(scenario, labels.resolution_px, labels.inflate_m).path_m,
             )
         )
     return cases

@@ -11,8 +11,10 @@ import yaml
 from impedance_diffusion.assets import paper_scenarios_dir
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.perception.base import SceneReader
-from impedance_diffusion.pipeline import DEFAULT_PERCEPTION_IMAGE_PX, perceive_scenario
+from impedance_diffusion.planning.scenario_planning import scenario_camera
 from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
+from impedance_diffusion.semantics.perceive import perceive
+from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
 
 #: The paper's VLM-RAG retrieval accuracy over its 20 configurations (18 of 20).
@@ -28,7 +30,7 @@ def config_accuracy(
     reader: SceneReader,
     retriever: Retriever,
     scenarios_dir: str | Path | None = None,
-    image_px: int = DEFAULT_PERCEPTION_IMAGE_PX,
+    image_px: int = 128,
 ) -> dict:
     """Share of paper configurations where every obstacle gets its own class's parameter set.
 
@@ -43,7 +45,9 @@ def config_accuracy(
     rows = []
     for entry in entries:
         scenario = load_scenario(folder / entry["file"])
-        result = perceive_scenario(scenario, reader, retriever, image_px)
+        camera = scenario_camera(scenario, image_px)
+        image = render_topview(scenario, camera)
+        result = perceive(image, reader, retriever, camera.pixels_to_metres, scenario.obstacles)
         wrong = [
             (a.obstacle_name, o.kind, a.class_name)
             for a, o in zip(result.assignments, scenario.obstacles, strict=True)

@@ -29,6 +29,9 @@ if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
 
 PLANNER_NAMES = ("diffusion", "astar")
+#: Grid side (pixels) and obstacle inflation (metres) of :func:`reference_plan`: those the data set labels with.
+REFERENCE_IMAGE_PX = 64
+REFERENCE_INFLATE_M = 0.10
 
 
 @runtime_checkable
@@ -221,24 +224,30 @@ def floor_occupancy(image: np.ndarray, tolerance: int) -> np.ndarray:
     return ~np.any(np.all(np.abs(rgb - floors) <= tolerance, axis=-1), axis=-1)
 
 
-def reference_plan(scenario: Scenario) -> Plan:
+def reference_plan(
+    scenario: Scenario, size_px: int = REFERENCE_IMAGE_PX, inflate_m: float = REFERENCE_INFLATE_M
+) -> Plan:
     """The shortest A* path the path metrics compare against (``length_ratio_astar``).
 
-    Planned as the training data labels its paths (the data set's grid size and obstacle inflation, see
-    :class:`~impedance_diffusion.data.sample.TopviewSampleConfig`), so planners are measured against the
-    paths the learned planner was taught. This is a measuring stick, not the flown A* policy.
-    """
-    from impedance_diffusion.data.sample import TopviewSampleConfig
+    Planned as the training data labels its paths (``size_px`` and ``inflate_m`` default to the data set's
+    :class:`~impedance_diffusion.data.sample.TopviewSampleConfig`), so planners are measured against the paths
+    the learned planner was taught. This is a measuring stick, not the flown A* policy.
 
-    labels = TopviewSampleConfig()
-    camera = scenario_camera(scenario, labels.resolution_px)
-    occupied = occupancy_grid(scenario, camera, labels.inflate_m)
+    Args:
+        scenario: the scene.
+        size_px: side of the square occupancy grid, pixels.
+        inflate_m: obstacle inflation, metres.
+
+    Raises:
+        InputError: if start or goal is blocked or the goal cannot be reached.
+    """
+    camera = scenario_camera(scenario, size_px)
+    occupied = occupancy_grid(scenario, camera, inflate_m)
     start_px, goal_px = start_goal_px(scenario, camera)
     plan = AStarPlanner().plan_on_grid(occupied, tuple(start_px), tuple(goal_px), camera.pixels_to_metres)
-    plan = replace(
-        plan, info={**plan.info, "image_size_px": labels.resolution_px, "inflate_m": labels.inflate_m}
+    return snap_ends(
+        replace(plan, info={**plan.info, "image_size_px": size_px, "inflate_m": inflate_m}), scenario
     )
-    return snap_ends(plan, scenario)
 
 
 def make_planner(
