@@ -10,7 +10,7 @@ goal clear of obstacles, unique names) stay in the loader.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from impedance_diffusion.errors import field_error
@@ -249,7 +249,7 @@ def section_fields(section: str, kind: str | None = None) -> tuple[FieldSpec, ..
 
 
 def _with_default(spec: FieldSpec, default: float) -> FieldSpec:
-    return FieldSpec(**{**spec.__dict__, "default": default})
+    return replace(spec, default=default)
 
 
 def check_section_keys(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 from typing import Any
 
 from impedance_diffusion.world.scenario import DEFAULT_SIZES_M, OBSTACLE_KINDS, SOFT_KINDS
@@ -65,9 +66,7 @@ def _field_schema(spec: FieldSpec) -> dict[str, Any]:
     elif spec.type == "vector":
         out = {"type": "array", "items": {"$ref": "#/$defs/finite_number"}}
         if spec.length_of:
-            spec = FieldSpec(
-                **{**spec.__dict__, "description": f"{spec.description} ({spec.length_of} items)"}
-            )
+            spec = replace(spec, description=f"{spec.description} ({spec.length_of} items)")
     elif spec.type == "section":
         out = {"$ref": f"#/$defs/{spec.section}"}
     else:  # sections
