@@ -26,6 +26,7 @@ FOUNDATION = (
     "assets",
     "text",
     "swarm_state",
+    "yaml_io",
 )
 """Root helpers and shared types every layer may use."""
 
@@ -39,6 +40,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "checkpoint_io": ("errors", "atomic_io"),
     "assets": ("errors",),
     "swarm_state": ("errors",),
+    "yaml_io": ("errors",),
     "world": FOUNDATION,
     "scenes": ("world",),
     "planning": ("world",),  # planning.diffusion included
@@ -193,11 +195,29 @@ def test_layer_table_keeps_the_separations(importer, imported):
     assert imported not in _allowed()[importer]
 
 
-def test_import_graph_sees_function_level_and_relative_imports():
-    graph = _graph()
-    assert ("impedance_diffusion.cli.main", 5) in graph["impedance_diffusion.__main__"]
-    campaign = {t for t, _ in graph["impedance_diffusion.evaluation.campaign"]}
-    assert "impedance_diffusion.retrieval.database" in campaign  # imported inside run_campaign
+def test_import_parser_sees_every_kind_of_import(tmp_path):
+    source = tmp_path / "example.py"
+    source.write_text(
+        "from typing import TYPE_CHECKING\n"
+        "import impedance_diffusion.world.camera as cam\n"
+        "from impedance_diffusion import errors\n"
+        "from . import astar\n"
+        "from .diffusion.config import SamplerConfig\n"
+        "if TYPE_CHECKING:\n"
+        "    from impedance_diffusion.world.scenario import Scenario\n"
+        "def late():\n"
+        "    from impedance_diffusion.retrieval.database import load_database\n"
+    )
+    known = set(_modules())
+    found = _imports("impedance_diffusion.planning.example", source, known)
+    assert sorted(found) == [
+        ("impedance_diffusion.errors", 3),
+        ("impedance_diffusion.planning.astar", 4),
+        ("impedance_diffusion.planning.diffusion.config", 5),
+        ("impedance_diffusion.retrieval.database", 9),
+        ("impedance_diffusion.world.camera", 2),
+        ("impedance_diffusion.world.scenario", 7),
+    ]
 
 
 def test_cycle_finder_reports_the_cycle():
@@ -217,6 +237,6 @@ def test_imports_follow_the_layer_order():
         unit = _unit(module)
         for target, line in deps:
             other = _unit(target)
-            if other != unit and other not in allowed[unit]:
+            if unit in allowed and other != unit and other not in allowed[unit]:  # unlisted: see above
                 wrong.append(f"{module}:{line} imports {target} ({unit} may not import {other})")
     assert not wrong, "imports against the layer order:\n" + "\n".join(wrong)
