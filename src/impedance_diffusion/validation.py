@@ -174,6 +174,13 @@ def check_str(source: str, name: str, value: Any, *, error: ErrorType = ConfigEr
     return value
 
 
+def check_instance(source: str, name: str, value: Any, kind: type[T], *, error: ErrorType = ConfigError) -> T:
+    """``value`` itself when it is a ``kind`` (e.g. a nested config), else an error naming the type."""
+    if not isinstance(value, kind):
+        raise _fail(error, source, name, value, f"must be a {kind.__name__}")
+    return value
+
+
 # --- combinators -----------------------------------------------------------------------------------------
 
 
@@ -228,6 +235,26 @@ def check_tuple(
 def set_checked(obj: object, name: str, value: Any) -> None:
     """Store a normalised value on a frozen dataclass from its ``__post_init__``."""
     object.__setattr__(obj, name, value)
+
+
+def check_fields(
+    obj: object, check: Callable[..., Any], names: tuple[str, ...], *args: Any, **kwargs: Any
+) -> None:
+    """Check the fields ``names`` of the frozen dataclass ``obj`` and store the normalised values.
+
+    The source named in errors is the class name. Example, in ``__post_init__``:
+    ``check_fields(self, check_positive, ("mass_kg", "stiffness_n_per_m"))``.
+
+    Args:
+        obj: the dataclass instance (from its ``__post_init__``).
+        check: a ``check_*`` helper; called as ``check(type(obj).__name__, name, value, *args, **kwargs)``.
+        names: the fields to check.
+        *args: passed on to ``check`` (e.g. the bounds of :func:`check_range`).
+        **kwargs: passed on to ``check``.
+    """
+    source = type(obj).__name__
+    for name in names:
+        set_checked(obj, name, check(source, name, getattr(obj, name), *args, **kwargs))
 
 
 # --- dict <-> config -------------------------------------------------------------------------------------

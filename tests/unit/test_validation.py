@@ -22,7 +22,9 @@ from impedance_diffusion.validation import (
     DictConfigMixin,
     check_bool,
     check_choice,
+    check_fields,
     check_finite,
+    check_instance,
     check_int,
     check_non_negative,
     check_optional,
@@ -175,6 +177,31 @@ def test_error_class_can_be_chosen():
         check_positive("mask", "sigma_px", -1, error=InputError)
     with pytest.raises(InputError, match=r"'uv\[1\]'"):
         check_tuple(check_finite, "point", "uv", (0.0, math.inf), error=InputError)
+
+
+def test_instance_check():
+    inner = _Inner()
+    assert check_instance("S", "inner", inner, _Inner) is inner
+    with pytest.raises(ConfigError, match="'inner' = {'gain': 1}: must be a _Inner$"):
+        check_instance("S", "inner", {"gain": 1}, _Inner)
+
+
+@dataclass(frozen=True)
+class _Gains:
+    kp: float = 1
+    kd: float = 2
+    steps: int = 3
+
+
+def test_check_fields_stores_normalised_values_and_names_the_class():
+    gains = _Gains()
+    check_fields(gains, check_positive, ("kp", "kd"))
+    check_fields(gains, check_int, ("steps",), 1, 10)
+    assert type(gains.kp) is float and gains.kd == 2.0 and gains.steps == 3
+    with pytest.raises(ConfigError, match=r"^_Gains: field 'kd' = nan: must be finite$"):
+        check_fields(_Gains(kd=math.nan), check_positive, ("kp", "kd"))
+    with pytest.raises(ConfigError, match=r"^_Gains: field 'steps' = 30: must be in \[1, 10\]$"):
+        check_fields(_Gains(steps=30), check_int, ("steps",), 1, 10)
 
 
 # --- messages ----------------------------------------------------------------------------------------------

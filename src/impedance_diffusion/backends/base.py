@@ -35,7 +35,7 @@ import numpy as np
 
 from impedance_diffusion.errors import BackendError, field_error
 from impedance_diffusion.swarm_state import SwarmState
-from impedance_diffusion.validation import check_non_negative, check_positive, set_checked
+from impedance_diffusion.validation import check_fields, check_non_negative, check_positive
 from impedance_diffusion.world.scenario import Arena
 
 logger = logging.getLogger(__name__)
@@ -141,10 +141,9 @@ class SafetyConfig:
     stale_abort_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("geofence_margin_m", "geofence_stop_m"):
-            set_checked(self, name, check_non_negative("SafetyConfig", name, getattr(self, name)))
-        for name in ("min_altitude_m", "max_altitude_m", "stale_pose_timeout_s", "stale_abort_s"):
-            set_checked(self, name, check_positive("SafetyConfig", name, getattr(self, name)))
+        check_fields(self, check_non_negative, ("geofence_margin_m", "geofence_stop_m"))
+        positive = ("min_altitude_m", "max_altitude_m", "stale_pose_timeout_s", "stale_abort_s")
+        check_fields(self, check_positive, positive)
         if self.min_altitude_m >= self.max_altitude_m:
             raise field_error(
                 "SafetyConfig", "min_altitude_m", self.min_altitude_m, "must be < max_altitude_m"

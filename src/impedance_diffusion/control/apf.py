@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.validation import check_bool, check_choice, check_positive, set_checked
+from impedance_diffusion.validation import check_bool, check_choice, check_fields, check_positive
 from impedance_diffusion.world.polyline import as_polyline, resample_by_spacing
 
 APF_MODES = ("reference", "measured")
@@ -97,7 +97,7 @@ class APFConfig:
     path_cap_min_m: float = 0.15
 
     def __post_init__(self) -> None:
-        for name in (
+        positive = (
             "attraction_gain_per_s",
             "repulsion_gain_m4_per_s",
             "safety_radius_m",
@@ -108,18 +108,12 @@ class APFConfig:
             "waypoint_spacing_m",
             "setpoint_lead_s",
             "max_reference_lead_m",
-        ):
-            set_checked(self, name, check_positive("APFConfig", name, getattr(self, name)))
-        check_bool("APFConfig", "cap_safety_radius_at_goal", self.cap_safety_radius_at_goal)
-        check_bool("APFConfig", "cap_safety_radius_at_path", self.cap_safety_radius_at_path)
-        set_checked(
-            self, "path_cap_factor", check_positive("APFConfig", "path_cap_factor", self.path_cap_factor)
-        )
-        set_checked(
-            self,
+            "path_cap_factor",
             "path_cap_lookahead_m",
-            check_positive("APFConfig", "path_cap_lookahead_m", self.path_cap_lookahead_m),
+            "path_cap_min_m",
         )
+        check_fields(self, check_positive, positive)
+        check_fields(self, check_bool, ("cap_safety_radius_at_goal", "cap_safety_radius_at_path"))
         check_choice("APFConfig", "mode", self.mode, APF_MODES)
         if self.min_distance_m >= self.safety_radius_m:
             raise field_error("APFConfig", "min_distance_m", self.min_distance_m, "must be < safety_radius_m")

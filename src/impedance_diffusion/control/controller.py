@@ -54,9 +54,8 @@ from impedance_diffusion.control.obstacle_impedance import (
 )
 from impedance_diffusion.control.parameter_source import LinkLike, ParametersLike, ParameterSource
 from impedance_diffusion.control.state import ControlOutput
-from impedance_diffusion.errors import field_error
 from impedance_diffusion.swarm_state import SwarmState
-from impedance_diffusion.validation import check_int, check_positive, set_checked
+from impedance_diffusion.validation import check_fields, check_instance, check_int, check_positive, check_str
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
 
@@ -102,25 +101,13 @@ class ControllerConfig:
     safety_rounds: int = 2
 
     def __post_init__(self) -> None:
-        set_checked(
-            self,
-            "control_rate_hz",
-            check_positive("ControllerConfig", "control_rate_hz", self.control_rate_hz),
-        )
-        for name, kind in (
-            ("apf", APFConfig),
-            ("formation", FormationConfig),
-            ("obstacle_impedance", ObstacleImpedanceConfig),
-            ("human_hysteresis", HysteresisConfig),
-        ):
-            if not isinstance(getattr(self, name), kind):
-                raise field_error("ControllerConfig", name, getattr(self, name), f"must be a {kind.__name__}")
-        set_checked(
-            self, "safety_rounds", check_int("ControllerConfig", "safety_rounds", self.safety_rounds, 1, 20)
-        )
-        for name in ("hard_class", "default_class"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise field_error("ControllerConfig", name, getattr(self, name), "must be a class name")
+        check_fields(self, check_positive, ("control_rate_hz",))
+        check_fields(self, check_instance, ("apf",), APFConfig)
+        check_fields(self, check_instance, ("formation",), FormationConfig)
+        check_fields(self, check_instance, ("obstacle_impedance",), ObstacleImpedanceConfig)
+        check_fields(self, check_instance, ("human_hysteresis",), HysteresisConfig)
+        check_fields(self, check_int, ("safety_rounds",), 1, 20)
+        check_fields(self, check_str, ("hard_class", "default_class"))
 
     @property
     def dt_s(self) -> float:

@@ -16,9 +16,9 @@ import numpy as np
 
 from impedance_diffusion.validation import (
     check_choice,
+    check_fields,
     check_int,
     check_non_negative,
-    set_checked,
 )
 
 ANCHORS = ("setpoint", "position")
@@ -50,25 +50,9 @@ class FormationConfig:
     anchor: str = "setpoint"
 
     def __post_init__(self) -> None:
-        set_checked(self, "beta", check_non_negative("FormationConfig", "beta", self.beta))
-        set_checked(
-            self,
-            "force_coefficient_ns_per_m",
-            check_non_negative(
-                "FormationConfig", "force_coefficient_ns_per_m", self.force_coefficient_ns_per_m
-            ),
-        )
-        set_checked(self, "substeps", check_int("FormationConfig", "substeps", self.substeps, 1, 1000))
-        set_checked(
-            self,
-            "separation_rate_m_s",
-            check_non_negative("FormationConfig", "separation_rate_m_s", self.separation_rate_m_s),
-        )
-        set_checked(
-            self,
-            "min_separation_m",
-            check_non_negative("FormationConfig", "min_separation_m", self.min_separation_m),
-        )
+        non_negative = ("beta", "force_coefficient_ns_per_m", "separation_rate_m_s", "min_separation_m")
+        check_fields(self, check_non_negative, non_negative)
+        check_fields(self, check_int, ("substeps",), 1, 1000)
         check_choice("FormationConfig", "anchor", self.anchor, ANCHORS)
 
 

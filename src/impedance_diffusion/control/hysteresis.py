@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.validation import check_positive, set_checked
+from impedance_diffusion.validation import check_fields, check_positive
 
 
 @dataclass(frozen=True)
@@ -24,8 +24,7 @@ class HysteresisConfig:
     exit_m: float = 1.10
 
     def __post_init__(self) -> None:
-        set_checked(self, "enter_m", check_positive("HysteresisConfig", "enter_m", self.enter_m))
-        set_checked(self, "exit_m", check_positive("HysteresisConfig", "exit_m", self.exit_m))
+        check_fields(self, check_positive, ("enter_m", "exit_m"))
         if self.enter_m >= self.exit_m:
             raise field_error(
                 "HysteresisConfig", "enter_m", self.enter_m, f"must be < exit_m ({self.exit_m})"

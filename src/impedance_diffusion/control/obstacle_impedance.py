@@ -43,9 +43,9 @@ import numpy as np
 from impedance_diffusion.validation import (
     check_bool,
     check_choice,
+    check_fields,
     check_non_negative,
     check_positive,
-    set_checked,
 )
 
 EVALUATION_POINTS = ("target", "follower")
@@ -74,12 +74,9 @@ class ObstacleImpedanceConfig:
     def __post_init__(self) -> None:
         check_choice("ObstacleImpedanceConfig", "evaluate_at", self.evaluate_at, EVALUATION_POINTS)
         if self.horizon_s is not None:
-            set_checked(
-                self, "horizon_s", check_positive("ObstacleImpedanceConfig", "horizon_s", self.horizon_s)
-            )
+            check_fields(self, check_positive, ("horizon_s",))
         check_bool("ObstacleImpedanceConfig", "unilateral", self.unilateral)
-        for name in ("min_clearance_m", "obstacle_lookahead_s"):
-            set_checked(self, name, check_non_negative("ObstacleImpedanceConfig", name, getattr(self, name)))
+        check_fields(self, check_non_negative, ("min_clearance_m", "obstacle_lookahead_s"))
 
 
 def impedance_force_n(

@@ -36,6 +36,7 @@ from impedance_diffusion.checkpoint_io import (
 from impedance_diffusion.errors import CheckpointError, ConfigError, field_error
 from impedance_diffusion.validation import (
     DictConfigMixin,
+    check_fields,
     check_int,
     check_range,
     check_str,
@@ -125,12 +126,8 @@ class DecodeConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "DecodeConfig"
-        thr = check_range(
-            src, "score_threshold", self.score_threshold, 0.0, 1.0, low_open=True, high_open=True
-        )
-        set_checked(self, "score_threshold", thr)
-        check_int(src, "max_detections", self.max_detections, 1)
-        check_int(src, "peak_kernel_cells", self.peak_kernel_cells, 1)
+        check_fields(self, check_range, ("score_threshold",), 0.0, 1.0, low_open=True, high_open=True)
+        check_fields(self, check_int, ("max_detections", "peak_kernel_cells"), 1)
         if self.peak_kernel_cells % 2 == 0:
             raise field_error(src, "peak_kernel_cells", self.peak_kernel_cells, "must be odd")
 

@@ -45,6 +45,8 @@ from impedance_diffusion.training.state_io import load_training_state, save_trai
 from impedance_diffusion.validation import (
     DictConfigMixin,
     check_bool,
+    check_fields,
+    check_instance,
     check_int,
     check_non_negative,
     check_optional,
@@ -130,37 +132,25 @@ class DetectorTrainConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "DetectorTrainConfig"
-        ints = {
-            "steps": 1,
-            "batch_size": 1,
-            "views_per_render": 1,
-            "warmup_steps": 0,
-            "checkpoint_every_steps": 1,
-            "log_every_steps": 1,
-            "eval_every_steps": 0,
-            "eval_images": 1,
-            "seed": 0,
-            "eval_seed": 0,
-        }
-        for name, minimum in ints.items():
-            check_int(src, name, getattr(self, name), minimum)
+        counts = ("steps", "batch_size", "views_per_render", "checkpoint_every_steps", "log_every_steps")
+        check_fields(self, check_int, (*counts, "eval_images"), 1)
+        check_fields(self, check_int, ("warmup_steps", "eval_every_steps", "seed", "eval_seed"), 0)
         if self.views_per_render > 8:
             raise field_error(
                 src, "views_per_render", self.views_per_render, "a top view has only 8 flips/rotations"
             )
         if self.batch_size % self.views_per_render:
             raise field_error(src, "batch_size", self.batch_size, "must be a multiple of views_per_render")
-        for name in ("learning_rate", "sigma_scale", "min_sigma_cells"):
-            set_checked(self, name, check_positive(src, name, getattr(self, name)))
-        for name in ("weight_decay", "grad_clip_norm", "offset_weight", "stop_error_m"):
-            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
+        check_fields(self, check_positive, ("learning_rate", "sigma_scale", "min_sigma_cells"))
+        check_fields(
+            self, check_non_negative, ("weight_decay", "grad_clip_norm", "offset_weight", "stop_error_m")
+        )
         stop_f1 = check_optional(check_range, src, "stop_f1", self.stop_f1, 0.0, 1.0, low_open=True)
         set_checked(self, "stop_f1", stop_f1)
         set_checked(self, "max_wall_s", check_optional(check_positive, src, "max_wall_s", self.max_wall_s))
         check_bool(src, "progress", self.progress)
-        for name, kind in (("data", DetectorDataConfig), ("decode", DecodeConfig)):
-            if not isinstance(getattr(self, name), kind):
-                raise field_error(src, name, getattr(self, name), f"must be a {kind.__name__}")
+        check_fields(self, check_instance, ("data",), DetectorDataConfig)
+        check_fields(self, check_instance, ("decode",), DecodeConfig)
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,11 @@
 """Scene reader for any OpenAI-compatible chat-completions endpoint (vLLM, llama.cpp, Ollama, hosted APIs).
 
 The image is sent as a base64 PNG/JPEG data URL in one ``POST {base_url}/chat/completions`` request made
-with the standard library (``urllib``). The request has a timeout, the response is read up to a size
-limit, and every failure (HTTP status, timeout, refused connection, oversized or malformed reply) raises
-:class:`~impedance_diffusion.errors.ImpedanceDiffusionError` with a one-line reason. The answer may be JSON
+with the standard library (:mod:`~impedance_diffusion.perception.safe_http`): no redirect is followed (the
+request carries the API key), the key goes over plain ``http://`` to loopback only, the request has a total
+deadline and the response is read up to a size limit. Every failure (HTTP status, redirect, timeout, refused
+connection, oversized or malformed reply) raises :class:`~impedance_diffusion.errors.ImpedanceDiffusionError`
+with a one-line reason that never quotes what the server sent (it may echo the key). The answer may be JSON
 (asked for by the default prompt), Molmo-style pointing tags or free text: all are parsed tolerantly.
 """
 
@@ -14,29 +16,31 @@ import io
 import json
 import logging
 import os
+import re
 import time
-import urllib.error
-import urllib.request
 from dataclasses import dataclass, field, replace
 from typing import Any
 from urllib.parse import urlparse
 
 import numpy as np
 
-from impedance_diffusion.errors import ImpedanceDiffusionError, field_error
+from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, field_error, short_repr
 from impedance_diffusion.perception.base import PAPER_PROMPT, SceneDescription, check_image
 from impedance_diffusion.perception.parsing import parse_vlm_answer
+from impedance_diffusion.perception.safe_http import describe_endpoint, post_bytes
 from impedance_diffusion.validation import (
     check_choice,
+    check_fields,
     check_int,
     check_optional,
     check_positive,
     check_range,
     check_str,
-    set_checked,
 )
 
 logger = logging.getLogger(__name__)
+
+_TOKEN_RE = re.compile(r"^[\x21-\x7e]+$")
 
 JSON_PROMPT = (
     f"{PAPER_PROMPT} Answer with JSON only, in the form "
@@ -55,7 +59,7 @@ class OpenAICompatConfig:
         model: model name the server expects.
         api_key: bearer token; never printed. None reads ``api_key_env`` (if set) or sends no token.
         api_key_env: name of an environment variable holding the token (read at request time).
-        timeout_s: socket timeout of the request, seconds (> 0).
+        timeout_s: total deadline of one request (connect, send, wait, read the reply), seconds (> 0).
         max_response_bytes: read at most this many bytes of the reply; a longer reply is an error.
         max_tokens: generation budget sent to the server.
         temperature: sampling temperature sent to the server (0 for repeatable answers).
@@ -83,12 +87,10 @@ class OpenAICompatConfig:
         parsed = urlparse(self.base_url if isinstance(self.base_url, str) else "")
         if parsed.scheme not in ("http", "https") or not parsed.netloc:
             raise field_error(src, "base_url", self.base_url, "must be an http:// or https:// URL")
-        for name in ("model", "prompt"):
-            check_str(src, name, getattr(self, name))
-        set_checked(self, "timeout_s", check_positive(src, "timeout_s", self.timeout_s))
-        for name in ("max_response_bytes", "max_tokens"):
-            check_int(src, name, getattr(self, name), 1)
-        set_checked(self, "temperature", check_range(src, "temperature", self.temperature, 0.0, 2.0))
+        check_fields(self, check_str, ("model", "prompt"))
+        check_fields(self, check_positive, ("timeout_s",))
+        check_fields(self, check_int, ("max_response_bytes", "max_tokens"), 1)
+        check_fields(self, check_range, ("temperature",), 0.0, 2.0)
         check_choice(src, "coordinates", self.coordinates, ("percent", "normalized", "pixels"))
         check_choice(src, "image_format", self.image_format, ("png", "jpeg"))
         check_optional(check_int, src, "max_image_side_px", self.max_image_side_px, 16)
@@ -131,11 +133,14 @@ def message_text(reply: Any) -> str:
     """
     try:
         content = reply["choices"][0]["message"]["content"]
-    except (KeyError, IndexError, TypeError) as exc:
-        snippet = json.dumps(reply)[:200] if not isinstance(reply, bytes) else repr(reply[:200])
-        raise ImpedanceDiffusionError(f"the VLM reply has no choices[0].message.content: {snippet}") from exc
+    except (KeyError, IndexError, TypeError):
+        shape = f"keys {sorted(reply)[:5]}" if isinstance(reply, dict) else f"a {type(reply).__name__}"
+        raise ImpedanceDiffusionError(
+            f"the VLM reply has no choices[0].message.content (got {short_repr(shape, 60)})"
+        ) from None
     if isinstance(content, list):
-        content = "".join(p.get("text", "") for p in content if isinstance(p, dict))
+        parts = [p.get("text") for p in content if isinstance(p, dict)]
+        content = "".join(p for p in parts if isinstance(p, str))
     if not isinstance(content, str):
         raise ImpedanceDiffusionError(f"the VLM reply content is {type(content).__name__}, not text")
     return content
@@ -154,11 +159,20 @@ class OpenAICompatReader:
         self.config = config
 
     def _api_key(self) -> str | None:
-        if self.config.api_key:
-            return self.config.api_key
-        if self.config.api_key_env:
-            return os.environ.get(self.config.api_key_env) or None
-        return None
+        """The bearer token (from the config or ``api_key_env``), checked to fit an HTTP header.
+
+        Raises:
+            ConfigError: the token holds characters an HTTP header cannot carry (the token is not shown).
+        """
+        key = self.config.api_key or None
+        if key is None and self.config.api_key_env:
+            key = os.environ.get(self.config.api_key_env) or None
+        if key is not None and not _TOKEN_RE.match(key):
+            source = f"${self.config.api_key_env}" if not self.config.api_key else "api_key"
+            raise ConfigError(
+                f"OpenAICompatConfig: the API key ({source}) holds spaces, control or non-ASCII characters"
+            )
+        return key
 
     def request_body(self, data_url: str) -> dict[str, Any]:
         """The JSON body sent for one image (exposed for inspection and tests)."""
@@ -183,34 +197,22 @@ class OpenAICompatReader:
         headers = {"Content-Type": "application/json", "Accept": "application/json"}
         if (key := self._api_key()) is not None:
             headers["Authorization"] = f"Bearer {key}"
-        request = urllib.request.Request(
-            cfg.endpoint, data=json.dumps(body).encode("utf-8"), headers=headers, method="POST"
+        raw = post_bytes(
+            cfg.endpoint,
+            json.dumps(body).encode("utf-8"),
+            headers,
+            timeout_s=cfg.timeout_s,
+            max_response_bytes=cfg.max_response_bytes,
+            secret=key,
+            what="VLM endpoint",
         )
-        where = f"VLM endpoint {cfg.endpoint}"
-        try:
-            with urllib.request.urlopen(request, timeout=cfg.timeout_s) as response:  # noqa: S310 - http(s) only
-                raw = response.read(cfg.max_response_bytes + 1)
-        except urllib.error.HTTPError as exc:
-            detail = exc.read(500).decode("utf-8", "replace").strip().replace("\n", " ") if exc.fp else ""
-            raise ImpedanceDiffusionError(
-                f"{where} answered HTTP {exc.code} {exc.reason}: {detail[:200]}"
-            ) from exc
-        except TimeoutError as exc:
-            raise ImpedanceDiffusionError(f"{where} did not answer within {cfg.timeout_s:g} s") from exc
-        except urllib.error.URLError as exc:
-            if isinstance(exc.reason, TimeoutError):
-                raise ImpedanceDiffusionError(f"{where} did not answer within {cfg.timeout_s:g} s") from exc
-            raise ImpedanceDiffusionError(f"cannot reach {where}: {exc.reason}") from exc
-        except OSError as exc:
-            raise ImpedanceDiffusionError(f"{where} failed: {exc}") from exc
-        if len(raw) > cfg.max_response_bytes:
-            raise ImpedanceDiffusionError(
-                f"{where} sent more than max_response_bytes={cfg.max_response_bytes}"
-            )
         try:
             return json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ImpedanceDiffusionError(f"{where} sent a reply that is not JSON: {raw[:120]!r}") from exc
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+            where = f"VLM endpoint {describe_endpoint(cfg.endpoint)}"
+            raise ImpedanceDiffusionError(
+                f"{where} sent a reply that is not JSON ({len(raw)} bytes)"
+            ) from None
 
     def read(self, image: np.ndarray) -> SceneDescription:
         """Send an RGB uint8 (H, W, 3) image and parse the answer.
@@ -220,7 +222,8 @@ class OpenAICompatReader:
             original image, names without a position go to ``free_text``.
 
         Raises:
-            ImpedanceDiffusionError: HTTP error, timeout, unreachable server, oversized or malformed reply.
+            ImpedanceDiffusionError: HTTP error or redirect, deadline passed, unreachable server, API key over
+                plain http to a non-loopback host, oversized or malformed reply.
         """
         cfg = self.config
         image = check_image(image, "OpenAICompatReader.read")
@@ -232,14 +235,22 @@ class OpenAICompatReader:
         text = message_text(reply)
         # Pixel answers refer to the image as sent; percent answers do not depend on the size.
         sent_w, sent_h = (round(width * scale), round(height * scale)) if scale != 1.0 else (width, height)
-        answer = parse_vlm_answer(text, sent_w, sent_h, cfg.coordinates)
+        try:
+            answer = parse_vlm_answer(text, sent_w, sent_h, cfg.coordinates)
+        except RecursionError:
+            raise ImpedanceDiffusionError("the VLM answer is nested too deeply to read") from None
         objects = answer.objects
         if scale != 1.0:
             sx, sy = width / sent_w, height / sent_h
             objects = tuple(
                 replace(o, u_px=(o.u_px + 0.5) * sx - 0.5, v_px=(o.v_px + 0.5) * sy - 0.5) for o in objects
             )
-        logger.info("%s answered in %.2f s with %d placed objects", cfg.endpoint, elapsed, len(objects))
+        logger.info(
+            "%s answered in %.2f s with %d placed objects",
+            describe_endpoint(cfg.endpoint),
+            elapsed,
+            len(objects),
+        )
         return SceneDescription(
             objects=objects,
             free_text=answer.free_text,

@@ -13,7 +13,13 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.validation import check_bool, check_positive, config_to_dict, set_checked
+from impedance_diffusion.validation import (
+    check_bool,
+    check_fields,
+    check_instance,
+    check_positive,
+    config_to_dict,
+)
 
 UNKNOWN_CLASS = "unknown"
 """Class name reported when retrieval cannot identify an obstacle; it maps to the conservative set."""
@@ -34,8 +40,7 @@ class LinkImpedance:
     damping_ns_per_m: float
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "stiffness_n_per_m", "damping_ns_per_m"):
-            set_checked(self, name, check_positive("LinkImpedance", name, getattr(self, name)))
+        check_fields(self, check_positive, ("mass_kg", "stiffness_n_per_m", "damping_ns_per_m"))
 
     @property
     def damping_ratio(self) -> float:
@@ -69,12 +74,13 @@ class ImpedanceParameters:
     soft: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("drone_drone", "drone_obstacle"):
-            if not isinstance(getattr(self, name), LinkImpedance):
-                raise field_error("ImpedanceParameters", name, getattr(self, name), "must be a LinkImpedance")
-        for name in ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m"):
-            set_checked(self, name, check_positive("ImpedanceParameters", name, getattr(self, name)))
-        check_bool("ImpedanceParameters", "soft", self.soft)
+        check_fields(self, check_instance, ("drone_drone", "drone_obstacle"), LinkImpedance)
+        check_fields(
+            self,
+            check_positive,
+            ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m"),
+        )
+        check_fields(self, check_bool, ("soft",))
 
     def to_dict(self) -> dict[str, object]:
         """The parameters as a JSON/YAML-ready mapping (the database file's layout)."""

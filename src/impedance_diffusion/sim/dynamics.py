@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.validation import check_non_negative, check_positive, set_checked
+from impedance_diffusion.validation import check_fields, check_non_negative, check_positive
 
 GRAVITY_M_S2 = 9.81
 
@@ -43,16 +43,16 @@ class DynamicsConfig:
     cut_motors_after_s: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in (
+        positive = (
             "natural_frequency_rad_s",
             "damping_ratio",
             "max_speed_m_s",
             "max_accel_m_s2",
             "level_after_s",
             "cut_motors_after_s",
-        ):
-            set_checked(self, name, check_positive("DynamicsConfig", name, getattr(self, name)))
-        set_checked(self, "drag_per_s", check_non_negative("DynamicsConfig", "drag_per_s", self.drag_per_s))
+        )
+        check_fields(self, check_positive, positive)
+        check_fields(self, check_non_negative, ("drag_per_s",))
         if self.cut_motors_after_s < self.level_after_s:
             raise field_error(
                 "DynamicsConfig",

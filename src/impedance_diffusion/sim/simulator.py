@@ -21,7 +21,13 @@ from impedance_diffusion.backends.base import CollisionEvent
 from impedance_diffusion.errors import BackendError, field_error
 from impedance_diffusion.sim.dynamics import DynamicsConfig, tracking_step
 from impedance_diffusion.swarm_state import SwarmState
-from impedance_diffusion.validation import check_non_negative, check_positive, check_range, set_checked
+from impedance_diffusion.validation import (
+    check_fields,
+    check_instance,
+    check_non_negative,
+    check_positive,
+    check_range,
+)
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
 
@@ -51,20 +57,12 @@ class SimulatorConfig:
     dropout_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        set_checked(
-            self,
-            "physics_rate_hz",
-            check_positive("SimulatorConfig", "physics_rate_hz", self.physics_rate_hz),
+        check_fields(self, check_positive, ("physics_rate_hz",))
+        check_fields(self, check_instance, ("dynamics",), DynamicsConfig)
+        check_fields(
+            self, check_non_negative, ("drone_radius_m", "pose_noise_m", "velocity_noise_m_s", "latency_s")
         )
-        if not isinstance(self.dynamics, DynamicsConfig):
-            raise field_error("SimulatorConfig", "dynamics", self.dynamics, "must be a DynamicsConfig")
-        for name in ("drone_radius_m", "pose_noise_m", "velocity_noise_m_s", "latency_s"):
-            set_checked(self, name, check_non_negative("SimulatorConfig", name, getattr(self, name)))
-        set_checked(
-            self,
-            "dropout_probability",
-            check_range("SimulatorConfig", "dropout_probability", self.dropout_probability, 0.0, 1.0),
-        )
+        check_fields(self, check_range, ("dropout_probability",), 0.0, 1.0)
 
 
 class SimulatedBackend:

@@ -8,6 +8,7 @@ from impedance_diffusion.validation import (
     DictConfigMixin,
     check_bool,
     check_choice,
+    check_fields,
     check_int,
     check_non_negative,
     check_optional,
@@ -79,20 +80,12 @@ class TrainRunConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "TrainRunConfig"
-        for name, minimum in (
-            ("epochs", 1),
-            ("batch_size", 1),
-            ("warmup_steps", 0),
-            ("seed", 0),
-            ("checkpoint_every_steps", 1),
-            ("log_every_steps", 1),
-            ("num_workers", 0),
-            ("val_batch_size", 1),
-        ):
-            check_int(src, name, getattr(self, name), minimum)
+        counts = ("epochs", "batch_size", "checkpoint_every_steps", "log_every_steps", "val_batch_size")
+        check_fields(self, check_int, counts, 1)
+        check_fields(self, check_int, ("warmup_steps", "seed", "num_workers"), 0)
         check_optional(check_int, src, "max_steps", self.max_steps, 1)
-        set_checked(self, "learning_rate", check_positive(src, "learning_rate", self.learning_rate))
-        for name in (
+        check_fields(self, check_positive, ("learning_rate",))
+        weights = (
             "weight_decay",
             "grad_clip_norm",
             "w_start",
@@ -100,13 +93,12 @@ class TrainRunConfig(DictConfigMixin):
             "w_traj",
             "lambda_path",
             "lambda_end",
-        ):
-            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
+        )
+        check_fields(self, check_non_negative, weights)
         betas = check_tuple(
             check_range, src, "adam_betas", self.adam_betas, 0.0, 1.0, length=2, high_open=True
         )
         set_checked(self, "adam_betas", betas)
         check_choice(src, "lr_schedule", self.lr_schedule, LR_SCHEDULES)
         check_choice(src, "mixed_precision", self.mixed_precision, MIXED_PRECISION)
-        for name in ("augment_dihedral", "progress"):
-            check_bool(src, name, getattr(self, name))
+        check_fields(self, check_bool, ("augment_dihedral", "progress"))

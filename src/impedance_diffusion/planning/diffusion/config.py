@@ -14,6 +14,7 @@ from impedance_diffusion.validation import (
     DictConfigMixin,
     check_bool,
     check_choice,
+    check_fields,
     check_int,
     check_non_negative,
     check_positive,
@@ -68,8 +69,7 @@ class DiffusionModelConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "DiffusionModelConfig"
-        check_int(src, "layers_per_block", self.layers_per_block, 1)
-        check_int(src, "norm_num_groups", self.norm_num_groups, 1)
+        check_fields(self, check_int, ("layers_per_block", "norm_num_groups"), 1)
         check_int(src, "num_train_timesteps", self.num_train_timesteps, 2)
         chans = check_tuple(check_int, src, "block_out_channels", self.block_out_channels, 1)
         set_checked(self, "block_out_channels", chans)
@@ -88,11 +88,10 @@ class DiffusionModelConfig(DictConfigMixin):
                 check_bool, src, "attention_levels", self.attention_levels, length=len(chans)
             )
             set_checked(self, "attention_levels", levels)
-        check_bool(src, "mid_attention", self.mid_attention)
-        check_bool(src, "endpoint_condition", self.endpoint_condition)
+        check_fields(self, check_bool, ("mid_attention", "endpoint_condition"))
         check_choice(src, "beta_schedule", self.beta_schedule, BETA_SCHEDULES)
-        for name in ("clip_sample_range", "start_sigma_px", "goal_sigma_px", "trajectory_sigma_px"):
-            set_checked(self, name, check_positive(src, name, getattr(self, name)))
+        sigmas = ("start_sigma_px", "goal_sigma_px", "trajectory_sigma_px")
+        check_fields(self, check_positive, ("clip_sample_range", *sigmas))
 
     @property
     def mask_channels(self) -> int:
@@ -130,11 +129,9 @@ class SamplerConfig(DictConfigMixin):
     def __post_init__(self) -> None:
         src = "SamplerConfig"
         check_choice(src, "scheduler", self.scheduler, SCHEDULERS)
-        check_int(src, "num_steps", self.num_steps, 1)
-        check_int(src, "num_candidates", self.num_candidates, 1)
+        check_fields(self, check_int, ("num_steps", "num_candidates", "max_batch_size"), 1)
         check_int(src, "seed", self.seed, 0)
-        check_int(src, "max_batch_size", self.max_batch_size, 1)
-        set_checked(self, "eta", check_range(src, "eta", self.eta, 0.0, 1.0))
+        check_fields(self, check_range, ("eta",), 0.0, 1.0)
         check_bool(src, "inpaint", self.inpaint)
 
     @classmethod
@@ -163,10 +160,9 @@ class ExtractionConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "ExtractionConfig"
-        set_checked(self, "eps", check_range(src, "eps", self.eps, 0.0, 1.0, low_open=True, high_open=True))
+        check_fields(self, check_range, ("eps",), 0.0, 1.0, low_open=True, high_open=True)
         check_int(src, "smooth_window", self.smooth_window, 1)
         if self.smooth_window % 2 == 0:
             raise field_error(src, "smooth_window", self.smooth_window, "must be odd")
-        set_checked(self, "spacing_px", check_positive(src, "spacing_px", self.spacing_px))
-        for name in ("step_cost", "length_penalty"):
-            set_checked(self, name, check_non_negative(src, name, getattr(self, name)))
+        check_fields(self, check_positive, ("spacing_px",))
+        check_fields(self, check_non_negative, ("step_cost", "length_penalty"))
