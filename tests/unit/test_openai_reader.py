@@ -169,11 +169,12 @@ def test_downscaled_image_pixel_answers_map_back_to_the_original(endpoint):
     assert scene.objects[0].position_px == pytest.approx((199.5, 99.5))  # centre of the 400 x 200 original
 
 
-def test_http_error_is_reported_with_status_and_detail(endpoint):
+def test_http_error_is_reported_with_status_but_not_the_body(endpoint):
     endpoint.status = 404
     endpoint.reply_with("openai_error_reply.json")
-    with pytest.raises(ImpedanceDiffusionError, match=r"HTTP 404.*not found"):
+    with pytest.raises(ImpedanceDiffusionError, match=r"HTTP 404 Not Found") as info:
         reader_for(endpoint).read(image())
+    assert "local-vlm" not in str(info.value)  # the server's words may echo the key: never printed
 
 
 def test_timeout(endpoint):
