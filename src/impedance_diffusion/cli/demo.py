@@ -14,27 +14,42 @@ import numpy as np
 
 from impedance_diffusion.assets import demo_scenario
 from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.cli.common import (
+    add_diffusion_arguments,
+    add_json_flag,
+    add_planner_argument,
+    emit_result,
+    make_cli_planner,
+    save_png,
+)
 from impedance_diffusion.errors import InputError
 
 DEMO_SCENARIO = demo_scenario()
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Register `demo`."""
     demo = sub.add_parser("demo", help="perceive, plan and fly the paper's E6 scenario (writes OUT/)")
-    demo.add_argument("--out", default="out/demo")
-    demo.add_argument("--scenario", default=str(DEMO_SCENARIO))
-    demo.add_argument("--planner", choices=("astar", "diffusion"), default="diffusion")
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--out", default="out/demo", help="output folder")
+    demo.add_argument("--scenario", default=str(DEMO_SCENARIO), help="scenario YAML")
+    add_planner_argument(demo)
+    demo.add_argument("--seed", type=int, default=0, help="flight seed")
+    add_json_flag(demo)
+    add_diffusion_arguments(demo, seed_option="--sampler-seed")
     demo.set_defaults(handler=cmd_demo)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from impedance_diffusion.cli.world import save_png
     from impedance_diffusion.flight.loop import FlightConfig, fly
-    from impedance_diffusion.pipeline import perceive_scenario, plan_diffusion
+    from impedance_diffusion.pipeline import perceive_scenario
     from impedance_diffusion.planning.metrics import compute_path_metrics
     from impedance_diffusion.planning.outputs import write_plan_outputs
-    from impedance_diffusion.planning.scenario_planning import plan_astar, scenario_camera
+    from impedance_diffusion.planning.scenario_planning import (
+        plan_on_scenario,
+        planner_view,
+        reference_plan,
+        scenario_camera,
+    )
     from impedance_diffusion.world.render import render_topview
     from impedance_diffusion.world.scenario_io import load_scenario
 
@@ -42,23 +57,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise InputError(f"{args.scenario}: demo scenario not found")
     out = Path(args.out)
     scenario = load_scenario(args.scenario)
-    camera = scenario_camera(scenario, 64)
-    image = render_topview(scenario, camera)
+    planner = make_cli_planner(args)
     save_png(str(out / "scene.png"), render_topview(scenario, scenario_camera(scenario, 512)))
 
     perception = perceive_scenario(scenario)
     write_json_atomic(out / "perception.json", perception.to_dict())
     print("perceived:", ", ".join(f"{a.obstacle_name} -> {a.class_name}" for a in perception.assignments))
 
-    if args.planner == "diffusion":
-        from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
-        from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
-
-        plan = plan_diffusion(DiffusionPlanner.from_pretrained(TOPVIEW_CHECKPOINT), scenario)
-    else:
-        plan = plan_astar(scenario)
+    plan = plan_on_scenario(planner, scenario)
+    image, _ = planner_view(planner, scenario)
     metrics = compute_path_metrics(
-        plan.path_m, scenario.goal_m, scenario.clearance_fn(), plan_astar(scenario).path_m
+        plan.path_m, scenario.goal_m, scenario.clearance_fn(), reference_plan(scenario).path_m
     )
     summary = write_plan_outputs(out, plan, image, scenario.arena.altitude_m, metrics.to_dict())
     print(
@@ -70,9 +79,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         scenario, plan.path_m, perception.parameters, FlightConfig(), out, np.random.default_rng(args.seed)
     )
     keys = ("success", "failure_reason", "time_to_goal_s", "collisions", "min_inter_drone_m")
-    print(json.dumps({k: result.metrics.get(k) for k in keys}, indent=2))
-    print(
-        f"wrote {out}/: scene.png, perception.json, overlay.png, path.csv, plan.json, trajectory.csv, "
-        "metrics.json, top_view.png, time_series.png, flight.gif"
+    emit_result(
+        args,
+        {"out_dir": str(out), "perception": perception.to_dict(), "plan": summary, "flight": result.metrics},
+        json.dumps({k: result.metrics.get(k) for k in keys}, indent=2)
+        + f"\nwrote {out}/: scene.png, perception.json, overlay.png, path.csv, plan.json, trajectory.csv, "
+        "metrics.json, top_view.png, time_series.png, flight.gif",
     )
     return 0 if result.success else 1

@@ -9,36 +9,58 @@ from pathlib import Path
 
 import numpy as np
 
+from impedance_diffusion.cli.common import (
+    add_diffusion_arguments,
+    add_json_flag,
+    add_planner_argument,
+    diffusion_settings,
+    emit_result,
+    make_cli_planner,
+)
 from impedance_diffusion.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Register `fly` and `campaign`."""
     fly = sub.add_parser("fly", help="perceive, plan and fly a scenario in the simulator")
     fly.add_argument("scenario", help="scenario YAML")
-    fly.add_argument("--planner", choices=("astar", "diffusion"), default="diffusion")
+    add_planner_argument(fly)
     fly.add_argument(
         "--semantics",
         choices=("perceive", "table"),
         default="perceive",
         help="perceive: image -> reader -> retrieval; table: the true classes' Table I rows",
     )
-    fly.add_argument("--reader", default="default", help="scene reader for --semantics perceive")
-    fly.add_argument("--out", required=True)
-    fly.add_argument("--seed", type=int, default=0)
+    fly.add_argument(
+        "--reader",
+        default="default",
+        help="scene reader for --semantics perceive (default: the embedded detector)",
+    )
+    fly.add_argument("--out", required=True, help="output folder")
+    fly.add_argument("--seed", type=int, default=0, help="flight seed (start jitter, sensor noise)")
     fly.add_argument("--followers", type=int, default=None, help="override the scenario's follower count")
-    fly.add_argument("--max-time-s", type=float, default=60.0)
-    fly.add_argument("--no-animation", action="store_true")
+    fly.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
+    fly.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    add_json_flag(fly)
+    add_diffusion_arguments(fly, seed_option="--sampler-seed")
     fly.set_defaults(handler=cmd_fly)
 
     campaign = sub.add_parser("campaign", help="fly every configuration of a scenario index several times")
     campaign.add_argument(
         "--scenarios", required=True, help="folder with index.yaml, or an index / scenario file"
     )
-    campaign.add_argument("--runs", type=int, default=5)
-    campaign.add_argument("--planner", choices=("astar", "diffusion"), default="astar")
-    campaign.add_argument("--out", required=True)
-    campaign.add_argument("--seed", type=int, default=0)
-    campaign.add_argument("--write-flights", choices=("first", "none", "all"), default="first")
+    campaign.add_argument("--runs", type=int, default=5, help="runs per configuration")
+    add_planner_argument(campaign)
+    campaign.add_argument("--out", required=True, help="output folder (summary.json, report.md, flights/)")
+    campaign.add_argument("--seed", type=int, default=0, help="base seed")
+    campaign.add_argument(
+        "--write-flights",
+        choices=("first", "none", "all"),
+        default="first",
+        help="which runs write their trajectory and plots",
+    )
+    add_json_flag(campaign)
+    add_diffusion_arguments(campaign, seed_option="--sampler-seed")
     campaign.set_defaults(handler=cmd_campaign)
 
 
@@ -59,26 +81,30 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
     scenario = _with_followers(load_scenario(args.scenario), args.followers)
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
-    config = MissionConfig(planner=args.planner, semantics=args.semantics, reader=args.reader, flight=flight)
-    result = run_mission(scenario, config, args.out, np.random.default_rng(args.seed))
-    metrics = result.flight.metrics
-    print(
-        json.dumps(
-            {
-                k: metrics[k]
-                for k in ("success", "failure_reason", "time_to_goal_s", "collisions")
-                if k in metrics
-            },
-            indent=2,
-        )
+    checkpoint, sampler = diffusion_settings(args)
+    config = MissionConfig(
+        planner=args.planner,
+        semantics=args.semantics,
+        reader=args.reader,
+        flight=flight,
+        checkpoint=checkpoint,
+        sampler=sampler,
     )
-    print(f"wrote {Path(args.out)}/trajectory.csv, metrics.json, mission.json and plots")
+    result = run_mission(scenario, config, out_dir=args.out, rng=np.random.default_rng(args.seed))
+    metrics = result.flight.metrics
+    keys = ("success", "failure_reason", "time_to_goal_s", "collisions")
+    brief = {k: metrics[k] for k in keys if k in metrics}
+    emit_result(
+        args,
+        {"out_dir": str(args.out), **metrics},
+        json.dumps(brief, indent=2)
+        + f"\nwrote {Path(args.out)}/trajectory.csv, metrics.json, mission.json and plots",
+    )
     return 0 if result.flight.success else 1
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
     from impedance_diffusion.evaluation.campaign import CampaignConfig, run_campaign
-    from impedance_diffusion.pipeline import make_planner_fn
 
     source = Path(args.scenarios)
     if source.is_dir():
@@ -86,16 +112,15 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     summary = run_campaign(
         source,
         args.runs,
-        make_planner_fn(args.planner),
+        make_cli_planner(args),
         args.out,
         seed=args.seed,
         config=CampaignConfig(write_flights=args.write_flights),
     )
-    print(
-        json.dumps(
-            {k: summary[k] for k in ("runs", "successes", "success_rate", "collisions") if k in summary},
-            indent=2,
-        )
+    brief = {k: summary[k] for k in ("runs", "successes", "success_rate", "collisions") if k in summary}
+    emit_result(
+        args,
+        {"out_dir": str(args.out), **summary},
+        json.dumps(brief, indent=2) + f"\nwrote {Path(args.out)}/summary.json and report.md",
     )
-    print(f"wrote {Path(args.out)}/summary.json and report.md")
-    return 0
+    return 0 if summary["successes"] == summary["runs"] else 1

@@ -87,12 +87,13 @@ def cmd_perceive(args: argparse.Namespace) -> int:
     reader = make_scene_reader(args)
     obstacles = ()
     if args.scenario:
-        from impedance_diffusion.world.camera import OrthoTopCamera
+        from impedance_diffusion.pipeline import DEFAULT_PERCEPTION_IMAGE_PX
+        from impedance_diffusion.planning.scenario_planning import scenario_camera
         from impedance_diffusion.world.render import render_topview
         from impedance_diffusion.world.scenario_io import load_scenario
 
         scenario = load_scenario(args.scenario)
-        camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, 128, 128)
+        camera = scenario_camera(scenario, DEFAULT_PERCEPTION_IMAGE_PX)
         image = render_topview(scenario, camera)
         obstacles = scenario.obstacles
         to_metres = camera.pixels_to_metres

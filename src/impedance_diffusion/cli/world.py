@@ -7,7 +7,8 @@ import sys
 
 from impedance_diffusion.cli.common import add_json_flag, emit_result, save_png
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError
-from impedance_diffusion.world.camera import OrthoTopCamera, PinholeCeilingCamera
+from impedance_diffusion.planning.scenario_planning import scenario_camera
+from impedance_diffusion.world.camera import PinholeCeilingCamera
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
 
@@ -101,7 +102,7 @@ def cmd_scenario_render(args: argparse.Namespace) -> int:
     if args.size < 8 or args.size > 4096:
         raise ConfigError(f"--size = {args.size}: must be in [8, 4096]")
     if args.camera == "ortho":
-        camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, args.size, args.size)
+        camera = scenario_camera(scenario, args.size)
     else:
         centre = (scenario.arena.width_m / 2, scenario.arena.height_m / 2)
         camera = PinholeCeilingCamera(centre_m=centre)
