@@ -15,7 +15,7 @@ import numpy as np
 import yaml
 
 from impedance_diffusion.atomic_io import write_text_atomic
-from impedance_diffusion.errors import ConfigError, field_error
+from impedance_diffusion.errors import field_error
 from impedance_diffusion.world.geometry import Disc, OrientedBox
 from impedance_diffusion.world.scenario import (
     Arena,
@@ -34,6 +34,7 @@ from impedance_diffusion.world.scenario_fields import (
     read_section,
 )
 from impedance_diffusion.world.validation import join_path, require_mapping
+from impedance_diffusion.yaml_io import read_yaml
 
 __all__ = [
     "MAX_FOLLOWERS",
@@ -54,18 +55,8 @@ def _read(mapping: Mapping[str, Any], key: str, source: str, **kw: Any) -> Any:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file."""
     path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{source}: cannot read scenario file ({exc})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: invalid YAML ({str(exc).splitlines()[0]})") from None
-    return parse_scenario(data, source, default_name=path.stem)
+    data = read_yaml(path, expect=None, what="scenario file")  # parse_scenario checks the top-level mapping
+    return parse_scenario(data, str(path), default_name=path.stem)
 
 
 def parse_scenario(data: Any, source: str, default_name: str = "scenario") -> Scenario:
