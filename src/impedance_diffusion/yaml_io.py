@@ -35,6 +35,7 @@ __all__ = [
     "MAX_YAML_NODES",
     "YamlLimitError",
     "parse_yaml",
+    "read_scenario_index",
     "read_text_bounded",
     "read_yaml",
 ]
@@ -248,3 +249,30 @@ def read_yaml(
     """
     text = read_text_bounded(os.fspath(path), max_bytes=max_bytes, what=what)
     return parse_yaml(text, str(path), expect=expect, max_depth=max_depth)
+
+
+def read_scenario_index(path: str | Path) -> list[tuple[str, str]]:
+    """The ``(file, type)`` entries of a scenario index (``configurations: [{file, type}, ...]``).
+
+    ``file`` is relative to the index's folder; ``type`` is optional (``""`` when absent).
+
+    Raises:
+        ConfigError: the index is unreadable, or ``configurations`` is not a non-empty list of mappings with a
+            string ``file`` (and a string ``type`` when given).
+    """
+    from impedance_diffusion.errors import field_error
+
+    source = str(path)
+    data = read_yaml(path, what="scenario index")
+    items = data.get("configurations")
+    if not isinstance(items, list) or not items:
+        raise field_error(source, "configurations", items, "expected a non-empty list")
+    entries = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or not isinstance(item.get("file"), str) or not item["file"].strip():
+            raise field_error(source, f"configurations[{i}]", item, "expected a mapping with a string 'file'")
+        kind = item.get("type", "")
+        if not isinstance(kind, str):
+            raise field_error(source, f"configurations[{i}].type", kind, "expected a string")
+        entries.append((item["file"], kind))
+    return entries

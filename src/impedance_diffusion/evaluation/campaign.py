@@ -19,7 +19,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 from tqdm import tqdm
 
 from impedance_diffusion.atomic_io import write_json_atomic, write_text_atomic
@@ -31,6 +30,7 @@ from impedance_diffusion.planning.scenario_planning import plan_on_scenario
 from impedance_diffusion.validation import check_choice, check_int, check_non_negative, set_checked
 from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario
+from impedance_diffusion.yaml_io import read_yaml
 
 logger = logging.getLogger(__name__)
 
@@ -85,12 +85,7 @@ def load_campaign_entries(source: str | Path | Sequence[str | Path]) -> list[Cam
     """Read an index YAML (``configurations: [{file, type}, ...]``) or a list of scenario files."""
     if isinstance(source, str | Path):
         path = Path(source)
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: campaign index not found") from None
-        except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"{path}: cannot read campaign index ({str(exc).splitlines()[0]})") from None
+        data = read_yaml(path, expect=None, what="campaign index")
         if not isinstance(data, dict) or "configurations" not in data:
             return [CampaignEntry(path, "", load_scenario(path))]  # a single scenario file
         items = data["configurations"]

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.ndimage import distance_transform_edt, label
 
 from impedance_diffusion.data.sample import TopviewSampleConfig
@@ -23,6 +22,7 @@ from impedance_diffusion.planning.scenario_planning import reference_plan, scena
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
+from impedance_diffusion.yaml_io import read_scenario_index
 
 ClearanceFn = Callable[[np.ndarray], np.ndarray]
 
@@ -92,8 +92,7 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
     folder = Path(scenarios_dir)
     index_path = folder / "index.yaml"
     if index_path.is_file():
-        entries = yaml.safe_load(index_path.read_text())["configurations"]
-        listed = [(folder / e["file"], e["type"]) for e in entries]
+        listed = [(folder / file, kind) for file, kind in read_scenario_index(index_path)]
     else:
         listed = [(p, p.stem) for p in sorted(folder.glob("*.yaml"))]
     if not listed:

@@ -6,7 +6,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from impedance_diffusion.assets import paper_scenarios_dir
 from impedance_diffusion.errors import InputError
@@ -16,6 +15,7 @@ from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
 from impedance_diffusion.semantics.perceive import perceive
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario_io import load_scenario
+from impedance_diffusion.yaml_io import read_scenario_index
 
 #: The paper's VLM-RAG retrieval accuracy over its 20 configurations (18 of 20).
 PAPER_CONFIG_ACCURACY = 0.90
@@ -41,10 +41,9 @@ def config_accuracy(
     index_path = folder / "index.yaml"
     if not index_path.is_file():
         raise InputError(f"{index_path}: scenario index not found (pass --scenarios)")
-    entries = yaml.safe_load(index_path.read_text())["configurations"]
     rows = []
-    for entry in entries:
-        scenario = load_scenario(folder / entry["file"])
+    for file, kind in read_scenario_index(index_path):
+        scenario = load_scenario(folder / file)
         camera = scenario_camera(scenario, image_px)
         image = render_topview(scenario, camera)
         result = perceive(image, reader, retriever, camera.pixels_to_metres, scenario.obstacles)
@@ -55,8 +54,8 @@ def config_accuracy(
         ]
         rows.append(
             {
-                "file": entry["file"],
-                "type": entry["type"],
+                "file": file,
+                "type": kind,
                 "correct": not wrong,
                 "wrong": [{"obstacle": n, "true": t, "assigned": c} for n, t, c in wrong],
             }

@@ -40,9 +40,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from impedance_diffusion.errors import ConfigError, field_error
+from impedance_diffusion import yaml_io
+from impedance_diffusion.errors import field_error
 from impedance_diffusion.retrieval.parameters import (
     UNKNOWN_CLASS,
     ImpedanceParameters,
@@ -208,36 +207,9 @@ class ImpedanceDatabase:
         return " + ".join(self.sources) if self.sources else "<impedance database>"
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A safe YAML loader that rejects duplicate mapping keys instead of keeping the last one."""
-
-
-def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    mapping: dict = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in mapping:
-            raise ConfigError(f"line {key_node.start_mark.line + 1}: duplicate key {key!r}")
-        mapping[key] = loader.construct_object(value_node, deep=deep)
-    return mapping
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
-
-
 def read_yaml(path: str | Path) -> Any:
-    """Read a YAML file safely, rejecting duplicate keys; errors raise ConfigError naming the file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read file: {exc.strerror or exc}") from exc
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML: {exc}") from exc
+    """Read a YAML file through :func:`impedance_diffusion.yaml_io.read_yaml` (duplicate keys, aliases refused)."""
+    return yaml_io.read_yaml(path, expect=None)
 
 
 def default_database_path() -> Path:

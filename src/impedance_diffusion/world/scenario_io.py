@@ -55,7 +55,7 @@ def _read(mapping: Mapping[str, Any], key: str, source: str, **kw: Any) -> Any:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file."""
     path = Path(path)
-    data = read_yaml(path, expect=None, what="scenario file")  # parse_scenario checks the top-level mapping
+    data = read_yaml(path, what="scenario file")
     return parse_scenario(data, str(path), default_name=path.stem)
 
 
