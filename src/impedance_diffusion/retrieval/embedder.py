@@ -7,6 +7,7 @@ is loaded lazily, once per :class:`SentenceEmbedder`, on the first :meth:`~Sente
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import threading
 import time
@@ -21,6 +22,9 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_MODEL_NAME = "sentence-transformers/all-MiniLM-L6-v2"
 DEFAULT_EMBEDDING_DIM = 384
+FINGERPRINT_WHOLE_FILE_BYTES = 4 * 2**20
+"""Model files up to this size are hashed whole for :func:`model_folder_fingerprint`; larger ones by ends."""
+FINGERPRINT_END_BYTES = 2**20
 
 
 @runtime_checkable
@@ -61,6 +65,41 @@ def bundled_model_path() -> Path:
     return path
 
 
+def model_folder_fingerprint(path: str | Path) -> str:
+    """SHA-256 (hex) identifying the model files in ``path``: cheap and deterministic, read live.
+
+    Covers every file's relative name and size, the whole content of files up to
+    :data:`FINGERPRINT_WHOLE_FILE_BYTES` (configs, tokenizer, vocabulary) and the first and last
+    :data:`FINGERPRINT_END_BYTES` of larger ones (weights). Hidden files and folders are skipped.
+
+    Raises:
+        ImpedanceDiffusionError: the folder cannot be read.
+    """
+    root = Path(path)
+    digest = hashlib.sha256()
+    try:
+        files = sorted(
+            f
+            for f in root.rglob("*")
+            if f.is_file() and not any(p.startswith(".") for p in f.relative_to(root).parts)
+        )
+        for file in files:
+            size = file.stat().st_size
+            digest.update(f"{file.relative_to(root).as_posix()}\0{size}\0".encode())
+            with file.open("rb") as handle:
+                if size <= FINGERPRINT_WHOLE_FILE_BYTES:
+                    digest.update(handle.read())
+                else:
+                    digest.update(handle.read(FINGERPRINT_END_BYTES))
+                    handle.seek(size - FINGERPRINT_END_BYTES)
+                    digest.update(handle.read(FINGERPRINT_END_BYTES))
+    except OSError as exc:
+        raise ImpedanceDiffusionError(
+            f"cannot read the sentence model folder {root}: {exc.strerror or type(exc).__name__}"
+        ) from None
+    return digest.hexdigest()
+
+
 class SentenceEmbedder:
     """Sentence-BERT embedder over a local model folder.
 
@@ -96,6 +135,7 @@ class SentenceEmbedder:
         self.batch_size = batch_size
         self._model: Any = None
         self._dim: int | None = None if model_path is not None else DEFAULT_EMBEDDING_DIM
+        self._fingerprint: str | None = None
         self._lock = threading.Lock()
 
     @property
@@ -104,6 +144,17 @@ class SentenceEmbedder:
         if self._dim is None:
             self._dim = int(self._load().get_sentence_embedding_dimension())
         return self._dim
+
+    @property
+    def fingerprint(self) -> str:
+        """``model_name`` plus :func:`model_folder_fingerprint` of the model files, computed once per embedder.
+
+        Index caches compare it with what they were built with, so a changed model folder forces a rebuild.
+        """
+        if self._fingerprint is None:
+            path = self._model_path if self._model_path is not None else bundled_model_path()
+            self._fingerprint = f"{self.model_name}@sha256:{model_folder_fingerprint(path)}"
+        return self._fingerprint
 
     @property
     def loaded(self) -> bool:
