@@ -23,13 +23,14 @@ RESULT_STREAM = "result_stream"  # namespace attribute: where a verb's result go
 
 
 class DefaultsHelpFormatter(argparse.HelpFormatter):
-    """Appends ``(default: X)`` to an option's help; ``None`` and ``False`` defaults are left to the help text."""
+    """Appends ``(default: X)`` to an option's help unless it says its default (as it must for ``None``)."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
         if (
             "%(default)" in text
+            or "(default:" in text
             or default is None
             or default is False
             or default is argparse.SUPPRESS
@@ -124,7 +125,10 @@ def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str
         "--steps", type=int, default=None, help="denoising steps (default: the checkpoint's; ddpm: 100)"
     )
     group.add_argument(
-        "--candidates", type=int, default=None, help="candidates sampled per query (default: the checkpoint's)"
+        "--candidates",
+        type=int,
+        default=None,
+        help="candidates sampled per query (default: the checkpoint's)",
     )
     group.add_argument(
         seed_option,
@@ -218,21 +222,10 @@ def parse_camera(text: str | None, image: np.ndarray):
 
 
 def read_image(path: str) -> np.ndarray:
-    """Read an image file as RGB uint8 (H, W, 3); RGBA, greyscale, palette and 16-bit images are converted."""
-    from PIL import Image, UnidentifiedImageError
+    """Read an image file as RGB uint8 (H, W, 3): :func:`impedance_diffusion.image_io.read_image` (pixel cap)."""
+    from impedance_diffusion.image_io import read_image as read_image_file
 
-    try:
-        with Image.open(path) as img:
-            img.load()
-            if img.mode in ("I;16", "I;16B", "I;16L", "I"):
-                arr = np.asarray(img, dtype=np.float64)
-                arr = (255.0 * arr / max(float(arr.max()), 1.0)).astype(np.uint8)
-                return np.stack([arr] * 3, axis=-1)
-            return np.asarray(img.convert("RGB"), dtype=np.uint8)
-    except FileNotFoundError:
-        raise InputError(f"{path}: image file not found") from None
-    except (UnidentifiedImageError, OSError) as exc:
-        raise InputError(f"{path}: not a readable image ({exc})") from None
+    return read_image_file(path)
 
 
 def save_png(path: str, image: np.ndarray) -> None:
