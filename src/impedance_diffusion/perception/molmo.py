@@ -1,7 +1,11 @@
 """Molmo-7B-O scene reader (the paper's VLM), run locally through ``transformers``.
 
 Molmo's model code lives in its Hugging Face repository, so loading it executes that code: the reader
-therefore needs an explicit ``trust_remote_code=True`` and a pinned ``revision`` (a commit hash). Weights are
+therefore needs an explicit ``trust_remote_code=True`` (also for a local folder, whose Python files are run
+just the same) and, for a Hub id, a pinned ``revision`` (a commit hash). A local folder is named by an
+explicit path (absolute, or starting with ``.`` or ``~``); a Hub-style id that also names a folder under the
+working directory is refused as ambiguous, so a planted folder cannot stand in for the pinned Hub model.
+Both checks run when the reader is built, before anything is imported or read from the model folder. Weights are
 never downloaded implicitly: they are read from the local Hugging Face cache (``local_files_only=True``)
 unless ``allow_download=True``. The 4-bit checkpoint needs a CUDA GPU and the ``[vlm]`` extra
 (transformers, bitsandbytes, einops); all of it is imported only when the model is first used.
@@ -22,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from impedance_diffusion.errors import ImpedanceDiffusionError, field_error
+from impedance_diffusion.errors import ImpedanceDiffusionError, field_error, short_repr
 from impedance_diffusion.perception.base import PAPER_PROMPT, SceneDescription, check_image
 from impedance_diffusion.perception.parsing import parse_molmo_points, strip_point_tags
 
@@ -91,6 +95,11 @@ class MolmoConfig:
         """Whether ``model_id`` names an existing local folder."""
         return Path(self.model_id).expanduser().is_dir()
 
+    @property
+    def is_explicit_path(self) -> bool:
+        """Whether ``model_id`` is written as a path (absolute, or starting with ``.`` or ``~``), not a Hub id."""
+        return self.model_id.startswith((".", "~")) or Path(self.model_id).is_absolute()
+
 
 class MolmoReader:
     """Scene reader backed by Molmo-7B-O.
@@ -118,12 +127,21 @@ class MolmoReader:
     def _check_opt_in(self) -> None:
         cfg = self.config
         if not cfg.trust_remote_code:
+            where = "the local folder" if cfg.is_local else "its repository"
             raise field_error(
                 "MolmoConfig",
                 "trust_remote_code",
                 False,
-                f"loading {cfg.model_id} runs model code from its repository; set trust_remote_code=True "
-                "to allow it (and pin a revision)",
+                f"loading {short_repr(cfg.model_id, 60)} runs model code from {where}; set "
+                "trust_remote_code=True to allow it (and pin a revision for a Hub id)",
+            )
+        if cfg.is_local and not cfg.is_explicit_path:
+            raise field_error(
+                "MolmoConfig",
+                "model_id",
+                cfg.model_id,
+                "names both a Hub id and a folder under the working directory; write ./<folder> for the "
+                "folder or run elsewhere for the Hub model",
             )
         if not cfg.is_local and (cfg.revision is None or not _COMMIT_RE.match(cfg.revision)):
             raise field_error(
@@ -161,15 +179,17 @@ class MolmoReader:
             self._processor = AutoProcessor.from_pretrained(cfg.model_id, **kwargs)
             self._model = AutoModelForCausalLM.from_pretrained(cfg.model_id, **kwargs)
         except (OSError, ValueError) as exc:
+            model = short_repr(cfg.model_id, 60)
             hint = (
                 f"download it once with `huggingface-cli download {cfg.model_id} --revision {cfg.revision}` "
                 "or pass allow_download=True"
                 if not cfg.allow_download and not cfg.is_local
-                else str(exc)
+                else f"{type(exc).__name__} (details at debug level)"
             )
+            logger.debug("loading %s failed: %s", model, short_repr(str(exc), 300))
             raise ImpedanceDiffusionError(
-                f"cannot load {cfg.model_id} (revision {cfg.revision}) from the local files: {hint}"
-            ) from exc
+                f"cannot load {model} (revision {cfg.revision}) from the local files: {hint}"
+            ) from None
         self._model.eval()
         logger.info("loaded %s in %.1f s", cfg.model_id, time.perf_counter() - start)
 
