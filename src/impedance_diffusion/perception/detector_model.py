@@ -51,6 +51,12 @@ FORMAT_VERSION = 1
 #: The paper's five obstacle classes, in the order of the heatmap channels.
 DETECTOR_CLASSES: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human")
 _HEAT_PRIOR = 0.01  # initial heatmap probability (CenterNet's focal-loss bias prior)
+# Size limits, checked before any network is built (a checkpoint's config.json is untrusted input).
+MAX_DETECTOR_CHANNELS = 1024
+MAX_DETECTOR_LEVELS = 6
+MAX_CONVS_PER_LEVEL = 8
+MAX_DETECTOR_IMAGE_PX = 2048
+MAX_DETECTOR_CLASSES = 256
 
 
 @dataclass(frozen=True)
@@ -75,14 +81,16 @@ class DetectorConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "DetectorConfig"
-        check_int(src, "convs_per_level", self.convs_per_level, 0)
-        check_int(src, "head_channels", self.head_channels, 1)
-        chans = check_tuple(check_int, src, "channels", self.channels, 1)
+        check_int(src, "convs_per_level", self.convs_per_level, 0, MAX_CONVS_PER_LEVEL)
+        check_int(src, "head_channels", self.head_channels, 1, MAX_DETECTOR_CHANNELS)
+        chans = check_tuple(check_int, src, "channels", self.channels, 1, MAX_DETECTOR_CHANNELS)
+        if len(chans) > MAX_DETECTOR_LEVELS:
+            raise field_error(src, "channels", chans, f"must have at most {MAX_DETECTOR_LEVELS} levels")
         set_checked(self, "channels", chans)
         strides = [2 ** (k + 1) for k in range(len(chans))]
         if self.output_stride not in strides:
             raise field_error(src, "output_stride", self.output_stride, f"must be one of {strides}")
-        check_int(src, "image_size_px", self.image_size_px, 8)
+        check_int(src, "image_size_px", self.image_size_px, 8, MAX_DETECTOR_IMAGE_PX)
         if self.image_size_px % strides[-1]:
             raise field_error(
                 src,
@@ -91,6 +99,8 @@ class DetectorConfig(DictConfigMixin):
                 f"must be divisible by the deepest stride {strides[-1]}",
             )
         names = check_tuple(check_str, src, "class_names", self.class_names)
+        if len(names) > MAX_DETECTOR_CLASSES:
+            raise field_error(src, "class_names", names, f"must have at most {MAX_DETECTOR_CLASSES} classes")
         if len(set(names)) != len(names):
             raise field_error(src, "class_names", names, "must be distinct")
         set_checked(self, "class_names", names)
@@ -127,7 +137,8 @@ class DecodeConfig(DictConfigMixin):
     def __post_init__(self) -> None:
         src = "DecodeConfig"
         check_fields(self, check_range, ("score_threshold",), 0.0, 1.0, low_open=True, high_open=True)
-        check_fields(self, check_int, ("max_detections", "peak_kernel_cells"), 1)
+        check_int(src, "max_detections", self.max_detections, 1, 10_000)
+        check_int(src, "peak_kernel_cells", self.peak_kernel_cells, 1, 31)
         if self.peak_kernel_cells % 2 == 0:
             raise field_error(src, "peak_kernel_cells", self.peak_kernel_cells, "must be odd")
 

@@ -24,6 +24,16 @@ from impedance_diffusion.validation import (
 )
 
 SCHEDULERS = ("ddpm", "ddim", "dpm_solver")
+# Size limits, checked before any network is built (a checkpoint's config.json is untrusted input).
+MAX_CHANNELS = 1024  # widest UNet block
+MAX_LEVELS = 6  # resolution levels (entries of block_out_channels)
+MAX_LAYERS_PER_BLOCK = 4
+MAX_SAMPLE_SIZE_PX = 512
+MAX_TRAIN_TIMESTEPS = 10_000
+MAX_PARAMETERS = 200_000_000  # rough estimate of the UNet's weights (800 MB as float32)
+MAX_SAMPLER_STEPS = 1000
+MAX_CANDIDATES = 256
+MAX_BATCH_SIZE = 4096
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
 
 
@@ -69,13 +79,23 @@ class DiffusionModelConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "DiffusionModelConfig"
-        check_fields(self, check_int, ("layers_per_block", "norm_num_groups"), 1)
-        check_int(src, "num_train_timesteps", self.num_train_timesteps, 2)
-        chans = check_tuple(check_int, src, "block_out_channels", self.block_out_channels, 1)
+        check_int(src, "layers_per_block", self.layers_per_block, 1, MAX_LAYERS_PER_BLOCK)
+        check_int(src, "norm_num_groups", self.norm_num_groups, 1, MAX_CHANNELS)
+        check_int(src, "num_train_timesteps", self.num_train_timesteps, 2, MAX_TRAIN_TIMESTEPS)
+        chans = check_tuple(check_int, src, "block_out_channels", self.block_out_channels, 1, MAX_CHANNELS)
+        if len(chans) > MAX_LEVELS:
+            raise field_error(src, "block_out_channels", chans, f"must have at most {MAX_LEVELS} levels")
         set_checked(self, "block_out_channels", chans)
+        if self.approx_num_parameters > MAX_PARAMETERS:
+            raise field_error(
+                src,
+                "block_out_channels",
+                chans,
+                f"network too large (about {self.approx_num_parameters:.2e} weights > {MAX_PARAMETERS:.0e})",
+            )
         if any(c % self.norm_num_groups for c in chans):
             raise field_error(src, "norm_num_groups", self.norm_num_groups, "must divide every block width")
-        check_int(src, "sample_size", self.sample_size, 8)
+        check_int(src, "sample_size", self.sample_size, 8, MAX_SAMPLE_SIZE_PX)
         if self.sample_size % (2 ** (len(chans) - 1)):
             raise field_error(
                 src,
@@ -92,6 +112,13 @@ class DiffusionModelConfig(DictConfigMixin):
         check_choice(src, "beta_schedule", self.beta_schedule, BETA_SCHEDULES)
         sigmas = ("start_sigma_px", "goal_sigma_px", "trajectory_sigma_px")
         check_fields(self, check_positive, ("clip_sample_range", *sigmas))
+
+    @property
+    def approx_num_parameters(self) -> int:
+        """Rough number of UNet weights: the 3x3 convolutions of the ResNet blocks (about 2/3 of the real count)."""
+        layers = self.layers_per_block
+        convs = sum(9 * c * c * (2 * layers + 2 * (layers + 1)) for c in self.block_out_channels)
+        return int(convs + 36 * self.block_out_channels[-1] ** 2)
 
     @property
     def mask_channels(self) -> int:
@@ -129,7 +156,9 @@ class SamplerConfig(DictConfigMixin):
     def __post_init__(self) -> None:
         src = "SamplerConfig"
         check_choice(src, "scheduler", self.scheduler, SCHEDULERS)
-        check_fields(self, check_int, ("num_steps", "num_candidates", "max_batch_size"), 1)
+        check_int(src, "num_steps", self.num_steps, 1, MAX_SAMPLER_STEPS)
+        check_int(src, "num_candidates", self.num_candidates, 1, MAX_CANDIDATES)
+        check_int(src, "max_batch_size", self.max_batch_size, 1, MAX_BATCH_SIZE)
         check_int(src, "seed", self.seed, 0)
         check_fields(self, check_range, ("eta",), 0.0, 1.0)
         check_bool(src, "inpaint", self.inpaint)
