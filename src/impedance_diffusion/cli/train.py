@@ -1,8 +1,13 @@
-"""`impdiff train`: train (or resume) the top-view diffusion planner on a generated data set."""
+"""`impdiff train`: train (or resume) the top-view diffusion planner on a generated data set.
+
+Exit codes: 0 trained; 1 training diverged (a non-finite loss or weights; nothing non-finite is saved);
+2 bad input (including a resume with other settings, model or data than ``OUT/last``: use ``--overwrite``).
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
 
 from impedance_diffusion.cli.common import add_json_flag, emit_result
 from impedance_diffusion.errors import ConfigError
@@ -29,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--checkpoint-every", type=int, default=250, help="optimizer steps between checkpoints"
     )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    train.add_argument(
+        "--overwrite", action="store_true", help="delete OUT's checkpoints and logs and start again"
+    )
     add_json_flag(train)
     train.set_defaults(handler=cmd_train)
 
@@ -37,7 +45,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     from impedance_diffusion.data.torch_dataset import TopviewTorchDataset
     from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig
     from impedance_diffusion.training.config import TrainRunConfig
-    from impedance_diffusion.training.loop import train
+    from impedance_diffusion.training.loop import TrainingDivergedError, train
 
     try:
         channels = tuple(int(c) for c in args.channels.split(","))
@@ -55,7 +63,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     )
     train_set = TopviewTorchDataset(args.data, "train", limit=args.limit)
     val_set = TopviewTorchDataset(args.data, "val", limit=args.val_limit)
-    result = train(run, model_config, train_set, val_set, args.out)
+    try:
+        result = train(run, model_config, train_set, val_set, args.out, overwrite=args.overwrite)
+    except TrainingDivergedError as exc:  # the run itself failed: exit 1, not a bad-input 2
+        print(f"impdiff: error: {exc}", file=sys.stderr)
+        return 1
     summary = {
         "final_dir": str(result.final_dir),
         "global_step": result.global_step,

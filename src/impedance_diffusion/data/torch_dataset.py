@@ -19,6 +19,9 @@ class TopviewTorchDataset(Dataset):
         root: folder holding the split folders (``data/topview``).
         split: ``train``, ``val`` or ``test``.
         limit: use only the first ``limit`` samples (None = all).
+
+    Raises:
+        InputError: a missing or damaged split folder (one line naming the file).
     """
 
     def __init__(self, root: str | Path, split: str, limit: int | None = None) -> None:
@@ -27,6 +30,11 @@ class TopviewTorchDataset(Dataset):
 
     def __len__(self) -> int:
         return self._length
+
+    @property
+    def identity(self) -> dict:
+        """What this view holds: the split folder's manifest hash and the number of samples used."""
+        return {"manifest_sha256": self.reader.manifest_sha256, "samples": self._length}
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if not 0 <= index < self._length:

@@ -5,7 +5,11 @@ One process by default. Data-parallel: ``accelerate launch --multi_gpu --num_pro
 unless it is given an MPI setup).
 Every random draw is keyed by (seed, epoch) for the shuffling and (seed, step, rank) for the augmentation,
 timesteps and noise, so a run killed at any point and started again with the same command resumes from
-``out_dir/last`` and ends with the same weights as an unbroken run.
+``out_dir/last`` and ends with the same weights as an unbroken run. A resume with other run settings, another
+model configuration, other data (a data folder's manifest hash and the number of samples) or another number of
+processes is refused with one line naming what differs; ``overwrite=True`` starts the run folder again.
+A non-finite loss or non-finite weights stop the run (:class:`TrainingDivergedError`) before any checkpoint
+holding them is written.
 
 Checkpoints hold no pickles: ``last/`` is ``model/`` (an inference checkpoint), ``optimizer.safetensors``
 (AdamW moments) and ``training_state.json`` (counters, configs, optimizer hyperparameters). Accelerate's own
@@ -19,6 +23,7 @@ import json
 import logging
 import math
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +36,8 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm.auto import tqdm
 
 from impedance_diffusion.atomic_io import recover_dir, replace_dir_atomic
-from impedance_diffusion.errors import ConfigError, InputError
+from impedance_diffusion.data.manifest import first_difference
+from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, InputError, short_repr
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
 from impedance_diffusion.planning.diffusion.masks import GOAL_CHANNEL, START_CHANNEL, TRAJECTORY_CHANNEL
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
@@ -47,6 +53,20 @@ STATE_VERSION = 1
 _STREAM_TRAIN, _STREAM_SHUFFLE, _STREAM_VAL = 1, 2, 3
 METRICS_FIELDS = ("step", "epoch", "loss", "loss_traj", "loss_start", "loss_goal", "lr")
 VAL_FIELDS = ("epoch", "step", "val_loss", "val_loss_traj", "val_loss_start", "val_loss_goal")
+RUN_OUTPUTS = (
+    "last",
+    "final",
+    ".last.tmp",
+    ".last.old",
+    ".final.tmp",
+    ".final.old",
+    "metrics.csv",
+    "val.csv",
+)
+
+
+class TrainingDivergedError(ImpedanceDiffusionError):
+    """The loss or the weights became non-finite; training stopped and no checkpoint holds them."""
 
 
 @dataclass(frozen=True)
@@ -184,18 +204,84 @@ def _save_last(
     save_training_state(folder, optimizer, state)
 
 
-def _check_resumable(state: dict, run: TrainRunConfig, model_cfg: DiffusionModelConfig, world: int) -> None:
+_RESUME_HINT = "(use the same settings, another out_dir, or --overwrite to start again)"
+
+
+def _check_resumable(
+    state: dict, run: TrainRunConfig, model_cfg: DiffusionModelConfig, world: int, data: dict | None = None
+) -> None:
+    """Refuse to resume ``state`` with other run settings, model, data or process count (one line each).
+
+    Raises:
+        ConfigError: names the first differing setting and both values.
+    """
     saved_run, now_run = state["run"], run.to_dict()
     for key in sorted(set(saved_run) | set(now_run)):
         if key not in RESUME_FREE_FIELDS and _jsonable(saved_run.get(key)) != _jsonable(now_run.get(key)):
             raise ConfigError(
-                f"cannot resume: run setting '{key}' was {saved_run.get(key)!r}, now "
-                f"{now_run.get(key)!r} (use another out_dir or the same settings)"
+                f"cannot resume: run setting '{key}' was {short_repr(saved_run.get(key))}, now "
+                f"{short_repr(now_run.get(key))} {_RESUME_HINT}"
             )
-    if state["model"] != _jsonable(model_cfg.to_dict()):
-        raise ConfigError("cannot resume: the model configuration differs from the checkpoint's")
+    diff = first_difference(state["model"], _jsonable(model_cfg.to_dict()))
+    if diff is not None:
+        raise ConfigError(
+            f"cannot resume: the model configuration differs from the checkpoint's: field '{diff[0]}' was "
+            f"{short_repr(diff[1])}, now {short_repr(diff[2])} {_RESUME_HINT}"
+        )
     if state["world_size"] != world:
         raise ConfigError(f"cannot resume: checkpoint ran on {state['world_size']} processes, now {world}")
+    if data is not None and "data" in state:  # checkpoints written before data identities were kept: skipped
+        diff = first_difference(state["data"], _jsonable(data))
+        if diff is not None:
+            raise ConfigError(
+                f"cannot resume: the data differ from the checkpoint's: '{diff[0]}' was {short_repr(diff[1])}, "
+                f"now {short_repr(diff[2])} {_RESUME_HINT}"
+            )
+
+
+def dataset_identity(dataset: Dataset | None) -> dict | None:
+    """What a resumed run must train on again: the dataset's ``identity`` (a dict) if it has one, plus its size."""
+    if dataset is None:
+        return None
+    identity = getattr(dataset, "identity", None)
+    return {**(identity if isinstance(identity, dict) else {}), "samples": len(dataset)}
+
+
+def wipe_run(out: Path) -> None:
+    """Delete a run folder's outputs (``last`` first, moved aside in one rename: never left half deleted)."""
+    for name in RUN_OUTPUTS:
+        path = out / name
+        if path.is_dir():
+            trash = out / f".{name.lstrip('.')}.wipe-{os.getpid()}"
+            shutil.rmtree(trash, ignore_errors=True)
+            os.replace(path, trash)
+            shutil.rmtree(trash)
+        elif path.exists():
+            path.unlink()
+
+
+def _all_finite(values: torch.Tensor, accelerator: Accelerator) -> bool:
+    """True when every element of ``values`` is finite on every process (one small all-reduce when parallel)."""
+    bad = (~torch.isfinite(values.detach())).any().float().reshape(1)
+    if accelerator.num_processes > 1:
+        bad = accelerator.reduce(bad.to(accelerator.device), reduction="sum")
+    return float(bad.sum()) == 0.0
+
+
+def _weights_finite(model: torch.nn.Module) -> bool:
+    return all(bool(torch.isfinite(p.detach()).all()) for p in model.parameters())
+
+
+def _diverged(step: int, what: str, saved_step: int | None, run: TrainRunConfig) -> TrainingDivergedError:
+    kept = (
+        "no checkpoint was written"
+        if saved_step is None
+        else f"the last checkpoint is from step {saved_step}"
+    )
+    return TrainingDivergedError(
+        f"training stopped at step {step}: {what} not finite (learning rate {run.learning_rate:g}); "
+        f"nothing non-finite was saved, {kept}"
+    )
 
 
 def _jsonable(value: Any) -> Any:
@@ -262,6 +348,7 @@ def train(
     dataset_val: Dataset | None,
     out_dir: str | os.PathLike,
     sampler_defaults: SamplerConfig | None = None,
+    overwrite: bool = False,
 ) -> TrainResult:
     """Train (or resume training) the denoiser; writes ``out_dir/{last,final}``, ``metrics.csv``, ``val.csv``.
 
@@ -272,14 +359,16 @@ def train(
         dataset_val: same format, or None to skip validation.
         out_dir: run folder; when it holds ``last/`` the run resumes from it.
         sampler_defaults: sampler settings written into the final checkpoint.
+        overwrite: delete the run folder's checkpoints and logs first and start from step 0.
 
     Returns:
         A :class:`TrainResult`.
 
     Raises:
         InputError: malformed or too small datasets.
-        ConfigError: resuming with different settings.
+        ConfigError: resuming with different settings, model configuration, data or process count.
         CheckpointError: unreadable ``last/`` checkpoint.
+        TrainingDivergedError: the loss or the weights became non-finite (nothing non-finite is saved).
     """
     run = run_config
     out = Path(out_dir)
@@ -297,8 +386,11 @@ def train(
     total = per_epoch * run.epochs if run.max_steps is None else min(per_epoch * run.epochs, run.max_steps)
 
     last, final = out / "last", out / "final"
+    data = {"train": dataset_identity(dataset_train), "val": dataset_identity(dataset_val)}
     if main:
         out.mkdir(parents=True, exist_ok=True)
+        if overwrite:
+            wipe_run(out)
         recover_dir(last)
     accelerator.wait_for_everyone()
     resume = (last / "training_state.json").is_file()
@@ -312,7 +404,7 @@ def train(
     state = {"global_step": 0, "epoch": 0, "batch_in_epoch": 0}
     if resume:
         saved = load_training_state(last, optimizer, STATE_TYPE, STATE_VERSION)
-        _check_resumable(saved, run, model_config, world)
+        _check_resumable(saved, run, model_config, world, data)
         state = {k: saved[k] for k in state}
         logger.info("resuming from %s at step %d (epoch %d)", last, state["global_step"], state["epoch"])
     if main:
@@ -322,7 +414,12 @@ def train(
     model.train()
     scheduler = make_train_scheduler(model_config)
 
+    saved_step: int | None = state["global_step"] if resume else None
+
     def checkpoint(epoch: int, batch_in_epoch: int) -> None:
+        nonlocal saved_step
+        if not _weights_finite(accelerator.unwrap_model(model)):
+            raise _diverged(step, "the weights are", saved_step, run)
         st = {
             "type": STATE_TYPE,
             "format_version": STATE_VERSION,
@@ -332,12 +429,14 @@ def train(
             "world_size": world,
             "run": run.to_dict(),
             "model": model_config.to_dict(),
+            "data": data,
         }
         if main:
             replace_dir_atomic(
                 last, lambda tmp: _save_last(tmp, accelerator.unwrap_model(model), optimizer, st)
             )
         accelerator.wait_for_everyone()
+        saved_step = step
 
     step, val, t_start, samples = state["global_step"], None, time.perf_counter(), 0
     bar = tqdm(total=total, initial=step, desc="train", disable=not (run.progress and main), unit="step")
@@ -357,6 +456,8 @@ def train(
             loss, parts = diffusion_loss(
                 _forward(model, inp, accelerator.device), inp["x0"].to(accelerator.device), run
             )
+            if not _all_finite(loss, accelerator):
+                raise _diverged(step + 1, f"the loss ({float(loss.detach())}) is", saved_step, run)
             accelerator.backward(loss)
             if run.grad_clip_norm > 0:
                 accelerator.clip_grad_norm_(model.parameters(), run.grad_clip_norm)
@@ -400,6 +501,8 @@ def train(
     elapsed = time.perf_counter() - t_start
     if val is None:
         val = _last_val(out / "val.csv")
+    if step > state["global_step"] and not _weights_finite(accelerator.unwrap_model(model)):
+        raise _diverged(step, "the weights are", saved_step, run)  # every process: the weights are the same
     if main and (step > state["global_step"] or not (final / "config.json").is_file()):
         unwrapped = accelerator.unwrap_model(model)
         extra = {
