@@ -1,4 +1,4 @@
-"""The world verbs: `impdiff scenario validate|render`, `impdiff data generate`."""
+"""The world verbs: `impdiff scenario validate|render`, `impdiff data generate|verify`."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from impedance_diffusion.world.scenario_io import load_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Register `scenario` (validate, render) and `data` (generate)."""
+    """Register `scenario` (validate, render) and `data` (generate, verify)."""
     scenario = sub.add_parser("scenario", help="validate or render scenario files")
     verbs = scenario.add_subparsers(dest="scenario_verb", required=True, metavar="VERB")
     validate = verbs.add_parser(
@@ -52,8 +52,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--seed", type=int, default=0, help="base seed")
     gen.add_argument("--workers", type=int, default=2, help="worker processes")
     gen.add_argument("--shard-size", type=int, default=250, help="samples per shard")
+    gen.add_argument(
+        "--overwrite", action="store_true", help="delete the split(s) and generate them from scratch"
+    )
     add_json_flag(gen)
     gen.set_defaults(handler=cmd_data_generate)
+    verify = data_verbs.add_parser(
+        "verify", help="check a data folder's manifests, shards and checksums (exit 0 ok, 1 damaged)"
+    )
+    verify.add_argument("dir", help="data folder (or one split folder)")
+    add_json_flag(verify)
+    verify.set_defaults(handler=cmd_data_verify)
 
 
 def cmd_scenario_validate(args: argparse.Namespace) -> int:
@@ -112,14 +121,31 @@ def cmd_scenario_render(args: argparse.Namespace) -> int:
 
 
 def cmd_data_generate(args: argparse.Namespace) -> int:
-    from impedance_diffusion.data.generate import DEFAULT_SPLIT_SIZES, GenerateConfig, generate_split
+    from impedance_diffusion.data.generate import (
+        DEFAULT_SPLIT_SIZES,
+        GenerateConfig,
+        check_resumable,
+        generate_split,
+    )
 
     splits = list(DEFAULT_SPLIT_SIZES) if args.split == "all" else [args.split]
+    configs = [
+        GenerateConfig(
+            split,
+            args.n if args.n is not None else DEFAULT_SPLIT_SIZES[split],
+            seed=args.seed,
+            shard_size=args.shard_size,
+            workers=args.workers,
+        )
+        for split in splits
+    ]
+    if not args.overwrite:  # refuse before any split is touched
+        for config in configs:
+            check_resumable(args.out, config)
     result = {}
-    for split in splits:
-        n = args.n if args.n is not None else DEFAULT_SPLIT_SIZES[split]
-        config = GenerateConfig(split, n, seed=args.seed, shard_size=args.shard_size, workers=args.workers)
-        manifest = generate_split(args.out, config)
+    for config in configs:
+        split = config.split
+        manifest = generate_split(args.out, config, overwrite=args.overwrite)
         result[split] = {k: manifest[k] for k in ("num_samples", "num_shards", "scene_mix")}
         if not args.json:  # one line per split as it is done
             print(
@@ -129,3 +155,11 @@ def cmd_data_generate(args: argparse.Namespace) -> int:
     if args.json:
         emit_result(args, {"out_dir": args.out, "splits": result})
     return 0
+
+
+def cmd_data_verify(args: argparse.Namespace) -> int:
+    from impedance_diffusion.data.verify import verify_data_folder
+
+    report = verify_data_folder(args.dir)
+    emit_result(args, report.to_dict(), "\n".join([*report.problems, report.summary()]))
+    return 0 if report.ok else 1
