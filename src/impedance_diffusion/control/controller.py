@@ -55,7 +55,13 @@ from impedance_diffusion.control.obstacle_impedance import (
 from impedance_diffusion.control.parameter_source import LinkLike, ParametersLike, ParameterSource
 from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.swarm_state import SwarmState
-from impedance_diffusion.validation import check_fields, check_instance, check_int, check_positive, check_str
+from impedance_diffusion.validation import (
+    check_fields,
+    check_instance,
+    check_int,
+    check_range,
+    check_str,
+)
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
 
@@ -63,6 +69,8 @@ logger = logging.getLogger(__name__)
 
 _WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 
+#: Highest control rate accepted (Hz); a flight's log holds max_time_s x rate steps.
+MAX_CONTROL_RATE_HZ = 500.0
 #: Deflection horizon of the default controller (see ``obstacle_impedance``); None would be the paper's dt.
 DEFAULT_DEFLECTION_HORIZON_S = 0.30
 #: Safety clearance of follower targets from obstacle surfaces in the default controller (m).
@@ -101,7 +109,7 @@ class ControllerConfig:
     safety_rounds: int = 2
 
     def __post_init__(self) -> None:
-        check_fields(self, check_positive, ("control_rate_hz",))
+        check_fields(self, check_range, ("control_rate_hz",), 0.0, MAX_CONTROL_RATE_HZ, low_open=True)
         check_fields(self, check_instance, ("apf",), APFConfig)
         check_fields(self, check_instance, ("formation",), FormationConfig)
         check_fields(self, check_instance, ("obstacle_impedance",), ObstacleImpedanceConfig)

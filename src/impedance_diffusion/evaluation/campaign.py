@@ -27,12 +27,15 @@ from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, fie
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.planning.base import Planner
 from impedance_diffusion.planning.scenario_planning import plan_on_scenario
-from impedance_diffusion.validation import check_choice, check_int, check_non_negative, set_checked
+from impedance_diffusion.validation import check_choice, check_int, check_range, set_checked
 from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario
 from impedance_diffusion.yaml_io import read_yaml
 
 logger = logging.getLogger(__name__)
+
+MAX_CAMPAIGN_RUNS = 1000
+"""Most runs per configuration of one campaign."""
 
 #: The paper's execution results (P1 = top-view planner), for the report.
 PAPER_RESULTS = {
@@ -77,7 +80,7 @@ class CampaignConfig:
         if not isinstance(self.flight, FlightConfig):
             raise field_error("CampaignConfig", "flight", self.flight, "must be a FlightConfig")
         for name in ("pose_noise_m", "start_jitter_m"):
-            set_checked(self, name, check_non_negative("CampaignConfig", name, getattr(self, name)))
+            set_checked(self, name, check_range("CampaignConfig", name, getattr(self, name), 0.0, 10.0))
         check_choice("CampaignConfig", "write_flights", self.write_flights, ("none", "first", "all"))
 
 
@@ -208,7 +211,8 @@ def run_campaign(
     Returns:
         The summary (as written to ``summary.json``).
     """
-    check_int("run_campaign", "runs", runs, 1)
+    check_int("run_campaign", "runs", runs, 1, MAX_CAMPAIGN_RUNS)
+    check_int("run_campaign", "seed", seed, 0)
     config = config or CampaignConfig()
     if parameters is None:
         from impedance_diffusion.retrieval.database import default_parameter_table

@@ -42,8 +42,7 @@ from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import (
     check_bool,
     check_int,
-    check_non_negative,
-    check_positive,
+    check_range,
     set_checked,
 )
 from impedance_diffusion.world.obstacle_field import ObstacleField
@@ -51,6 +50,13 @@ from impedance_diffusion.world.polyline import as_polyline
 from impedance_diffusion.world.scenario import Scenario
 
 logger = logging.getLogger(__name__)
+
+MAX_FLIGHT_TIME_S = 3600.0
+"""Longest flight time limit accepted (s)."""
+MAX_FLIGHT_STEPS = 360_000
+"""Most control steps of one flight (max_time_s x control rate): the flight log is allocated for all of them."""
+MAX_START_JITTER_M = 10.0
+"""Largest start jitter accepted (m)."""
 
 
 @dataclass(frozen=True)
@@ -89,9 +95,22 @@ class FlightConfig:
         ):
             if not isinstance(getattr(self, name), kind):
                 raise field_error("FlightConfig", name, getattr(self, name), f"must be a {kind.__name__}")
-        set_checked(self, "max_time_s", check_positive("FlightConfig", "max_time_s", self.max_time_s))
+        max_time_s = check_range(
+            "FlightConfig", "max_time_s", self.max_time_s, 0.0, MAX_FLIGHT_TIME_S, low_open=True
+        )
+        set_checked(self, "max_time_s", max_time_s)
+        steps = max_time_s * self.controller.control_rate_hz
+        if steps > MAX_FLIGHT_STEPS:
+            raise field_error(
+                "FlightConfig",
+                "max_time_s",
+                max_time_s,
+                f"x control rate {self.controller.control_rate_hz} Hz is over {MAX_FLIGHT_STEPS} control steps",
+            )
         set_checked(
-            self, "start_jitter_m", check_non_negative("FlightConfig", "start_jitter_m", self.start_jitter_m)
+            self,
+            "start_jitter_m",
+            check_range("FlightConfig", "start_jitter_m", self.start_jitter_m, 0.0, MAX_START_JITTER_M),
         )
         for name in ("stop_on_collision", "write_plots", "write_animation"):
             check_bool("FlightConfig", name, getattr(self, name))

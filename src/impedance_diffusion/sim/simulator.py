@@ -25,13 +25,15 @@ from impedance_diffusion.validation import (
     check_fields,
     check_instance,
     check_non_negative,
-    check_positive,
     check_range,
 )
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
 
 logger = logging.getLogger(__name__)
+
+MAX_PHYSICS_RATE_HZ = 10_000.0
+"""Highest integration rate accepted (Hz)."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class SimulatorConfig:
     dropout_probability: float = 0.0
 
     def __post_init__(self) -> None:
-        check_fields(self, check_positive, ("physics_rate_hz",))
+        check_fields(self, check_range, ("physics_rate_hz",), 0.0, MAX_PHYSICS_RATE_HZ, low_open=True)
         check_fields(self, check_instance, ("dynamics",), DynamicsConfig)
         check_fields(
             self, check_non_negative, ("drone_radius_m", "pose_noise_m", "velocity_noise_m_s", "latency_s")
