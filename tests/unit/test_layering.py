@@ -27,6 +27,7 @@ FOUNDATION = (
     "text",
     "swarm_state",
     "yaml_io",
+    "image_io",
 )
 """Root helpers and shared types every layer may use."""
 
@@ -41,6 +42,7 @@ LAYERS: dict[str, tuple[str, ...]] = {
     "assets": ("errors",),
     "swarm_state": ("errors",),
     "yaml_io": ("errors",),
+    "image_io": ("errors",),
     "world": FOUNDATION,
     "scenes": ("world",),
     "planning": ("world",),  # planning.diffusion included
