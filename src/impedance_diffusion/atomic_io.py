@@ -1,6 +1,12 @@
 """Atomic file writes: a temporary file in the same folder, then ``os.replace``.
 
 A reader never sees a half-written file, and a killed writer leaves at most a stray ``*.tmp`` file behind.
+A write that fails (a full disk, a read-only folder, a folder where the file belongs...) removes its temporary
+file and raises :class:`~impedance_diffusion.errors.OutputError`, one line naming the path.
+
+:func:`prepare_output_dir` and :func:`prepare_output_file` check an output path before any expensive work: they
+create missing parent folders (as ``mkdir -p`` does), refuse a file where a folder is expected and the reverse,
+and prove the folder writable by creating and removing a temporary file in it.
 
 Files come out with the mode a plain ``open(path, "w")`` would give them (``0o666 & ~umask``: 0644 under the
 usual umask 022) and folders with ``0o777 & ~umask``, not the private 0600 that :func:`tempfile.mkstemp`
@@ -18,8 +24,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from impedance_diffusion.errors import OutputError
+
 _UMASK_LOCK = threading.Lock()
 _PROC_STATUS = Path("/proc/self/status")
+TEMP_SUFFIX = ".tmp"
+"""Every temporary file of this module is named ``.<name>.<random>.tmp`` in the target's folder."""
 
 
 def current_umask() -> int:
@@ -51,6 +61,96 @@ def dir_mode() -> int:
     return 0o777 & ~current_umask()
 
 
+def os_error_reason(exc: OSError) -> str:
+    """The system's words for ``exc`` (``'No space left on device'``), never the text of a file."""
+    return exc.strerror or type(exc).__name__
+
+
+def output_error(path: str | Path, exc: OSError, action: str = "cannot write") -> OutputError:
+    """An :class:`OutputError` ``"{path}: {action}: {reason}"`` for an ``OSError`` met while writing ``path``."""
+    if isinstance(exc, OutputError):
+        return exc
+    return OutputError(f"{path}: {action}: {os_error_reason(exc)}")
+
+
+def _make_dirs(path: Path, what: str, named: Path | None = None) -> None:
+    """``mkdir -p path`` with one-line errors naming ``named`` (default ``path``): a parent that is a file, a
+    read-only or missing location."""
+    named = named or path
+    try:
+        for parent in (path, *path.parents):
+            if parent.exists() or parent.is_symlink():
+                if not parent.is_dir():
+                    if parent == named:
+                        raise OutputError(f"{named}: the {what} is a file, not a folder")
+                    raise OutputError(f"{named}: {parent} is a file, not a folder")
+                break
+        path.mkdir(parents=True, exist_ok=True)
+    except OutputError:
+        raise
+    except OSError as exc:
+        raise output_error(named, exc, f"cannot create the {what}") from None
+
+
+def _probe_writable(folder: Path, what: str) -> None:
+    """Create and remove a temporary file in ``folder``; OutputError when the system refuses."""
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".impdiff-probe.", suffix=TEMP_SUFFIX, dir=folder)
+    except OSError as exc:
+        raise output_error(folder, exc, f"the {what} is not writable") from None
+    os.close(fd)
+    Path(tmp).unlink(missing_ok=True)
+
+
+def prepare_output_dir(path: str | Path, what: str = "output folder", private: bool = False) -> Path:
+    """Make sure ``path`` is a writable folder before any expensive work writes into it.
+
+    Missing parents are created (like ``mkdir -p``); a parent or ``path`` that is a file is an error, as is a
+    folder the system will not let this process write to (proved with a temporary file, so it holds for root
+    and for read-only mounts alike).
+
+    Args:
+        path: the output folder.
+        what: what the folder is, for the message (e.g. ``"--out"``).
+        private: create a missing folder readable by its owner only (0700, see :func:`make_private_dir`).
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        OutputError: one line naming the path and what is wrong.
+    """
+    path = Path(path)
+    if private and not path.exists():
+        _make_dirs(path.parent, what)
+        try:
+            make_private_dir(path)
+        except OSError as exc:
+            raise output_error(path, exc, f"cannot create the {what}") from None
+    else:
+        _make_dirs(path, what)
+    _probe_writable(path, what)
+    return path
+
+
+def prepare_output_file(path: str | Path, what: str = "output file") -> Path:
+    """Make sure the file ``path`` can be written (atomically) before any expensive work produces it.
+
+    The parent folder is created when missing; ``path`` must not be a folder, and its folder must be writable.
+
+    Raises:
+        OutputError: one line naming the path and what is wrong.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: the {what} is a folder, not a file")
+    if path.name in ("", ".", ".."):
+        raise OutputError(f"{path}: the {what} names no file")
+    _make_dirs(path.parent, f"folder of the {what}", named=path)
+    _probe_writable(path.parent, f"folder of the {what}")
+    return path
+
+
 def make_private_dir(path: str | Path) -> Path:
     """Create the folder ``path`` readable by its owner only (0700); parents follow the umask.
 
@@ -67,10 +167,20 @@ def make_private_dir(path: str | Path) -> Path:
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (parent folders are created); the file gets :func:`file_mode`."""
+    """Write ``data`` to ``path`` atomically (parent folders are created); the file gets :func:`file_mode`.
+
+    Raises:
+        OutputError: the file cannot be written (full disk, read-only folder, a folder in the way, ...); the
+            temporary file is removed and ``path`` is left as it was.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise OutputError(f"{path}: cannot write: is a folder, not a file")
+    _make_dirs(path.parent, "folder", named=path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_SUFFIX, dir=path.parent)
+    except OSError as exc:
+        raise output_error(path, exc) from None
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
@@ -78,6 +188,9 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise output_error(path, exc) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -101,12 +214,21 @@ def replace_dir_atomic(target: str | Path, write: Callable[[Path], None]) -> Non
     target = Path(target)
     tmp, old = target.with_name(f".{target.name}.tmp"), target.with_name(f".{target.name}.old")
     shutil.rmtree(tmp, ignore_errors=True)
-    write(tmp)
-    os.chmod(tmp, dir_mode())
-    if target.exists():
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-    os.replace(tmp, target)
+    try:
+        write(tmp)
+        os.chmod(tmp, dir_mode())
+        if target.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(target, old)
+        os.replace(tmp, target)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.is_dir() and not target.exists():
+            os.replace(old, target)
+        raise output_error(target, exc) from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     shutil.rmtree(old, ignore_errors=True)
 
 

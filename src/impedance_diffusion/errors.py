@@ -29,6 +29,14 @@ class BackendError(ImpedanceDiffusionError):
     """A flight backend failed (connection, stale poses, safety stop)."""
 
 
+class OutputError(ImpedanceDiffusionError, OSError):
+    """An output path cannot be written: a read-only or missing folder, a file where a folder belongs (or the
+    reverse), a full disk.
+
+    It is also an :class:`OSError`, so code that already treats a failed write as an ``OSError`` keeps doing so.
+    """
+
+
 MAX_VALUE_REPR_CHARS = 80
 """Longest rendering of a bad value in an error message; longer ones are cut and end in ``...``."""
 
