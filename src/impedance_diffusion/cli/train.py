@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from impedance_diffusion.cli.common import add_json_flag, emit_result
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,7 +50,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         channels = tuple(int(c) for c in args.channels.split(","))
     except ValueError:
-        raise ConfigError(f"--channels = {args.channels!r}: expected comma-separated integers") from None
+        raise ConfigError(
+            f"--channels = {short_repr(args.channels)}: expected comma-separated integers"
+        ) from None
     model_config = DiffusionModelConfig(block_out_channels=channels)
     run = TrainRunConfig(
         epochs=args.epochs,

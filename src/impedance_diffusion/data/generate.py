@@ -36,7 +36,8 @@ from impedance_diffusion.data.manifest import (
 from impedance_diffusion.data.sample import GENERATOR_VERSION, TopviewSampleConfig, make_topview_sample
 from impedance_diffusion.data.shards import SHARD_META, read_scenes, shard_name, shard_problem, write_shard
 from impedance_diffusion.data.workers import orphan_safe_pool
-from impedance_diffusion.errors import ConfigError, InputError
+from impedance_diffusion.errors import InputError
+from impedance_diffusion.validation import check_choice, check_int
 
 logger = logging.getLogger(__name__)
 
@@ -44,6 +45,11 @@ logger = logging.getLogger(__name__)
 DEFAULT_SPLIT_SIZES: dict[str, int] = {"train": 10_000, "val": 1_500, "test": 1_647}
 _SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
 _SPLIT_ENTRY = re.compile(r"(manifest\.json|generation\.json|shard_\d{5}|shard_\d{5}\.tmp-\d+|\..*\.tmp)")
+
+
+MAX_SAMPLES_PER_SPLIT = 10_000_000
+MAX_SHARD_SIZE = 100_000
+MAX_WORKERS = 64
 
 
 @dataclass(frozen=True)
@@ -58,18 +64,11 @@ class GenerateConfig:
     sample: TopviewSampleConfig = TopviewSampleConfig()
 
     def __post_init__(self) -> None:
-        if self.split not in _SPLIT_CODES:
-            raise ConfigError(
-                f"generate: field 'split' = {self.split!r}: must be one of {list(_SPLIT_CODES)}"
-            )
-        if self.num_samples < 1:
-            raise ConfigError(f"generate: field 'n' = {self.num_samples!r}: must be >= 1")
-        if self.shard_size < 1:
-            raise ConfigError(f"generate: field 'shard_size' = {self.shard_size!r}: must be >= 1")
-        if self.workers < 1:
-            raise ConfigError(f"generate: field 'workers' = {self.workers!r}: must be >= 1")
-        if self.seed < 0:
-            raise ConfigError(f"generate: field 'seed' = {self.seed!r}: must be >= 0")
+        check_choice("generate", "split", self.split, tuple(_SPLIT_CODES))
+        check_int("generate", "n", self.num_samples, 1, MAX_SAMPLES_PER_SPLIT)
+        check_int("generate", "shard_size", self.shard_size, 1, MAX_SHARD_SIZE)
+        check_int("generate", "workers", self.workers, 1, MAX_WORKERS)
+        check_int("generate", "seed", self.seed, 0)
 
     @property
     def num_shards(self) -> int:

@@ -9,6 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from impedance_diffusion.data.shards import ShardReader
+from impedance_diffusion.validation import check_int, check_optional
 
 
 class TopviewTorchDataset(Dataset):
@@ -25,6 +26,7 @@ class TopviewTorchDataset(Dataset):
     """
 
     def __init__(self, root: str | Path, split: str, limit: int | None = None) -> None:
+        check_optional(check_int, "TopviewTorchDataset", "limit", limit, 0)
         self.reader = ShardReader(Path(root) / split)
         self._length = len(self.reader) if limit is None else min(limit, len(self.reader))
 

@@ -19,6 +19,7 @@ from impedance_diffusion.errors import InputError
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
 from impedance_diffusion.planning.benchmarks import list_movingai_pairs, read_movingai_map
 from impedance_diffusion.planning.scenario_planning import reference_plan, scenario_camera, start_goal_px
+from impedance_diffusion.validation import check_int, check_optional
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
@@ -60,6 +61,7 @@ class PlannerCase:
 
 def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = None) -> list[PlannerCase]:
     """The first ``n`` samples of a generated split."""
+    check_optional(check_int, "cases_from_split", "n", n, 1)
     reader = ShardReader(Path(data_dir) / split)
     count = len(reader) if n is None else min(n, len(reader))
     cases = []

@@ -12,7 +12,6 @@ from impedance_diffusion.validation import (
     check_int,
     check_non_negative,
     check_optional,
-    check_positive,
     check_range,
     check_tuple,
     set_checked,
@@ -22,6 +21,9 @@ LR_SCHEDULES = ("cosine", "constant")
 MIXED_PRECISION = ("no", "fp16", "bf16")
 
 # Fields that may change between an interrupted run and its resumption without changing the result.
+MAX_EPOCHS = 100_000
+MAX_BATCH_SIZE = 65_536
+MAX_WORKERS = 64
 RESUME_FREE_FIELDS = frozenset({"num_workers", "progress", "log_every_steps", "checkpoint_every_steps"})
 
 
@@ -80,11 +82,13 @@ class TrainRunConfig(DictConfigMixin):
 
     def __post_init__(self) -> None:
         src = "TrainRunConfig"
-        counts = ("epochs", "batch_size", "checkpoint_every_steps", "log_every_steps", "val_batch_size")
-        check_fields(self, check_int, counts, 1)
-        check_fields(self, check_int, ("warmup_steps", "seed", "num_workers"), 0)
+        check_int(src, "epochs", self.epochs, 1, MAX_EPOCHS)
+        check_fields(self, check_int, ("batch_size", "val_batch_size"), 1, MAX_BATCH_SIZE)
+        check_fields(self, check_int, ("checkpoint_every_steps", "log_every_steps"), 1)
+        check_fields(self, check_int, ("warmup_steps", "seed"), 0)
+        check_int(src, "num_workers", self.num_workers, 0, MAX_WORKERS)
         check_optional(check_int, src, "max_steps", self.max_steps, 1)
-        check_fields(self, check_positive, ("learning_rate",))
+        check_fields(self, check_range, ("learning_rate",), 0.0, 1.0, low_open=True)
         weights = (
             "weight_decay",
             "grad_clip_norm",
