@@ -194,6 +194,13 @@ def load_diffusion_planner(args: argparse.Namespace, pixels_to_metres=None):
     )
 
 
+def seeded_rng(seed: int, option: str = "--seed") -> np.random.Generator:
+    """``numpy.random.default_rng(seed)`` for a seed given on the command line (must be in [0, 2**63 - 1])."""
+    from impedance_diffusion.validation import check_int
+
+    return np.random.default_rng(check_int("command line", option, seed, 0, error=InputError))
+
+
 def parse_pixel(text: str | None, name: str) -> tuple[float, float]:
     """``'u,v'`` -> ``(u_px, v_px)``; ``name`` is the option, for the error message."""
     if text is None:

@@ -10,8 +10,6 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from impedance_diffusion.assets import demo_scenario
 from impedance_diffusion.atomic_io import write_json_atomic
 from impedance_diffusion.cli.common import (
@@ -21,6 +19,7 @@ from impedance_diffusion.cli.common import (
     emit_result,
     make_cli_planner,
     save_png,
+    seeded_rng,
 )
 from impedance_diffusion.errors import InputError
 
@@ -53,6 +52,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from impedance_diffusion.world.render import render_topview
     from impedance_diffusion.world.scenario_io import load_scenario
 
+    rng = seeded_rng(args.seed)
     if not Path(args.scenario).is_file():
         raise InputError(f"{args.scenario}: demo scenario not found")
     out = Path(args.out)
@@ -75,9 +75,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"{summary['collision_ratio']:.3f}, {plan.inference_ms:.0f} ms"
     )
 
-    result = fly(
-        scenario, plan.path_m, perception.parameters, FlightConfig(), out, np.random.default_rng(args.seed)
-    )
+    result = fly(scenario, plan.path_m, perception.parameters, FlightConfig(), out, rng)
     keys = ("success", "failure_reason", "time_to_goal_s", "collisions", "min_inter_drone_m")
     emit_result(
         args,

@@ -7,8 +7,6 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_json_flag,
@@ -16,6 +14,7 @@ from impedance_diffusion.cli.common import (
     diffusion_settings,
     emit_result,
     make_cli_planner,
+    seeded_rng,
 )
 from impedance_diffusion.errors import ConfigError
 
@@ -79,8 +78,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from impedance_diffusion.pipeline import MissionConfig, run_mission
     from impedance_diffusion.world.scenario_io import load_scenario
 
-    scenario = _with_followers(load_scenario(args.scenario), args.followers)
+    rng = seeded_rng(args.seed)
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
+    scenario = _with_followers(load_scenario(args.scenario), args.followers)
     checkpoint, sampler = diffusion_settings(args)
     config = MissionConfig(
         planner=args.planner,
@@ -90,7 +90,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         checkpoint=checkpoint,
         sampler=sampler,
     )
-    result = run_mission(scenario, config, out_dir=args.out, rng=np.random.default_rng(args.seed))
+    result = run_mission(scenario, config, out_dir=args.out, rng=rng)
     metrics = result.flight.metrics
     keys = ("success", "failure_reason", "time_to_goal_s", "collisions")
     brief = {k: metrics[k] for k in keys if k in metrics}
