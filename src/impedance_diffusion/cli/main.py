@@ -17,7 +17,7 @@ from importlib import metadata
 from impedance_diffusion.cli import demo, fly, plan, rag, train, world
 from impedance_diffusion.cli import eval as evaluation
 from impedance_diffusion.cli.common import RESULT_STREAM, CliParser
-from impedance_diffusion.errors import ImpedanceDiffusionError
+from impedance_diffusion.errors import ImpedanceDiffusionError, short_repr
 
 PACKAGE_LOGGER = "impedance_diffusion"
 THIRD_PARTY_LOGGERS = (
@@ -107,8 +107,24 @@ def configure_logging(verbose: bool, quiet: bool) -> None:
     logging.getLogger(PACKAGE_LOGGER).setLevel(level)
 
 
+def non_utf8_argument(argv: Sequence[str]) -> str | None:
+    """The error message for the first argument that is not valid UTF-8 (undecodable bytes), or None."""
+    for i, arg in enumerate(argv, start=1):
+        try:
+            arg.encode("utf-8")
+        except UnicodeEncodeError:
+            shown = arg.encode("utf-8", "replace").decode("utf-8")
+            return f"argument {i} ({short_repr(shown, 60)}) is not valid UTF-8"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run `impdiff` on ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    bad = non_utf8_argument(argv)
+    if bad is not None:
+        print(f"impdiff: error: {bad}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     verbose, quiet = getattr(args, "verbose", False), getattr(args, "quiet", False)
