@@ -10,12 +10,13 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import math
 import sys
 from typing import Any
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError, InputError
+from impedance_diffusion.errors import ConfigError, InputError, short_repr
 
 PLANNERS = ("diffusion", "astar")
 DEFAULT_PLANNER = "diffusion"
@@ -208,8 +209,20 @@ def parse_pixel(text: str | None, name: str) -> tuple[float, float]:
     try:
         u, v = (float(part) for part in text.split(","))
     except ValueError:
-        raise InputError(f"--{name} = {text!r}: expected two numbers 'u,v'") from None
+        raise InputError(f"--{name} = {short_repr(text)}: expected two numbers 'u,v'") from None
+    if not (math.isfinite(u) and math.isfinite(v)):
+        raise InputError(f"--{name} = {short_repr(text)}: the pixel coordinates must be finite")
     return u, v
+
+
+def check_start_goal_px(start: tuple[float, float], goal: tuple[float, float], image: np.ndarray) -> None:
+    """Refuse ``--start``/``--goal`` pixels outside ``image`` (H, W, 3) or at the same point (one line each)."""
+    height_px, width_px = image.shape[:2]
+    for name, (u, v) in (("start", start), ("goal", goal)):
+        if not (-0.5 <= u <= width_px - 0.5 and -0.5 <= v <= height_px - 0.5):
+            raise InputError(f"--{name} = {u:g},{v:g}: outside the {width_px} x {height_px} px image")
+    if math.dist(start, goal) < 0.5:
+        raise InputError(f"--goal = {goal[0]:g},{goal[1]:g}: start and goal are the same point")
 
 
 def parse_camera(text: str | None, image: np.ndarray):
@@ -220,11 +233,11 @@ def parse_camera(text: str | None, image: np.ndarray):
         return None
     kind, _, rest = text.partition(":")
     if kind != "ortho":
-        raise ConfigError(f"--camera = {text!r}: expected 'ortho:WIDTH_M,HEIGHT_M'")
+        raise ConfigError(f"--camera = {short_repr(text)}: expected 'ortho:WIDTH_M,HEIGHT_M'")
     try:
         width_m, height_m = (float(v) for v in rest.split(","))
     except ValueError:
-        raise ConfigError(f"--camera = {text!r}: expected 'ortho:WIDTH_M,HEIGHT_M'") from None
+        raise ConfigError(f"--camera = {short_repr(text)}: expected 'ortho:WIDTH_M,HEIGHT_M'") from None
     return OrthoTopCamera(width_m, height_m, image.shape[1], image.shape[0])
 
 

@@ -9,6 +9,7 @@ from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_json_flag,
     add_planner_argument,
+    check_start_goal_px,
     emit_result,
     load_diffusion_planner,
     make_cli_planner,
@@ -55,6 +56,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             raise ConfigError("--planner astar needs --scenario (A* plans on the scenario's occupancy grid)")
         image = read_image(args.image)
         start, goal = parse_pixel(args.start, "start"), parse_pixel(args.goal, "goal")
+        check_start_goal_px(start, goal, image)
         camera = parse_camera(args.camera, image)
         planner = load_diffusion_planner(args, camera.pixels_to_metres if camera else None)
         plan = planner.plan(image, start, goal)

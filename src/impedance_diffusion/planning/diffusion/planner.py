@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from PIL import Image
 
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.errors import InputError, short_repr
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.planning.diffusion.config import ExtractionConfig, SamplerConfig
 from impedance_diffusion.planning.diffusion.extract import (
@@ -60,10 +60,14 @@ def to_rgb_uint8(image: np.ndarray) -> np.ndarray:
     raise InputError(f"unsupported image dtype {img.dtype} (use uint8, uint16 or float in [0, 1])")
 
 
+MIN_START_GOAL_PX = 0.5
+"""Start and goal closer than this (input pixels) are the same point: there is nothing to plan."""
+
+
 def _check_point(uv: Sequence[float], h: int, w: int, what: str) -> np.ndarray:
     p = np.asarray(uv, dtype=np.float64).reshape(-1)
     if p.shape != (2,) or not np.all(np.isfinite(p)):
-        raise InputError(f"{what} must be a finite (u, v) pair, got {uv!r}")
+        raise InputError(f"{what} must be a finite (u, v) pair, got {short_repr(uv)}")
     if not (-0.5 <= p[0] <= w - 0.5 and -0.5 <= p[1] <= h - 0.5):
         raise InputError(f"{what} ({p[0]:g}, {p[1]:g}) px is outside the {w}x{h} image")
     return p
@@ -159,6 +163,9 @@ class DiffusionPlanner:
         sizes_wh = [(im.shape[1], im.shape[0]) for im in rgb]
         s_in = [_check_point(s, wh[1], wh[0], "start") for s, wh in zip(starts, sizes_wh, strict=True)]
         g_in = [_check_point(g, wh[1], wh[0], "goal") for g, wh in zip(goals, sizes_wh, strict=True)]
+        for s, g in zip(s_in, g_in, strict=True):
+            if float(np.hypot(*(g - s))) < MIN_START_GOAL_PX:
+                raise InputError(f"start ({s[0]:g}, {s[1]:g}) px and goal are the same point")
         s_model = [_scale_uv(s, wh, (size, size)) for s, wh in zip(s_in, sizes_wh, strict=True)]
         g_model = [_scale_uv(g, wh, (size, size)) for g, wh in zip(g_in, sizes_wh, strict=True)]
 
