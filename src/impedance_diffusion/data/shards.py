@@ -188,14 +188,25 @@ def shard_is_complete(
     return shard_problem(shard_dir, expected_count, generation, verify) is None
 
 
+_NPY_MAGIC = b"\x93NUMPY"
+
+
 def _load_array(path: Path) -> np.ndarray:
+    """``path`` memory-mapped; only a plain ``.npy`` file is accepted (never a pickle or an ``.npz`` archive)."""
     try:
-        return np.load(path, mmap_mode="r", allow_pickle=False)
+        with path.open("rb") as handle:
+            magic = handle.read(len(_NPY_MAGIC))
+        if magic != _NPY_MAGIC:
+            raise InputError(f"{path}: not a readable .npy array (no .npy header)")
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
     except FileNotFoundError:
         raise InputError(f"{path}: array file missing") from None
     except (OSError, ValueError, EOFError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         raise InputError(f"{path}: not a readable .npy array ({reason})") from None
+    if not isinstance(array, np.ndarray):
+        raise InputError(f"{path}: not a readable .npy array ({type(array).__name__})")
+    return array
 
 
 def _expected_shapes(n: int, r: int) -> dict[str, tuple[int | None, ...]]:
