@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 import threading
@@ -67,7 +68,7 @@ def os_error_reason(exc: OSError) -> str:
 
 
 def output_error(path: str | Path, exc: OSError, action: str = "cannot write") -> OutputError:
-    """An :class:`OutputError` ``"{path}: {action}: {reason}"`` for an ``OSError`` met while writing ``path``."""
+    """The :class:`OutputError` ``"{path}: {action}: {reason}"`` for an ``OSError`` met writing ``path``."""
     if isinstance(exc, OutputError):
         return exc
     return OutputError(f"{path}: {action}: {os_error_reason(exc)}")
@@ -148,6 +149,35 @@ def prepare_output_file(path: str | Path, what: str = "output file") -> Path:
         raise OutputError(f"{path}: the {what} names no file")
     _make_dirs(path.parent, f"folder of the {what}", named=path)
     _probe_writable(path.parent, f"folder of the {what}")
+    return path
+
+
+MAX_SAFE_NAME_CHARS = 64
+"""Longest folder name :func:`safe_name` makes from a user-given name."""
+_UNSAFE_NAME_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def safe_name(text: str, fallback: str, max_chars: int = MAX_SAFE_NAME_CHARS) -> str:
+    """A folder name made from ``text`` that stays one plain path component.
+
+    Separators (``/``, ``\\``), NUL, control and other characters outside ``[A-Za-z0-9._-]`` become ``_``;
+    leading dots go (no ``..``, no hidden folders); the result is cut to ``max_chars``. An empty result is
+    ``fallback``.
+    """
+    name = _UNSAFE_NAME_CHARS.sub("_", str(text)).lstrip("._")[:max_chars].rstrip("_") or fallback
+    return name if name not in (".", "..") else fallback
+
+
+def path_inside(root: str | Path, *parts: str) -> Path:
+    """``root / parts...``, refused unless it resolves (links followed) inside ``root``.
+
+    Raises:
+        OutputError: the joined path leaves ``root``.
+    """
+    root = Path(root)
+    path = root.joinpath(*parts)
+    if not path.resolve().is_relative_to(root.resolve()):
+        raise OutputError(f"{path}: resolves outside the output folder {root}")
     return path
 
 

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from impedance_diffusion.assets import demo_scenario
-from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.atomic_io import prepare_output_dir, write_json_atomic
 from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_json_flag,
@@ -55,7 +55,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     rng = seeded_rng(args.seed)
     if not Path(args.scenario).is_file():
         raise InputError(f"{args.scenario}: demo scenario not found")
-    out = Path(args.out)
+    out = prepare_output_dir(args.out, "--out folder")  # before any model is loaded
     scenario = load_scenario(args.scenario)
     planner = make_cli_planner(args)
     save_png(str(out / "scene.png"), render_topview(scenario, scenario_camera(scenario, 512)))

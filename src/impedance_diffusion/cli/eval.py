@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.atomic_io import prepare_output_file, write_json_atomic
 from impedance_diffusion.cli.common import (
     add_database_arguments,
     add_diffusion_arguments,
@@ -19,6 +22,7 @@ from impedance_diffusion.cli.common import (
     make_scene_reader,
 )
 from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.evaluation.interrupts import Interrupted
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenarios", default=None, help="scenario folder (default: the paper's, shipped with the package)"
     )
     rag.add_argument("--detector-scenes", type=int, default=300, help="held-out renders for detector F1")
+    rag.add_argument(
+        "--allow-outside-index", action="store_true", help="accept index entries outside the index's folder"
+    )
     _add_out_file(rag)
     add_json_flag(rag)
     add_reader_arguments(rag)
@@ -56,6 +63,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _add_out_file(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="write the full result to this JSON file (default: none)")
+
+
+def _check_out(args: argparse.Namespace) -> None:
+    """Refuse an unwritable ``--out`` before any case is loaded or model built."""
+    if args.out:
+        prepare_output_file(args.out, "--out file")
+
+
+@contextmanager
+def _keep_partial(args: argparse.Namespace) -> Iterator[None]:
+    """On an interrupt, write the evaluation's partial result (marked interrupted) to ``--out``, re-raise."""
+    try:
+        yield
+    except Interrupted as exc:
+        if args.out:
+            write_json_atomic(Path(args.out), exc.partial)
+            print(f"impdiff: wrote the partial result to {args.out}", file=sys.stderr)
+        raise
 
 
 def _report(args: argparse.Namespace, result: dict, text: str) -> None:
@@ -72,6 +97,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
     )
     from impedance_diffusion.evaluation.planner_eval import evaluate_planner, table_iii
 
+    _check_out(args)
     sources = [s for s in (args.data, args.scenarios, args.movingai) if s]
     if len(sources) != 1:
         raise ConfigError("eval planner: give exactly one of --data, --scenarios, --movingai")
@@ -82,7 +108,8 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
     else:
         cases = cases_from_movingai(args.movingai, args.crops_per_map)
     planner = load_diffusion_planner(args) if args.planner == "diffusion" else None
-    result = evaluate_planner(args.planner, cases, planner, batch_size=args.batch_size)
+    with _keep_partial(args):
+        result = evaluate_planner(args.planner, cases, planner, batch_size=args.batch_size)
     if planner is not None:
         result["sampler"] = {
             "scheduler": planner.sampler.scheduler,
@@ -101,13 +128,17 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
 def cmd_eval_rag(args: argparse.Namespace) -> int:
     from impedance_diffusion.evaluation.rag_eval import evaluate_rag
 
-    result = evaluate_rag(
-        make_scene_reader(args),
-        make_retriever(args),
-        args.scenarios,
-        args.detector_scenes,
-        detector=args.reader == "default",
-    )
+    _check_out(args)
+    reader, retriever = make_scene_reader(args), make_retriever(args)
+    with _keep_partial(args):
+        result = evaluate_rag(
+            reader,
+            retriever,
+            args.scenarios,
+            args.detector_scenes,
+            detector=args.reader == "default",
+            allow_outside_index=args.allow_outside_index,
+        )
     text = json.dumps({k: v for k, v in result.items() if not isinstance(v, list | dict)}, indent=2)
     _report(args, result, text)
     return 0

@@ -7,6 +7,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_json_flag,
@@ -58,6 +59,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="first",
         help="which runs write their trajectory and plots",
     )
+    campaign.add_argument(
+        "--allow-failures",
+        action="store_true",
+        help="exit 0 even when runs failed or collided (default: exit 1 then; the summary is written either way)",
+    )
+    campaign.add_argument(
+        "--allow-outside-index",
+        action="store_true",
+        help="accept index entries outside the index's folder",
+    )
     add_json_flag(campaign)
     add_diffusion_arguments(campaign, seed_option="--sampler-seed")
     campaign.set_defaults(handler=cmd_campaign)
@@ -79,6 +90,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from impedance_diffusion.world.scenario_io import load_scenario
 
     rng = seeded_rng(args.seed)
+    prepare_output_dir(args.out, "--out folder")  # before any model is loaded or flight flown
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
     scenario = _with_followers(load_scenario(args.scenario), args.followers)
     checkpoint, sampler = diffusion_settings(args)
@@ -109,6 +121,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     source = Path(args.scenarios)
     if source.is_dir():
         source = source / "index.yaml"
+    prepare_output_dir(args.out, "--out folder")  # before the planner is loaded
     summary = run_campaign(
         source,
         args.runs,
@@ -116,6 +129,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out,
         seed=args.seed,
         config=CampaignConfig(write_flights=args.write_flights),
+        allow_outside_index=args.allow_outside_index,
     )
     brief = {k: summary[k] for k in ("runs", "successes", "success_rate", "collisions") if k in summary}
     emit_result(
@@ -123,4 +137,5 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         {"out_dir": str(args.out), **summary},
         json.dumps(brief, indent=2) + f"\nwrote {Path(args.out)}/summary.json and report.md",
     )
-    return 0 if summary["successes"] == summary["runs"] else 1
+    clean = summary["successes"] == summary["runs"] and not summary["runs_with_collision"]
+    return 0 if clean or args.allow_failures else 1

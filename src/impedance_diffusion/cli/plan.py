@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_json_flag,
@@ -41,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    prepare_output_dir(args.out, "--out folder")  # before any model is loaded
     if args.scenario is not None:
         scenario = load_scenario(args.scenario)
         planner = make_cli_planner(args)

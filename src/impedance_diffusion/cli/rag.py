@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
     add_database_arguments,
     add_json_flag,
@@ -14,7 +15,7 @@ from impedance_diffusion.cli.common import (
     parse_camera,
     read_image,
 )
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, OutputError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -48,9 +49,12 @@ def cmd_rag_build(args: argparse.Namespace) -> int:
     from impedance_diffusion.retrieval.embedder import SentenceEmbedder
     from impedance_diffusion.retrieval.index import default_cache_dir, load_or_build_index
 
-    database = load_database(args.database)
-    index = load_or_build_index(database, SentenceEmbedder(), args.index_dir, rebuild=True)
     folder = str(args.index_dir or default_cache_dir())
+    database = load_database(args.database)
+    prepare_output_dir(folder, "index folder", private=True)  # before the embedding model is loaded
+    index = load_or_build_index(database, SentenceEmbedder(), folder, rebuild=True)
+    if "index_sha256" not in index.metadata:  # set by a successful save only
+        raise OutputError(f"{folder}: the index was built but not saved there (see the warning above)")
     emit_result(
         args,
         {"entries": len(index), "database_version": database.version, "index_dir": folder},

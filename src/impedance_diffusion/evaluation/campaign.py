@@ -8,7 +8,13 @@ each run with its own generator
 writes ``summary.json`` (aggregates and the per-run list) and ``report.md`` (ours beside the paper's figures).
 
 Scenario sets: an index YAML with a ``configurations`` list of ``{file, type}`` entries (``file`` relative to
-the index), or a list of scenario files.
+the index and, unless ``allow_outside_index``, inside the index's folder), or a list of scenario files.
+
+Per-run flight folders are ``flights/<name>/run<k>`` under the output folder, ``<name>`` made from the
+scenario's name by :func:`~impedance_diffusion.atomic_io.safe_name` (one plain path component, unique per
+scenario), so no scenario can write outside the output folder. Ctrl-C or SIGTERM writes the summary of the
+runs finished so far, marked ``"interrupted": true``, and raises
+:class:`~impedance_diffusion.evaluation.interrupts.Interrupted`.
 """
 
 from __future__ import annotations
@@ -21,9 +27,17 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from impedance_diffusion.atomic_io import write_json_atomic, write_text_atomic
+from impedance_diffusion.atomic_io import (
+    path_inside,
+    prepare_output_dir,
+    safe_name,
+    write_json_atomic,
+    write_text_atomic,
+)
 from impedance_diffusion.control.parameter_source import ParameterSource
-from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, field_error
+from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, OutputError, field_error
+from impedance_diffusion.evaluation.index_paths import resolve_index_entry
+from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_interrupt
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.planning.base import Planner
 from impedance_diffusion.planning.scenario_planning import plan_on_scenario
@@ -84,8 +98,19 @@ class CampaignConfig:
         check_choice("CampaignConfig", "write_flights", self.write_flights, ("none", "first", "all"))
 
 
-def load_campaign_entries(source: str | Path | Sequence[str | Path]) -> list[CampaignEntry]:
-    """Read an index YAML (``configurations: [{file, type}, ...]``) or a list of scenario files."""
+def load_campaign_entries(
+    source: str | Path | Sequence[str | Path], allow_outside_index: bool = False
+) -> list[CampaignEntry]:
+    """Read an index YAML (``configurations: [{file, type}, ...]``) or a list of scenario files.
+
+    Args:
+        source: an index YAML, one scenario file, or a list of scenario files.
+        allow_outside_index: accept index entries outside the index's folder (links followed).
+
+    Raises:
+        ConfigError: a bad index, an entry outside the index's folder, or an unreadable scenario (messages name
+            the file and never quote its content).
+    """
     if isinstance(source, str | Path):
         path = Path(source)
         data = read_yaml(path, expect=None, what="campaign index")
@@ -98,7 +123,7 @@ def load_campaign_entries(source: str | Path | Sequence[str | Path]) -> list[Cam
         for i, item in enumerate(items):
             if not isinstance(item, dict) or not isinstance(item.get("file"), str):
                 raise field_error(str(path), f"configurations[{i}]", item, "expected a mapping with 'file'")
-            file = path.parent / item["file"]
+            file = resolve_index_entry(path, item["file"], f"configurations[{i}].file", allow_outside_index)
             entries.append(CampaignEntry(file, str(item.get("type", "")), load_scenario(file)))
         return entries
     paths = [Path(p) for p in source]
@@ -186,6 +211,28 @@ def summarise(records: list[dict]) -> dict[str, object]:
     }
 
 
+def flight_folder_names(entries: Sequence[CampaignEntry]) -> list[str]:
+    """One safe, distinct folder name per entry (see :func:`~impedance_diffusion.atomic_io.safe_name`)."""
+    names: list[str] = []
+    for i, entry in enumerate(entries):
+        name = safe_name(entry.scenario.name, f"scenario{i}")
+        if name in names:
+            name = f"{name}-{i}"
+        names.append(name)
+    return names
+
+
+def _finish(out: Path, records: list[dict], seed: int, runs: int, scenarios: int, interrupted: bool) -> dict:
+    summary = summarise(records)
+    summary["seed"] = seed
+    summary["runs_per_scenario"] = runs
+    summary["scenarios"] = scenarios
+    summary["interrupted"] = interrupted
+    write_json_atomic(out / "summary.json", summary)
+    write_text_atomic(out / "report.md", campaign_report(summary))
+    return summary
+
+
 def run_campaign(
     source: str | Path | Sequence[str | Path],
     runs: int,
@@ -195,6 +242,7 @@ def run_campaign(
     parameters: ParameterSource | None = None,
     config: CampaignConfig | None = None,
     progress: bool = True,
+    allow_outside_index: bool = False,
 ) -> dict[str, object]:
     """Fly every scenario of ``source`` ``runs`` times; write ``summary.json`` and ``report.md``.
 
@@ -207,9 +255,15 @@ def run_campaign(
         parameters: impedance parameters; the packaged database (the paper's Table I) when None.
         config: campaign settings.
         progress: show a progress bar on stderr.
+        allow_outside_index: accept index entries outside the index's folder.
 
     Returns:
-        The summary (as written to ``summary.json``).
+        The summary (as written to ``summary.json``; ``"interrupted"`` is False).
+
+    Raises:
+        OutputError: ``out_dir`` cannot be written (checked before the first flight).
+        Interrupted: Ctrl-C or SIGTERM; ``summary.json`` and ``report.md`` hold the runs finished so far
+            (``"interrupted": true``), also in the exception's ``partial``.
     """
     check_int("run_campaign", "runs", runs, 1, MAX_CAMPAIGN_RUNS)
     check_int("run_campaign", "seed", seed, 0)
@@ -218,42 +272,56 @@ def run_campaign(
         from impedance_diffusion.retrieval.database import default_parameter_table
 
         parameters = default_parameter_table()
-    entries = load_campaign_entries(source)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output_dir(out_dir, "campaign output folder")
+    entries = load_campaign_entries(source, allow_outside_index)
+    folders = flight_folder_names(entries)
     flight_cfg = replace(
         config.flight,
         start_jitter_m=config.start_jitter_m,
         simulator=replace(config.flight.simulator, pose_noise_m=config.pose_noise_m),
     )
+    quiet_cfg = replace(flight_cfg, write_plots=False, write_animation=False)
     records: list[dict] = []
     bar = tqdm(total=len(entries) * runs, desc="campaign", disable=not progress, unit="flight")
-    for i, entry in enumerate(entries):
-        path: np.ndarray | None = None
-        for k in range(runs):
-            rng = np.random.default_rng([seed, i, k])
-            error = None
-            if path is None or config.plan_per_run:
-                try:
-                    path = plan_on_scenario(planner, entry.scenario).path_m
-                except ImpedanceDiffusionError as exc:
-                    logger.warning("planning failed for %s: %s", entry.scenario.name, exc)
-                    path, error = None, "planning_failed"
-            metrics = None
-            if path is not None:
-                write = config.write_flights == "all" or (config.write_flights == "first" and k == 0)
-                flight_dir = out / "flights" / entry.scenario.name / f"run{k}" if write else None
-                cfg = flight_cfg if write else replace(flight_cfg, write_plots=False, write_animation=False)
-                metrics = fly(entry.scenario, path, parameters, cfg, out_dir=flight_dir, rng=rng).metrics
-            records.append(_run_record(entry, i, k, seed, metrics, error))
-            bar.update(1)
+    try:
+        with sigterm_as_interrupt():
+            for i, entry in enumerate(entries):
+                path: np.ndarray | None = None
+                for k in range(runs):
+                    rng = np.random.default_rng([seed, i, k])
+                    error = None
+                    if path is None or config.plan_per_run:
+                        try:
+                            path = plan_on_scenario(planner, entry.scenario).path_m
+                        except ImpedanceDiffusionError as exc:
+                            logger.warning("planning failed for %s: %s", entry.scenario.name, exc)
+                            path, error = None, "planning_failed"
+                    metrics = None
+                    if path is not None:
+                        write = config.write_flights == "all" or (config.write_flights == "first" and k == 0)
+                        flight_dir = path_inside(out, "flights", folders[i], f"run{k}") if write else None
+                        cfg = flight_cfg if write else quiet_cfg
+                        try:
+                            metrics = fly(entry.scenario, path, parameters, cfg, flight_dir, rng).metrics
+                        except OutputError:
+                            raise
+                        except ImpedanceDiffusionError as exc:  # a backend failure fails this run only
+                            logger.warning("flight %s run %d failed: %s", entry.scenario.name, k, exc)
+                            error = "flight_error"
+                    records.append(_run_record(entry, i, k, seed, metrics, error))
+                    bar.update(1)
+    except KeyboardInterrupt as exc:
+        bar.close()
+        summary = _finish(out, records, seed, runs, len(entries), interrupted=True)
+        logger.warning(
+            "campaign interrupted after %d of %d runs: wrote %s and report.md",
+            len(records),
+            len(entries) * runs,
+            out / "summary.json",
+        )
+        raise Interrupted(summary, "campaign interrupted") from exc
     bar.close()
-    summary = summarise(records)
-    summary["seed"] = seed
-    summary["runs_per_scenario"] = runs
-    summary["scenarios"] = len(entries)
-    write_json_atomic(out / "summary.json", summary)
-    write_text_atomic(out / "report.md", campaign_report(summary))
+    summary = _finish(out, records, seed, runs, len(entries), interrupted=False)
     logger.info(
         "campaign: %d/%d successful runs, %d collisions",
         summary["successes"],

@@ -1,4 +1,8 @@
-"""Planner evaluation: per-case metrics, aggregates, and the paper's Table III layout."""
+"""Planner evaluation: per-case metrics, aggregates, and the paper's Table III layout.
+
+Ctrl-C or SIGTERM during :func:`evaluate_planner` stops the planning; the cases planned so far are scored and
+raised as :class:`~impedance_diffusion.evaluation.interrupts.Interrupted` (``partial`` marked interrupted).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,8 @@ from dataclasses import replace
 import numpy as np
 from tqdm import tqdm
 
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.errors import InputError, short_repr
+from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_interrupt
 from impedance_diffusion.evaluation.planner_cases import PlannerCase
 from impedance_diffusion.planning.astar import AStarPlanner
 from impedance_diffusion.planning.base import Plan
@@ -33,9 +38,14 @@ GENERATION_TOLERANCE_PX = 1.5
 
 
 def _plans(
-    planner_name: str, cases: Sequence[PlannerCase], diffusion_planner, batch_size: int, progress: bool
+    planner_name: str,
+    cases: Sequence[PlannerCase],
+    diffusion_planner,
+    batch_size: int,
+    progress: bool,
+    plans: list[Plan | None],
 ) -> list[Plan | None]:
-    plans: list[Plan | None] = []
+    """Plan every case, appending to ``plans`` as it goes (what is there survives an interrupt)."""
     bar = tqdm(total=len(cases), desc=f"eval {planner_name}", disable=not progress, unit="case")
     if planner_name == "astar":
         astar = AStarPlanner()
@@ -60,7 +70,7 @@ def _plans(
             )
             bar.update(len(chunk))
     else:
-        raise InputError(f"unknown planner {planner_name!r}: expected astar or diffusion")
+        raise InputError(f"unknown planner {short_repr(planner_name)}: expected astar or diffusion")
     bar.close()
     return plans
 
@@ -72,10 +82,28 @@ def evaluate_planner(
     batch_size: int = 16,
     progress: bool = True,
 ) -> dict:
-    """Evaluate on ``cases``; returns ``{"aggregate": {...}, "groups": {...}, "per_sample": [...]}``."""
+    """Evaluate on ``cases``; returns ``{"aggregate": {...}, "groups": {...}, "per_sample": [...]}``.
+
+    Raises:
+        InputError: no cases, or an unknown planner.
+        Interrupted: Ctrl-C or SIGTERM; ``partial`` scores the cases planned so far (``"interrupted": True``).
+    """
     if not cases:
         raise InputError("no evaluation cases")
-    plans = _plans(planner_name, cases, diffusion_planner, batch_size, progress)
+    plans: list[Plan | None] = []
+    try:
+        with sigterm_as_interrupt():
+            _plans(planner_name, cases, diffusion_planner, batch_size, progress, plans)
+    except KeyboardInterrupt as exc:
+        partial = _score(planner_name, cases[: len(plans)], plans)
+        partial.update(interrupted=True, num_cases_requested=len(cases))
+        raise Interrupted(partial, "planner evaluation interrupted") from exc
+    result = _score(planner_name, cases, plans)
+    result["interrupted"] = False
+    return result
+
+
+def _score(planner_name: str, cases: Sequence[PlannerCase], plans: Sequence[Plan | None]) -> dict:
     per_sample = []
     for case, plan in zip(cases, plans, strict=True):
         row: dict = {"name": case.name, "group": case.group, "generated": False}

@@ -1,4 +1,9 @@
-"""VLM-RAG evaluation: the 20 paper configurations end to end, the query set, and the detector."""
+"""VLM-RAG evaluation: the 20 paper configurations end to end, the query set, and the detector.
+
+Ctrl-C or SIGTERM during :func:`evaluate_rag` raises
+:class:`~impedance_diffusion.evaluation.interrupts.Interrupted` whose ``partial`` holds the parts finished so far
+(configurations scored one by one), marked interrupted.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,8 @@ import numpy as np
 
 from impedance_diffusion.assets import paper_scenarios_dir
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.evaluation.index_paths import resolve_index_entry
+from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_interrupt
 from impedance_diffusion.perception.base import SceneReader
 from impedance_diffusion.planning.scenario_planning import scenario_camera
 from impedance_diffusion.retrieval.retriever import Retriever, evaluate_queries
@@ -31,19 +38,30 @@ def config_accuracy(
     retriever: Retriever,
     scenarios_dir: str | Path | None = None,
     image_px: int = 128,
+    rows: list[dict] | None = None,
+    allow_outside_index: bool = False,
 ) -> dict:
     """Share of paper configurations where every obstacle gets its own class's parameter set.
 
     Each configuration is rendered top-down, read by ``reader``, retrieved and associated to the scenario's
     obstacles; it counts as correct when every obstacle's assigned class equals its true class.
+
+    Args:
+        reader: the scene reader.
+        retriever: the impedance retriever.
+        scenarios_dir: folder with ``index.yaml``; the packaged paper scenarios when None.
+        image_px: side of the rendered top view in pixels.
+        rows: list the per-configuration rows are appended to as they are scored (kept on interrupt).
+        allow_outside_index: accept index entries outside the folder.
     """
     folder = Path(scenarios_dir) if scenarios_dir else default_scenarios_dir()
     index_path = folder / "index.yaml"
     if not index_path.is_file():
         raise InputError(f"{index_path}: scenario index not found (pass --scenarios)")
-    rows = []
-    for file, kind in read_scenario_index(index_path):
-        scenario = load_scenario(folder / file)
+    rows = [] if rows is None else rows
+    for i, (file, kind) in enumerate(read_scenario_index(index_path)):
+        entry = resolve_index_entry(index_path, file, f"configurations[{i}].file", allow_outside_index)
+        scenario = load_scenario(entry)
         camera = scenario_camera(scenario, image_px)
         image = render_topview(scenario, camera)
         result = perceive(image, reader, retriever, camera.pixels_to_metres, scenario.obstacles)
@@ -60,8 +78,12 @@ def config_accuracy(
                 "wrong": [{"obstacle": n, "true": t, "assigned": c} for n, t, c in wrong],
             }
         )
+    return _config_scores(rows)
+
+
+def _config_scores(rows: list[dict]) -> dict:
     return {
-        "config_accuracy": float(np.mean([r["correct"] for r in rows])),
+        "config_accuracy": float(np.mean([r["correct"] for r in rows])) if rows else None,
         "configs_correct": int(sum(r["correct"] for r in rows)),
         "configs": rows,
     }
@@ -85,10 +107,42 @@ def evaluate_rag(
     scenarios_dir: str | Path | None = None,
     detector_scenes: int = 300,
     detector: bool = True,
+    allow_outside_index: bool = False,
 ) -> dict:
-    """``config_accuracy`` (paper: 0.90), ``query_accuracy``, detector class F1 and position error, latency."""
+    """``config_accuracy`` (paper: 0.90), ``query_accuracy``, detector class F1 and position error, latency.
+
+    Raises:
+        Interrupted: Ctrl-C or SIGTERM; ``partial`` holds the parts finished so far (``"interrupted": True``).
+    """
     out: dict = {"paper_config_accuracy": PAPER_CONFIG_ACCURACY}
-    out.update(config_accuracy(reader, retriever, scenarios_dir))
+    rows: list[dict] = []
+    try:
+        with sigterm_as_interrupt():
+            _evaluate(
+                out, rows, reader, retriever, scenarios_dir, detector_scenes, detector, allow_outside_index
+            )
+    except KeyboardInterrupt as exc:
+        if "configs" not in out:
+            out.update(_config_scores(rows))
+        out["interrupted"] = True
+        raise Interrupted(out, "RAG evaluation interrupted") from exc
+    out["interrupted"] = False
+    return out
+
+
+def _evaluate(
+    out: dict,
+    rows: list[dict],
+    reader,
+    retriever: Retriever,
+    scenarios_dir: str | Path | None,
+    detector_scenes: int,
+    detector: bool,
+    allow_outside_index: bool,
+) -> None:
+    """The parts of :func:`evaluate_rag`, each added to ``out`` once done."""
+    scores = config_accuracy(reader, retriever, scenarios_dir, rows=rows, allow_outside_index=allow_outside_index)
+    out.update(scores)
     queries = evaluate_queries(retriever)
     out.update(
         {
@@ -103,4 +157,3 @@ def evaluate_rag(
 
         scores = evaluate_detector(reader, DetectorEvalConfig(num_images=detector_scenes)).to_dict()
         out.update({f"detector_{k}": v for k, v in scores.items()})
-    return out
