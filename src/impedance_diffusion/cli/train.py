@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import add_json_flag, emit_result
 from impedance_diffusion.errors import ConfigError, short_repr
 
@@ -53,6 +54,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--channels = {short_repr(args.channels)}: expected comma-separated integers"
         ) from None
+    prepare_output_dir(args.out, "--out folder")  # before the data is opened and the model built
     model_config = DiffusionModelConfig(block_out_channels=channels)
     run = TrainRunConfig(
         epochs=args.epochs,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from impedance_diffusion.atomic_io import prepare_output_dir, prepare_output_file
 from impedance_diffusion.cli.common import add_json_flag, emit_result, save_png
 from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError
 from impedance_diffusion.planning.scenario_planning import scenario_camera
@@ -96,6 +97,8 @@ def cmd_scenario_schema(args: argparse.Namespace) -> int:
     from impedance_diffusion.cli.common import RESULT_STREAM
     from impedance_diffusion.world.scenario_schema import scenario_json_schema_text
 
+    if args.out:
+        prepare_output_file(args.out, "--out file")
     text = scenario_json_schema_text()
     stream = getattr(args, RESULT_STREAM, None) or sys.stdout
     if args.out:
@@ -107,6 +110,7 @@ def cmd_scenario_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_scenario_render(args: argparse.Namespace) -> int:
+    prepare_output_file(args.out, "--out file")
     scenario = load_scenario(args.file)
     if args.size < 8 or args.size > 4096:
         raise ConfigError(f"--size = {args.size}: must be in [8, 4096]")
@@ -139,6 +143,7 @@ def cmd_data_generate(args: argparse.Namespace) -> int:
         )
         for split in splits
     ]
+    prepare_output_dir(args.out, "--out folder")
     if not args.overwrite:  # refuse before any split is touched
         for config in configs:
             check_resumable(args.out, config)
