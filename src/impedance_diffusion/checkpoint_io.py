@@ -19,7 +19,7 @@ from safetensors.torch import load_file
 from safetensors.torch import save as safetensors_bytes
 
 from impedance_diffusion.atomic_io import write_bytes_atomic, write_text_atomic
-from impedance_diffusion.errors import CheckpointError
+from impedance_diffusion.errors import CheckpointError, short_repr
 
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"
@@ -50,12 +50,14 @@ def read_typed_config(
         raise CheckpointError(f"{cfg}: not valid JSON ({exc})") from exc
     if not isinstance(meta, dict) or meta.get("type") != checkpoint_type:
         found = meta.get("type") if isinstance(meta, dict) else type(meta).__name__
-        raise CheckpointError(f"{cfg}: type is {found!r}, expected {checkpoint_type!r}")
+        raise CheckpointError(f"{cfg}: type is {short_repr(found)}, expected {short_repr(checkpoint_type)}")
     supported = (format_version,) if isinstance(format_version, int) else tuple(format_version)
     version = meta.get("format_version")
     if isinstance(version, bool) or version not in supported:
         expected = supported[0] if len(supported) == 1 else f"one of {sorted(supported)}"
-        raise CheckpointError(f"{cfg}: format_version {version!r} is not supported (expected {expected})")
+        raise CheckpointError(
+            f"{cfg}: format_version {short_repr(version)} is not supported (expected {expected})"
+        )
     return meta
 
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
 from impedance_diffusion.planning.diffusion.masks import make_target
 from impedance_diffusion.scenes.arena import ArenaSceneConfig, generate_arena_scene
@@ -44,15 +44,17 @@ class TopviewSampleConfig:
     def __post_init__(self) -> None:
         if self.resolution_px < 8:
             raise ConfigError(
-                f"TopviewSampleConfig: field 'resolution_px' = {self.resolution_px!r}: must be >= 8"
+                f"TopviewSampleConfig: field 'resolution_px' = {short_repr(self.resolution_px)}: must be >= 8"
             )
         for name in ("floorplan_fraction", "augment_fraction"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ConfigError(
-                    f"TopviewSampleConfig: field '{name}' = {getattr(self, name)!r}: must be in [0, 1]"
+                    f"TopviewSampleConfig: field '{name}' = {short_repr(getattr(self, name))}: must be in [0, 1]"
                 )
         if self.inflate_m < 0:
-            raise ConfigError(f"TopviewSampleConfig: field 'inflate_m' = {self.inflate_m!r}: must be >= 0")
+            raise ConfigError(
+                f"TopviewSampleConfig: field 'inflate_m' = {short_repr(self.inflate_m)}: must be >= 0"
+            )
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.errors import InputError, short_repr
 from impedance_diffusion.validation import check_finite
 
 PAPER_PROMPT = (
@@ -25,7 +25,7 @@ PAPER_PROMPT = (
 
 
 def _input_error(source: str, name: str, value: object, reason: str) -> InputError:
-    return InputError(f"{source}: field '{name}' = {value!r}: {reason}")
+    return InputError(f"{source}: field '{name}' = {short_repr(value)}: {reason}")
 
 
 def _finite(source: str, name: str, value: object) -> float:

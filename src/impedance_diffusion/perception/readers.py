@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.perception.base import SceneReader
 
 READER_NAMES = ("default", "molmo", "openai")
@@ -57,4 +57,4 @@ def make_reader(name: str, options: ReaderOptions | None = None) -> SceneReader:
                 timeout_s=options.timeout_s,
             )
         )
-    raise ConfigError(f"reader: field 'name' = {name!r}: must be one of {list(READER_NAMES)}")
+    raise ConfigError(f"reader: field 'name' = {short_repr(name)}: must be one of {list(READER_NAMES)}")

@@ -22,7 +22,7 @@ from heapq import heappop, heappush
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError, InputError, field_error
+from impedance_diffusion.errors import ConfigError, InputError, field_error, short_repr
 from impedance_diffusion.planning.base import Plan
 
 logger = logging.getLogger(__name__)
@@ -80,9 +80,9 @@ def _validate_cell(occ: np.ndarray, cell_rc: object, name: str) -> tuple[int, in
     try:
         r_raw, c_raw = cell_rc  # type: ignore[misc]
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a (row, col) pair, got {cell_rc!r}") from None
+        raise InputError(f"{name} must be a (row, col) pair, got {short_repr(cell_rc)}") from None
     if not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in (r_raw, c_raw)):
-        raise InputError(f"{name} must hold integers (row, col), got {cell_rc!r}")
+        raise InputError(f"{name} must hold integers (row, col), got {short_repr(cell_rc)}")
     r, c = int(r_raw), int(c_raw)
     h, w = occ.shape
     if not (0 <= r < h and 0 <= c < w):
@@ -266,9 +266,9 @@ def px_to_cell_rc(point_px: tuple[float, float], name: str = "point_px") -> tupl
     try:
         u, v = (float(x) for x in point_px)
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a (u, v) pair of numbers, got {point_px!r}") from None
+        raise InputError(f"{name} must be a (u, v) pair of numbers, got {short_repr(point_px)}") from None
     if not (math.isfinite(u) and math.isfinite(v)):
-        raise InputError(f"{name} must be finite, got {point_px!r}")
+        raise InputError(f"{name} must be finite, got {short_repr(point_px)}")
     return int(math.floor(v + 0.5)), int(math.floor(u + 0.5))
 
 

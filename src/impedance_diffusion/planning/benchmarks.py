@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.errors import InputError, short_repr
 
 logger = logging.getLogger(__name__)
 
@@ -168,7 +168,7 @@ def read_movingai_map(path: str | os.PathLike[str]) -> GridMap:
         if len(parts) == 2:
             header[parts[0].lower()] = parts[1]
         elif parts:
-            raise InputError(f"{p}: line {i + 1}: malformed header line {lines[i]!r}")
+            raise InputError(f"{p}: line {i + 1}: malformed header line {short_repr(lines[i])}")
         i += 1
     if i == len(lines):
         raise InputError(f"{p}: no 'map' line ending the header")
@@ -177,7 +177,7 @@ def read_movingai_map(path: str | os.PathLike[str]) -> GridMap:
     except (KeyError, ValueError):
         raise InputError(f"{p}: header must give integer 'height' and 'width', got {header}") from None
     if header.get("type", "octile") != "octile":
-        raise InputError(f"{p}: map type {header['type']!r} is not supported (only 'octile')")
+        raise InputError(f"{p}: map type {short_repr(header['type'])} is not supported (only 'octile')")
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + height]]
     if len(rows) != height:
         raise InputError(f"{p}: header says height {height}, found {len(rows)} rows")
@@ -215,7 +215,7 @@ def read_movingai_scen(path: str | os.PathLike[str]) -> tuple[MovingAIScenario, 
         if len(f) != 9:
             f = line.split()
         if len(f) != 9:
-            raise InputError(f"{p}: line {lineno}: expected 9 fields, got {len(f)}: {line!r}")
+            raise InputError(f"{p}: line {lineno}: expected 9 fields, got {len(f)}: {short_repr(line)}")
         try:
             out.append(
                 MovingAIScenario(
@@ -229,7 +229,7 @@ def read_movingai_scen(path: str | os.PathLike[str]) -> tuple[MovingAIScenario, 
                 )
             )
         except ValueError:
-            raise InputError(f"{p}: line {lineno}: non-numeric field in {line!r}") from None
+            raise InputError(f"{p}: line {lineno}: non-numeric field in {short_repr(line)}") from None
     return tuple(out)
 
 
@@ -240,7 +240,7 @@ def _xml_int(root: ET.Element, tag: str, p: Path) -> int:
     try:
         return int(el.text.strip())
     except ValueError:
-        raise InputError(f"{p}: <{tag}> is not an integer: {el.text!r}") from None
+        raise InputError(f"{p}: <{tag}> is not an integer: {short_repr(el.text)}") from None
 
 
 def _xml_grid(section: ET.Element, p: Path, height: int, width: int) -> np.ndarray:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError, InputError, field_error
+from impedance_diffusion.errors import ConfigError, InputError, field_error, short_repr
 from impedance_diffusion.planning.astar import AStarPlanner
 from impedance_diffusion.planning.base import Plan, Planner
 from impedance_diffusion.validation import check_int, check_non_negative
@@ -87,7 +87,9 @@ def snap_ends(plan: Plan, scenario: Scenario) -> Plan:
         InputError: if the plan has no metric path or fewer than two waypoints.
     """
     if plan.path_m is None or len(plan.path_m) < 2:
-        raise InputError(f"plan of {plan.planner!r} has no metric path of two or more waypoints to snap")
+        raise InputError(
+            f"plan of {short_repr(plan.planner)} has no metric path of two or more waypoints to snap"
+        )
     path_m = np.array(plan.path_m, dtype=np.float64)
     path_m[0], path_m[-1] = scenario.start_m, scenario.goal_m
     return replace(plan, path_m=path_m)
@@ -198,7 +200,7 @@ class ScenarioAStarPlanner:
             except InputError:
                 continue
             return replace(plan, info={**plan.info, "inflate_m": inflation_m, "image_size_px": size})
-        raise InputError(f"A*: no path for scenario {scenario.name!r} at any inflation radius")
+        raise InputError(f"A*: no path for scenario {short_repr(scenario.name)} at any inflation radius")
 
     def plan(self, image: np.ndarray, start_px: tuple[float, float], goal_px: tuple[float, float]) -> Plan:
         """Plan on a bare top-view image: A* over its non-floor pixels (no metric inflation: no scale known).

@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.scenes.sampling import (
     OBSTACLE_CLASSES,
     free_components,
@@ -41,11 +41,13 @@ class ArenaSceneConfig:
     def __post_init__(self) -> None:
         lo, hi = self.side_m
         if not (0 < lo <= hi):
-            raise ConfigError(f"ArenaSceneConfig: field 'side_m' = {self.side_m!r}: need 0 < min <= max")
+            raise ConfigError(
+                f"ArenaSceneConfig: field 'side_m' = {short_repr(self.side_m)}: need 0 < min <= max"
+            )
         lo_n, hi_n = self.num_obstacles
         if not (0 <= lo_n <= hi_n):
             raise ConfigError(
-                f"ArenaSceneConfig: field 'num_obstacles' = {self.num_obstacles!r}: need 0 <= min <= max"
+                f"ArenaSceneConfig: field 'num_obstacles' = {short_repr(self.num_obstacles)}: need 0 <= min <= max"
             )
         if (
             len(self.class_weights) != len(OBSTACLE_CLASSES)
@@ -53,11 +55,11 @@ class ArenaSceneConfig:
             or sum(self.class_weights) <= 0
         ):
             raise ConfigError(
-                f"ArenaSceneConfig: field 'class_weights' = {self.class_weights!r}: need 5 weights >= 0"
+                f"ArenaSceneConfig: field 'class_weights' = {short_repr(self.class_weights)}: need 5 weights >= 0"
             )
         if not 0 <= self.on_route_fraction <= 1:
             raise ConfigError(
-                f"ArenaSceneConfig: field 'on_route_fraction' = {self.on_route_fraction!r}: need [0, 1]"
+                f"ArenaSceneConfig: field 'on_route_fraction' = {short_repr(self.on_route_fraction)}: need [0, 1]"
             )
 
 

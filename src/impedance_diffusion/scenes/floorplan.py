@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.scenes.sampling import random_obstacle, sample_start_goal
 from impedance_diffusion.world.scenario import Arena, Obstacle, Scenario, SwarmSettings
 
@@ -42,11 +42,17 @@ class FloorPlanConfig:
 
     def __post_init__(self) -> None:
         if not 0 < self.side_m[0] <= self.side_m[1]:
-            raise ConfigError(f"FloorPlanConfig: field 'side_m' = {self.side_m!r}: need 0 < min <= max")
+            raise ConfigError(
+                f"FloorPlanConfig: field 'side_m' = {short_repr(self.side_m)}: need 0 < min <= max"
+            )
         if self.min_room_m <= 0:
-            raise ConfigError(f"FloorPlanConfig: field 'min_room_m' = {self.min_room_m!r}: must be > 0")
+            raise ConfigError(
+                f"FloorPlanConfig: field 'min_room_m' = {short_repr(self.min_room_m)}: must be > 0"
+            )
         if self.max_depth < 0:
-            raise ConfigError(f"FloorPlanConfig: field 'max_depth' = {self.max_depth!r}: must be >= 0")
+            raise ConfigError(
+                f"FloorPlanConfig: field 'max_depth' = {short_repr(self.max_depth)}: must be >= 0"
+            )
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.world.camera import Camera, HomographyCamera
 
 
@@ -48,10 +48,14 @@ class AugmentConfig:
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not np.isfinite(value) or value < 0:
-                raise ConfigError(f"AugmentConfig: field '{name}' = {value!r}: must be finite and >= 0")
+                raise ConfigError(
+                    f"AugmentConfig: field '{name}' = {short_repr(value)}: must be finite and >= 0"
+                )
         for name in ("shadow_prob", "floor_texture_prob", "shadow_strength"):
             if getattr(self, name) > 1:
-                raise ConfigError(f"AugmentConfig: field '{name}' = {getattr(self, name)!r}: must be <= 1")
+                raise ConfigError(
+                    f"AugmentConfig: field '{name}' = {short_repr(getattr(self, name))}: must be <= 1"
+                )
 
 
 def apply_photometric(image: np.ndarray, config: AugmentConfig, rng: np.random.Generator) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError, InputError
+from impedance_diffusion.errors import ConfigError, InputError, short_repr
 
 
 @runtime_checkable
@@ -55,7 +55,9 @@ class OrthoTopCamera:
         for name in ("arena_width_m", "arena_height_m", "width_px", "height_px"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"OrthoTopCamera: field '{name}' = {value!r}: must be a positive number")
+                raise ConfigError(
+                    f"OrthoTopCamera: field '{name}' = {short_repr(value)}: must be a positive number"
+                )
 
     @property
     def metres_per_pixel(self) -> tuple[float, float]:
@@ -93,19 +95,22 @@ class PinholeCeilingCamera:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.height_m) and self.height_m > 0):
-            raise ConfigError(f"PinholeCeilingCamera: field 'height_m' = {self.height_m!r}: must be > 0")
+            raise ConfigError(
+                f"PinholeCeilingCamera: field 'height_m' = {short_repr(self.height_m)}: must be > 0"
+            )
         if not (0 < self.diagonal_fov_deg < 180):
             raise ConfigError(
-                f"PinholeCeilingCamera: field 'diagonal_fov_deg' = {self.diagonal_fov_deg!r}: must be in (0, 180)"
+                f"PinholeCeilingCamera: field 'diagonal_fov_deg' = {short_repr(self.diagonal_fov_deg)}: "
+                "must be in (0, 180)"
             )
         if not (0 <= self.plane_z_m < self.height_m):
             raise ConfigError(
-                f"PinholeCeilingCamera: field 'plane_z_m' = {self.plane_z_m!r}: must be in [0, height_m)"
+                f"PinholeCeilingCamera: field 'plane_z_m' = {short_repr(self.plane_z_m)}: must be in [0, height_m)"
             )
         for name in ("width_px", "height_px"):
             if getattr(self, name) <= 0:
                 raise ConfigError(
-                    f"PinholeCeilingCamera: field '{name}' = {getattr(self, name)!r}: must be > 0"
+                    f"PinholeCeilingCamera: field '{name}' = {short_repr(getattr(self, name))}: must be > 0"
                 )
 
     @property

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.errors import InputError, short_repr
 
 
 def as_polyline(points: np.ndarray, name: str = "points", min_points: int = 1) -> np.ndarray:
@@ -63,7 +63,9 @@ def resample_by_count(points: np.ndarray, count: int) -> np.ndarray:
     """
     p = as_polyline(points)
     if not isinstance(count, int | np.integer) or count < 1 or (count == 1 and p.shape[0] > 1):
-        raise InputError(f"count must be an integer >= 2 (1 only for a single point), got {count!r}")
+        raise InputError(
+            f"count must be an integer >= 2 (1 only for a single point), got {short_repr(count)}"
+        )
     s = cumulative_length(p)
     if s[-1] == 0.0:
         return np.repeat(p[:1], int(count), axis=0)
@@ -91,7 +93,7 @@ def resample_by_spacing(points: np.ndarray, spacing: float) -> np.ndarray:
     except (TypeError, ValueError):
         step = math.nan
     if not math.isfinite(step) or step <= 0.0:
-        raise InputError(f"spacing must be a finite number > 0, got {spacing!r}")
+        raise InputError(f"spacing must be a finite number > 0, got {short_repr(spacing)}")
     length = polyline_length(p)
     if length == 0.0:
         return p[:1].copy()
@@ -114,7 +116,7 @@ def chaikin_smooth(points: np.ndarray, iterations: int = 2) -> np.ndarray:
     """
     p = as_polyline(points)
     if not isinstance(iterations, int | np.integer) or iterations < 0:
-        raise InputError(f"iterations must be an integer >= 0, got {iterations!r}")
+        raise InputError(f"iterations must be an integer >= 0, got {short_repr(iterations)}")
     for _ in range(int(iterations)):
         if p.shape[0] < 3:
             break
@@ -140,7 +142,7 @@ def moving_average_smooth(points: np.ndarray, window: int = 5) -> np.ndarray:
     """
     p = as_polyline(points)
     if not isinstance(window, int | np.integer) or window < 1 or window % 2 == 0:
-        raise InputError(f"window must be an odd integer >= 1, got {window!r}")
+        raise InputError(f"window must be an odd integer >= 1, got {short_repr(window)}")
     n = p.shape[0]
     half = int(window) // 2
     if half == 0 or n < 3:

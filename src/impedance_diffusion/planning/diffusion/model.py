@@ -32,7 +32,7 @@ from impedance_diffusion.checkpoint_io import (
     write_safetensors,
     write_typed_config,
 )
-from impedance_diffusion.errors import CheckpointError, ConfigError
+from impedance_diffusion.errors import CheckpointError, ConfigError, short_repr
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
 
 logger = logging.getLogger(__name__)
@@ -197,12 +197,15 @@ def _check_unet_config(folder: Path, unet: UNet2DModel) -> None:
     if not isinstance(stored, dict):
         raise CheckpointError(f"{path}: expected a JSON object, got {type(stored).__name__}")
     if stored.get("_class_name", "UNet2DModel") != "UNet2DModel":
-        raise CheckpointError(f"{path}: '_class_name' is {stored['_class_name']!r}, expected 'UNet2DModel'")
+        raise CheckpointError(
+            f"{path}: '_class_name' is {short_repr(stored['_class_name'])}, expected 'UNet2DModel'"
+        )
     built = json.loads(unet.to_json_string())
     for key in sorted(set(built) & set(stored)):
         if not key.startswith("_") and built[key] != stored[key]:
             raise CheckpointError(
-                f"{path}: '{key}' is {stored[key]!r}, the model configuration in {CONFIG_NAME} gives {built[key]!r}"
+                f"{path}: '{key}' is {short_repr(stored[key])}, the model configuration in {CONFIG_NAME} gives "
+                f"{short_repr(built[key])}"
             )
 
 
