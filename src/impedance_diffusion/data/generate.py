@@ -25,6 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.data.fpv_sample import FPV_GENERATOR_VERSION, FPVSampleConfig, make_fpv_sample
 from impedance_diffusion.data.manifest import (
     GENERATION_FILE,
     MANIFEST_FILE,
@@ -43,6 +44,16 @@ logger = logging.getLogger(__name__)
 
 #: The paper's split sizes for Diffusion Planner 1.
 DEFAULT_SPLIT_SIZES: dict[str, int] = {"train": 10_000, "val": 1_500, "test": 1_647}
+#: Split sizes per sample kind (Diffusion Planner 2's FPV set: 10,000 / 1,500 / 1,500).
+SPLIT_SIZES_BY_KIND: dict[str, dict[str, int]] = {
+    "topview": DEFAULT_SPLIT_SIZES,
+    "fpv": {"train": 10_000, "val": 1_500, "test": 1_500},
+}
+#: Per sample kind: its generator version and its sample function ``(rng, sample_config) -> sample``.
+SAMPLE_KINDS = {
+    "topview": (GENERATOR_VERSION, make_topview_sample),
+    "fpv": (FPV_GENERATOR_VERSION, make_fpv_sample),
+}
 _SPLIT_CODES = {"train": 0, "val": 1, "test": 2}
 _SPLIT_ENTRY = re.compile(r"(manifest\.json|generation\.json|shard_\d{5}|shard_\d{5}\.tmp-\d+|\..*\.tmp)")
 
@@ -61,7 +72,12 @@ class GenerateConfig:
     seed: int = 0
     shard_size: int = 250
     workers: int = 1
-    sample: TopviewSampleConfig = TopviewSampleConfig()
+    sample: TopviewSampleConfig | FPVSampleConfig = TopviewSampleConfig()
+
+    @property
+    def kind(self) -> str:
+        """The sample kind, from the sample configuration's type: ``topview`` or ``fpv``."""
+        return "fpv" if isinstance(self.sample, FPVSampleConfig) else "topview"
 
     def __post_init__(self) -> None:
         check_choice("generate", "split", self.split, tuple(_SPLIT_CODES))
@@ -81,8 +97,8 @@ class GenerateConfig:
 def generation_identity(config: GenerateConfig) -> dict:
     """What a split generated with ``config`` is made from (the fields a resumed run must share)."""
     identity = {
-        "kind": "topview",
-        "generator_version": GENERATOR_VERSION,
+        "kind": config.kind,
+        "generator_version": SAMPLE_KINDS[config.kind][0],
         "split": config.split,
         "seed": config.seed,
         "num_samples": config.num_samples,
@@ -148,7 +164,8 @@ def _generate_shard(args: tuple[Path, GenerateConfig, int, str]) -> int:
     seeds = np.random.SeedSequence([config.seed, _SPLIT_CODES[config.split], index]).spawn(
         config.shard_count(index)
     )
-    samples = [make_topview_sample(np.random.default_rng(s), config.sample) for s in seeds]
+    make_sample = SAMPLE_KINDS[config.kind][1]
+    samples = [make_sample(np.random.default_rng(s), config.sample) for s in seeds]
     write_shard(split_dir, index, samples, generation)
     return index
 

@@ -30,6 +30,11 @@ class TopviewTorchDataset(Dataset):
         self.reader = ShardReader(Path(root) / split)
         self._length = len(self.reader) if limit is None else min(limit, len(self.reader))
 
+    @property
+    def kind(self) -> str:
+        """The split's sample kind from its manifest: ``topview`` or ``fpv``."""
+        return str(self.reader.manifest["kind"])
+
     def __len__(self) -> int:
         return self._length
 

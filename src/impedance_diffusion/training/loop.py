@@ -509,6 +509,7 @@ def train(
             "global_step": step,
             "epochs_completed": epoch,
             "val_loss": None if val is None else val["val_loss"],
+            "dataset_kind": str(getattr(dataset_train, "kind", "topview")),
         }
         replace_dir_atomic(final, lambda tmp: unwrapped.save_pretrained(tmp, sampler_defaults, extra=extra))
     accelerator.wait_for_everyone()
