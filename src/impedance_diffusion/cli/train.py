@@ -7,6 +7,7 @@ Exit codes: 0 trained; 1 training diverged (a non-finite loss or weights; nothin
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 
 from impedance_diffusion.atomic_io import prepare_output_dir
@@ -67,6 +68,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     )
     train_set = TopviewTorchDataset(args.data, "train", limit=args.limit)
     val_set = TopviewTorchDataset(args.data, "val", limit=args.val_limit)
+    if train_set.kind != "topview":  # flips and quarter turns of a first-person view are not views
+        run = dataclasses.replace(run, augment_dihedral=False)
     try:
         result = train(run, model_config, train_set, val_set, args.out, overwrite=args.overwrite)
     except TrainingDivergedError as exc:  # the run itself failed: exit 1, not a bad-input 2

@@ -42,7 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     data = sub.add_parser("data", help="generate training data")
     data_verbs = data.add_subparsers(dest="data_verb", required=True, metavar="VERB")
     gen = data_verbs.add_parser("generate", help="write sharded samples (resumable, deterministic)")
-    gen.add_argument("--kind", choices=("topview",), default="topview", help="kind of samples")
+    gen.add_argument(
+        "--kind",
+        choices=("topview", "fpv"),
+        default="topview",
+        help="kind of samples: top view (Planner 1) or the leader's first-person view (Planner 2)",
+    )
     gen.add_argument(
         "--split", choices=("train", "val", "test", "all"), default="all", help="split(s) to write"
     )
@@ -125,21 +130,26 @@ def cmd_scenario_render(args: argparse.Namespace) -> int:
 
 
 def cmd_data_generate(args: argparse.Namespace) -> int:
+    from impedance_diffusion.data.fpv_sample import FPVSampleConfig
     from impedance_diffusion.data.generate import (
-        DEFAULT_SPLIT_SIZES,
+        SPLIT_SIZES_BY_KIND,
         GenerateConfig,
         check_resumable,
         generate_split,
     )
+    from impedance_diffusion.data.sample import TopviewSampleConfig
 
-    splits = list(DEFAULT_SPLIT_SIZES) if args.split == "all" else [args.split]
+    sizes = SPLIT_SIZES_BY_KIND[args.kind]
+    sample_config = FPVSampleConfig() if args.kind == "fpv" else TopviewSampleConfig()
+    splits = list(sizes) if args.split == "all" else [args.split]
     configs = [
         GenerateConfig(
             split,
-            args.n if args.n is not None else DEFAULT_SPLIT_SIZES[split],
+            args.n if args.n is not None else sizes[split],
             seed=args.seed,
             shard_size=args.shard_size,
             workers=args.workers,
+            sample=sample_config,
         )
         for split in splits
     ]
