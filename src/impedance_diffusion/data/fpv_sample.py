@@ -25,11 +25,17 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
 from impedance_diffusion.planning.diffusion.masks import make_target
 from impedance_diffusion.scenes.arena import ArenaSceneConfig, generate_arena_scene
 from impedance_diffusion.scenes.floorplan import FloorPlanConfig, generate_floorplan_scene
+from impedance_diffusion.validation import (
+    check_fields,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_range,
+)
 from impedance_diffusion.world.augment import AugmentConfig
 from impedance_diffusion.world.camera import OrthoTopCamera, pixel_grid
 from impedance_diffusion.world.fpv_camera import FPVCamera
@@ -83,35 +89,21 @@ class FPVSampleConfig:
     render: FPVRenderConfig = FPVRenderConfig()
 
     def __post_init__(self) -> None:
-        name = type(self).__name__
-        for key, low in (
-            ("resolution_px", 8),
-            ("max_tries", 1),
-            ("planning_resolution_px", 16),
-            ("min_visible_path_px", 1),
-        ):
-            if getattr(self, key) < low:
-                raise ConfigError(f"{name}: field '{key}' = {getattr(self, key)!r}: must be >= {low}")
-        for key in (
+        check_fields(self, check_int, ("resolution_px",), 8)
+        check_fields(self, check_int, ("max_tries", "min_visible_path_px"), 1)
+        check_fields(self, check_int, ("planning_resolution_px",), 16)
+        unit = (
             "floorplan_fraction",
             "augment_fraction",
             "goal_facing_fraction",
             "advance_fraction",
             "advance_max",
-        ):
-            if not 0 <= getattr(self, key) <= 1:
-                raise ConfigError(f"{name}: field '{key}' = {getattr(self, key)!r}: must be in [0, 1]")
-        for key in ("inflate_m", "yaw_noise_deg"):
-            if not getattr(self, key) >= 0:
-                raise ConfigError(f"{name}: field '{key}' = {getattr(self, key)!r}: must be >= 0")
-        if not self.path_spacing_m > 0:
-            raise ConfigError(f"{name}: field 'path_spacing_m' = {self.path_spacing_m!r}: must be > 0")
-        if not -90 < self.pitch_down_deg < 90:
-            raise ConfigError(
-                f"{name}: field 'pitch_down_deg' = {self.pitch_down_deg!r}: must be in (-90, 90)"
-            )
-        if not 0 < self.hfov_deg < 180:
-            raise ConfigError(f"{name}: field 'hfov_deg' = {self.hfov_deg!r}: must be in (0, 180)")
+        )
+        check_fields(self, check_range, unit, 0.0, 1.0)
+        check_fields(self, check_non_negative, ("inflate_m", "yaw_noise_deg"))
+        check_fields(self, check_positive, ("path_spacing_m",))
+        check_fields(self, check_range, ("pitch_down_deg",), -90.0, 90.0, low_open=True, high_open=True)
+        check_fields(self, check_range, ("hfov_deg",), 0.0, 180.0, low_open=True, high_open=True)
 
 
 @dataclass(frozen=True)

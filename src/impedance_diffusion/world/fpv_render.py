@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from impedance_diffusion.errors import field_error
 from impedance_diffusion.validation import (
     check_fields,
     check_finite,
@@ -63,7 +64,7 @@ class FPVRenderConfig:
         check_fields(self, check_range, ("ambient",), 0.0, 1.0)
         light = check_tuple(check_finite, source, "light_dir", self.light_dir, length=3)
         if math.hypot(*light) < 1e-9:
-            check_range(source, "light_dir", 0.0, 0.0, None, low_open=True)
+            raise field_error(source, "light_dir", self.light_dir, "must not be the zero vector")
         set_checked(self, "light_dir", light)
 
 
