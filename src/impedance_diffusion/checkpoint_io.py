@@ -23,6 +23,40 @@ from impedance_diffusion.errors import CheckpointError, short_repr
 
 CONFIG_NAME = "config.json"
 WEIGHTS_NAME = "model.safetensors"
+MAX_CONFIG_BYTES = 1 << 20
+"""Largest checkpoint ``config.json`` read (1 MiB)."""
+
+
+def read_json_file(
+    path: str | os.PathLike, what: str = "JSON file", max_bytes: int = MAX_CONFIG_BYTES
+) -> Any:
+    """Parse a small JSON file, reading at most ``max_bytes + 1`` bytes.
+
+    Raises:
+        CheckpointError: unreadable, larger than ``max_bytes``, not UTF-8, not JSON or nested too deep (one
+            line naming the file, never quoting it).
+    """
+    try:
+        with open(path, "rb") as handle:  # noqa: PTH123 - a bounded read
+            data = handle.read(max_bytes + 1)
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read {what}: {exc.strerror or type(exc).__name__}") from None
+    if len(data) > max_bytes:
+        raise CheckpointError(f"{path}: {what} larger than {max_bytes} bytes")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CheckpointError(
+            f"{path}: {what} is not UTF-8 text (invalid byte at offset {exc.start})"
+        ) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(
+            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+        ) from None
+    except RecursionError:
+        raise CheckpointError(f"{path}: not valid JSON (nested too deep)") from None
 
 
 def read_typed_config(
@@ -44,10 +78,7 @@ def read_typed_config(
     cfg = folder / CONFIG_NAME
     if not cfg.is_file():
         raise CheckpointError(f"{folder}: missing {CONFIG_NAME}")
-    try:
-        meta = json.loads(cfg.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{cfg}: not valid JSON ({exc})") from exc
+    meta = read_json_file(cfg, "checkpoint config")
     if not isinstance(meta, dict) or meta.get("type") != checkpoint_type:
         found = meta.get("type") if isinstance(meta, dict) else type(meta).__name__
         raise CheckpointError(f"{cfg}: type is {short_repr(found)}, expected {short_repr(checkpoint_type)}")

@@ -28,6 +28,7 @@ from impedance_diffusion.checkpoint_io import (
     CONFIG_NAME,
     WEIGHTS_NAME,
     load_matching_state,
+    read_json_file,
     read_typed_config,
     write_safetensors,
     write_typed_config,
@@ -190,10 +191,7 @@ def _check_unet_config(folder: Path, unet: UNet2DModel) -> None:
     path = folder / UNET_CONFIG
     if not path.is_file():
         raise CheckpointError(f"{folder}: missing {UNET_CONFIG}")
-    try:
-        stored = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{path}: not valid JSON ({exc})") from exc
+    stored = read_json_file(path, "UNet config")
     if not isinstance(stored, dict):
         raise CheckpointError(f"{path}: expected a JSON object, got {type(stored).__name__}")
     if stored.get("_class_name", "UNet2DModel") != "UNet2DModel":
