@@ -112,9 +112,10 @@ def non_utf8_argument(argv: Sequence[str]) -> str | None:
     for i, arg in enumerate(argv, start=1):
         try:
             arg.encode("utf-8")
-        except UnicodeEncodeError:
-            shown = arg.encode("utf-8", "replace").decode("utf-8")
-            return f"argument {i} ({short_repr(shown, 60)}) is not valid UTF-8"
+        except UnicodeEncodeError as exc:
+            start = max(exc.start - 40, 0)
+            shown = ("..." if start else "") + arg[start : exc.start + 20].encode("utf-8", "replace").decode()
+            return f"argument {i} ({short_repr(shown, 80)}) is not valid UTF-8 (at character {exc.start + 1})"
     return None
 
 

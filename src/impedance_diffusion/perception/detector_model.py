@@ -250,7 +250,8 @@ class ObstacleDetector(nn.Module):
         try:
             config = DetectorConfig.from_dict(meta.get("model", {}), source=str(folder / CONFIG_NAME))
         except (ConfigError, TypeError) as exc:
-            raise CheckpointError(f"{folder / CONFIG_NAME}: invalid model configuration ({exc})") from exc
+            reason = str(exc).removeprefix(f"{folder / CONFIG_NAME}: ")
+            raise CheckpointError(f"{folder / CONFIG_NAME}: invalid model configuration ({reason})") from exc
         model = cls(config)
         load_matching_state(folder, model)
         model.eval()

@@ -211,7 +211,9 @@ def _model_config_from(meta: dict[str, Any], folder: Path) -> DiffusionModelConf
     try:
         return DiffusionModelConfig.from_dict(meta.get("model", {}), source=str(folder / CONFIG_NAME))
     except (ConfigError, TypeError) as exc:
-        raise CheckpointError(f"{folder / CONFIG_NAME}: invalid model configuration ({exc})") from exc
+        source = str(folder / CONFIG_NAME)
+        reason = str(exc).removeprefix(f"{source}: ")
+        raise CheckpointError(f"{source}: invalid model configuration ({reason})") from exc
 
 
 def sampler_defaults(path: str | os.PathLike) -> SamplerConfig:
@@ -221,4 +223,6 @@ def sampler_defaults(path: str | os.PathLike) -> SamplerConfig:
     try:
         return SamplerConfig.from_dict(meta.get("sampler") or {}, source=str(folder / CONFIG_NAME))
     except (ConfigError, TypeError) as exc:
-        raise CheckpointError(f"{folder / CONFIG_NAME}: invalid sampler settings ({exc})") from exc
+        source = str(folder / CONFIG_NAME)
+        reason = str(exc).removeprefix(f"{source}: ")
+        raise CheckpointError(f"{source}: invalid sampler settings ({reason})") from exc
