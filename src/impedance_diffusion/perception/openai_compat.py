@@ -33,7 +33,6 @@ from impedance_diffusion.validation import (
     check_fields,
     check_int,
     check_optional,
-    check_positive,
     check_range,
     check_str,
 )
@@ -88,7 +87,7 @@ class OpenAICompatConfig:
         if parsed.scheme not in ("http", "https") or not parsed.netloc:
             raise field_error(src, "base_url", self.base_url, "must be an http:// or https:// URL")
         check_fields(self, check_str, ("model", "prompt"))
-        check_fields(self, check_positive, ("timeout_s",))
+        check_fields(self, check_range, ("timeout_s",), 0.0, 3600.0, low_open=True)
         check_fields(self, check_int, ("max_response_bytes", "max_tokens"), 1)
         check_fields(self, check_range, ("temperature",), 0.0, 2.0)
         check_choice(src, "coordinates", self.coordinates, ("percent", "normalized", "pixels"))
