@@ -150,7 +150,7 @@ class FPVScene:
                 add(boxes, (x, y, hl, hw, o.yaw_rad, 0.0, 0.5 * h), colour)
                 bx, by = x - (hl - back) * c, y - (hl - back) * s
                 add(boxes, (bx, by, back, hw, o.yaw_rad, 0.0, h), 0.6 * colour)
-            elif o.kind == "trolley":
+            elif o.kind in ("trolley", "unknown"):
                 add(boxes, (x, y, o.length_m / 2, o.width_m / 2, o.yaw_rad, 0.0, h), colour)
             elif o.kind == "gate":
                 posts = o.gate_post_centres_m(t_s)

@@ -13,8 +13,9 @@ import numpy as np
 
 from impedance_diffusion.world.geometry import Disc, OrientedBox, Primitive, union_signed_distance_m
 
-#: The paper's five obstacle classes, plus ``wall`` for the structure of indoor floor plans.
-OBSTACLE_KINDS: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human", "wall")
+#: The paper's five obstacle classes, ``wall`` for the structure of indoor floor plans, and ``unknown`` for
+#: anything perception found on the floor but could not name (an oriented box footprint).
+OBSTACLE_KINDS: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human", "wall", "unknown")
 #: Classes the paper calls soft (compliant interaction); all others are hard.
 SOFT_KINDS: frozenset[str] = frozenset({"human"})
 
@@ -25,6 +26,7 @@ DEFAULT_SIZES_M: dict[str, dict[str, float]] = {
     "gate": {"opening_m": 0.80, "post_radius_m": 0.05, "height_m": 1.6},
     "human": {"radius_m": 0.25, "height_m": 1.75},
     "wall": {"length_m": 1.0, "width_m": 0.10, "height_m": 2.5},
+    "unknown": {"length_m": 0.5, "width_m": 0.5, "height_m": 2.0},
 }
 
 
@@ -88,7 +90,7 @@ class Obstacle:
         yaw_rad: orientation (boxes, gates: the gate's posts lie along the local y axis, the swarm flies
             through along local x).
         radius_m: cylinder and human radius.
-        length_m, width_m: full extents of chairs, trolleys and walls along local x and y.
+        length_m, width_m: full extents of chairs, trolleys, walls and unknown obstacles along local x and y.
         opening_m: clear width between a gate's posts.
         post_radius_m: radius of a gate's posts.
         height_m: physical height (a gate's top bar is at this height, above flight altitude).
@@ -132,7 +134,7 @@ class Obstacle:
         x, y = self.position_at(t_s)
         if self.kind in ("cylinder", "human"):
             return (Disc(x, y, self.radius_m),)
-        if self.kind in ("chair", "trolley", "wall"):
+        if self.kind in ("chair", "trolley", "wall", "unknown"):
             return (OrientedBox(x, y, self.length_m / 2, self.width_m / 2, self.yaw_rad),)
         if self.kind == "gate":
             return tuple(

@@ -111,8 +111,8 @@ SIZE_FIELDS: dict[str, FieldSpec] = {
     spec.name: spec
     for spec in (
         _size("radius_m", "Radius of a cylinder or a human."),
-        _size("length_m", "Full extent along the obstacle's local x axis (chair, trolley, wall)."),
-        _size("width_m", "Full extent along the obstacle's local y axis (chair, trolley, wall)."),
+        _size("length_m", "Full extent along the obstacle's local x axis (chair, trolley, wall, unknown)."),
+        _size("width_m", "Full extent along the obstacle's local y axis (chair, trolley, wall, unknown)."),
         _size("opening_m", "Clear width between a gate's two posts."),
         _size("post_radius_m", "Radius of each of a gate's two posts."),
         _size("height_m", "Physical height (a gate's top bar is at this height, above flight altitude)."),

@@ -1,6 +1,6 @@
 # Every optional field of the scenario format in one file (see docs/scenario-format.md).
 name: full_example
-description: All six classes, a looping and a one-way walker, a custom formation.
+description: All seven classes (one unknown), a looping and a one-way walker, a custom formation.
 arena:
   width_m: 5.0
   height_m: 4.0
@@ -70,3 +70,11 @@ obstacles:
   length_m: 1.6
   width_m: 0.1
   height_m: 2.5
+- name: crate
+  kind: unknown
+  x_m: 0.6
+  y_m: 0.5
+  yaw_rad: 0.2
+  length_m: 0.4
+  width_m: 0.3
+  height_m: 0.8

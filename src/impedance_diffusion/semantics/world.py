@@ -1,0 +1,452 @@
+"""The perceived world: every obstacle the image shows, with its class, footprint, height and parameters.
+
+:func:`perceive_world` is what the controller flies on when it must not read a scenario's ground truth:
+
+1. the reader (the embedded detector or a VLM) reads an orthographic top view of the arena resampled from the
+   camera's image, so any camera works with a reader trained on top views; its objects carry a class (or a
+   phrase) and a centre;
+2. retrieval turns each object's class or phrase into impedance parameters (ignored phrases are dropped);
+3. :func:`~impedance_diffusion.semantics.footprints.segment_obstacles` cuts the camera's own image into
+   not-floor components, in metres through the camera;
+4. each detection is matched to the component under (or within ``match_distance_m`` of) its centre; a
+   component with several detections is split among them; the footprint is fitted by class (a disc for
+   cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
+5. every component no detection explains becomes an ``unknown`` obstacle with its box footprint and the
+   conservative parameter set; a detection with no component under it is dropped (nothing is on the floor
+   there) and listed in :attr:`PerceivedWorld.dropped`.
+
+Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
+takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+from scipy import ndimage
+
+from impedance_diffusion.errors import ConfigError, InputError, short_repr
+from impedance_diffusion.perception.base import DetectedObject, SceneDescription, SceneReader, check_image
+from impedance_diffusion.retrieval.parameters import UNKNOWN_CLASS, ImpedanceParameters, ParameterTable
+from impedance_diffusion.retrieval.retriever import PhraseResolution
+from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters
+from impedance_diffusion.semantics.footprints import (
+    Component,
+    SegmentationConfig,
+    fit_box,
+    fit_disc,
+    fit_gate,
+    segment_obstacles,
+    split_component,
+)
+from impedance_diffusion.world.camera import OrthoTopCamera
+from impedance_diffusion.world.scenario import (
+    DEFAULT_SIZES_M,
+    OBSTACLE_KINDS,
+    Arena,
+    Obstacle,
+    Scenario,
+    SwarmSettings,
+)
+
+#: Classes whose footprint is fitted as a disc.
+DISC_KINDS = frozenset({"cylinder", "human"})
+
+
+class Resolver(Protocol):
+    """What :func:`perceive_world` needs of retrieval (a ``Retriever`` or a :class:`ClassNameResolver`)."""
+
+    table: ParameterTable
+
+    def resolve_labelled(
+        self, phrases: Sequence[str], class_names: Sequence[str | None]
+    ) -> list[PhraseResolution]: ...
+
+
+class ClassNameResolver:
+    """Retrieval without a text model: a known class name is used as is, anything else is ``unknown``.
+
+    Enough for a closed-set detector (the embedded reader names database classes); an open-vocabulary reader
+    needs the real ``Retriever``.
+    """
+
+    def __init__(self, table: ParameterTable) -> None:
+        self.table = table
+
+    def resolve_labelled(
+        self, phrases: Sequence[str], class_names: Sequence[str | None]
+    ) -> list[PhraseResolution]:
+        out = []
+        for phrase, name in zip(phrases, class_names, strict=True):
+            for candidate in (name, phrase):
+                if candidate and self.table.is_known(candidate):
+                    key = candidate.strip().lower()
+                    out.append(PhraseResolution(phrase, key, 1.0, key, self.table.for_class(key)))
+                    break
+            else:
+                out.append(PhraseResolution(phrase, UNKNOWN_CLASS, 0.0, "", self.table.conservative))
+        return out
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Settings of :func:`perceive_world`.
+
+    Attributes:
+        segmentation: floor / not-floor thresholds.
+        reader_image_px: side of the square top view of the arena given to the reader, pixels.
+        supersample: each reader pixel averages ``supersample^2`` samples of the camera image.
+        match_distance_m: a detection whose centre misses every component is matched to the nearest one
+            within this distance.
+        duplicate_distance_m: two detections of the same class in one component closer than this are one
+            obstacle (the more confident one is kept).
+    """
+
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+    reader_image_px: int = 128
+    supersample: int = 4
+    match_distance_m: float = 0.15
+    duplicate_distance_m: float = 0.20
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.segmentation, SegmentationConfig):
+            raise ConfigError(
+                f"PerceptionConfig: field 'segmentation' = {short_repr(self.segmentation)}: "
+                "must be a SegmentationConfig"
+            )
+        for name, low, high in (("reader_image_px", 8, 4096), ("supersample", 1, 8)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or not low <= value <= high:
+                raise ConfigError(
+                    f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be an integer in [{low}, {high}]"
+                )
+        for name in ("match_distance_m", "duplicate_distance_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
+                raise ConfigError(
+                    f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be in [0, 10]"
+                )
+
+
+@dataclass(frozen=True)
+class PerceivedObstacle:
+    """Everything perceived about one obstacle.
+
+    Attributes:
+        obstacle: the obstacle as the controller and a scenario file see it (class, centre, footprint sizes,
+            height).
+        class_name: the retrieved class (may be a database class that is no scenario kind; then the obstacle's
+            ``kind`` is ``unknown`` and its parameters are still the class's).
+        confidence: the reader's confidence in the class, [0, 1]; 0 for an unknown obstacle.
+        height_known: whether ``obstacle.height_m`` is the class's typical height (False: the unknown default).
+        params: its impedance parameters.
+        area_m2: floor area of its image component, m^2.
+        detection_index: index of its object in :attr:`PerceivedWorld.scene`, None for unknown obstacles.
+    """
+
+    obstacle: Obstacle
+    class_name: str
+    confidence: float
+    height_known: bool
+    params: ImpedanceParameters
+    area_m2: float
+    detection_index: int | None
+
+    def to_dict(self) -> dict[str, Any]:
+        o = self.obstacle
+        out: dict[str, Any] = {
+            "name": o.name,
+            "class": self.class_name,
+            "kind": o.kind,
+            "x_m": round(o.x_m, 4),
+            "y_m": round(o.y_m, 4),
+            "yaw_rad": round(o.yaw_rad, 4),
+            "bounding_radius_m": round(o.bounding_radius_m(), 4),
+            "height_m": o.height_m if self.height_known else None,
+            "confidence": round(self.confidence, 4),
+            "area_m2": round(self.area_m2, 5),
+        }
+        if o.kind in DISC_KINDS:
+            out["radius_m"] = round(o.radius_m, 4)
+        elif o.kind == "gate":
+            out.update(opening_m=round(o.opening_m, 4), post_radius_m=round(o.post_radius_m, 4))
+        else:
+            out.update(length_m=round(o.length_m, 4), width_m=round(o.width_m, 4))
+        return out
+
+
+@dataclass(frozen=True)
+class PerceivedWorld:
+    """The world as perception sees it: the controller's obstacles and their parameters.
+
+    Attributes:
+        items: one :class:`PerceivedObstacle` per obstacle, named ``{class}_{k}`` (``unknown_{k}``).
+        scene: the reader's output (centres in the reader's top-view pixels and in metres).
+        resolutions: the retrieval decision of each scene object.
+        parameters: the parameter source keyed by the perceived obstacle names (``ParameterSource``).
+        dropped: indices of scene objects that no image component supports (or that retrieval ignored).
+    """
+
+    items: tuple[PerceivedObstacle, ...]
+    scene: SceneDescription
+    resolutions: tuple[PhraseResolution, ...]
+    parameters: PerceivedParameters
+    dropped: tuple[int, ...] = ()
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """The perceived obstacles (``world.scenario.Obstacle``), in :attr:`items` order."""
+        return tuple(item.obstacle for item in self.items)
+
+    @property
+    def confidences(self) -> tuple[float, ...]:
+        """Class confidence of each obstacle, in :attr:`items` order (0 for unknown obstacles)."""
+        return tuple(item.confidence for item in self.items)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``obstacles`` (class, centre, footprint, height, confidence) and ``parameters`` per class."""
+        classes = sorted({item.class_name for item in self.items})
+        return {
+            "reader": self.scene.reader,
+            "free_text": self.scene.free_text,
+            "obstacles": [item.to_dict() for item in self.items],
+            "parameters": {name: self.parameters.for_class(name).to_dict() for name in classes},
+            "dropped_detections": [
+                {
+                    "class": self.resolutions[i].class_name,
+                    "x_m": self.scene.objects[i].x_m,
+                    "y_m": self.scene.objects[i].y_m,
+                    "confidence": self.scene.objects[i].confidence,
+                }
+                for i in self.dropped
+            ],
+        }
+
+    def to_scenario(
+        self,
+        arena: Arena,
+        start_m: tuple[float, float],
+        goal_m: tuple[float, float],
+        swarm: SwarmSettings | None = None,
+        name: str = "perceived",
+        description: str = "",
+    ) -> Scenario:
+        """A scenario holding the perceived obstacles (footprints clipped into the arena where they cross it)."""
+        obstacles = tuple(clip_into_arena(o, arena) for o in self.obstacles)
+        return Scenario(
+            name,
+            arena,
+            obstacles,
+            (float(start_m[0]), float(start_m[1])),
+            (float(goal_m[0]), float(goal_m[1])),
+            swarm if swarm is not None else SwarmSettings(),
+            description or f"perceived by {self.scene.reader}: {self.scene.free_text}",
+        )
+
+
+def clip_into_arena(obstacle: Obstacle, arena: Arena) -> Obstacle:
+    """``obstacle`` moved so its footprint lies in ``arena`` (a perceived footprint may cross the edge a little)."""
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for prim in obstacle.footprint(0.0):
+        corners = _primitive_bounds(prim)
+        lo, hi = np.minimum(lo, corners[0]), np.maximum(hi, corners[1])
+    size = np.array([arena.width_m, arena.height_m])
+    shift = np.maximum(-lo, 0.0) - np.maximum(hi - size, 0.0)
+    if not shift.any():
+        return obstacle
+    return replace(obstacle, x_m=obstacle.x_m + float(shift[0]), y_m=obstacle.y_m + float(shift[1]))
+
+
+def _primitive_bounds(prim) -> np.ndarray:
+    if hasattr(prim, "radius_m"):
+        r = prim.radius_m
+        return np.array([[prim.cx_m - r, prim.cy_m - r], [prim.cx_m + r, prim.cy_m + r]])
+    c, s = abs(math.cos(prim.yaw_rad)), abs(math.sin(prim.yaw_rad))
+    ex = c * prim.half_length_m + s * prim.half_width_m
+    ey = s * prim.half_length_m + c * prim.half_width_m
+    return np.array([[prim.cx_m - ex, prim.cy_m - ey], [prim.cx_m + ex, prim.cy_m + ey]])
+
+
+def arena_top_view(image: np.ndarray, camera, arena: Arena, size_px: int, supersample: int = 4) -> np.ndarray:
+    """The arena as an orthographic (size_px, size_px, 3) uint8 top view resampled from ``camera``'s image.
+
+    Each output pixel averages ``supersample^2`` bilinear samples; floor points the camera does not see are
+    filled with the nearest seen pixel.
+    """
+    n = size_px * supersample
+    ortho = OrthoTopCamera(arena.width_m, arena.height_m, n, n)
+    v, u = np.mgrid[0:n, 0:n]
+    metres = ortho.pixels_to_metres(np.stack([u.ravel(), v.ravel()], axis=1).astype(float))
+    src = camera.metres_to_pixels(metres)
+    src = np.where(np.isfinite(src), src, -1.0)
+    out = np.empty((n * n, 3))
+    for ch in range(3):
+        out[:, ch] = ndimage.map_coordinates(
+            image[:, :, ch].astype(float), [src[:, 1], src[:, 0]], order=1, mode="nearest"
+        )
+    out = out.reshape(size_px, supersample, size_px, supersample, 3).mean(axis=(1, 3))
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def _make_obstacle(name: str, kind: str, component: Component) -> Obstacle:
+    height = DEFAULT_SIZES_M[kind]["height_m"]
+    if kind in DISC_KINDS:
+        d = fit_disc(component)
+        return Obstacle(name, kind, d.x_m, d.y_m, radius_m=d.radius_m, height_m=height)
+    if kind == "gate":
+        g = fit_gate(component)
+        return Obstacle(
+            name,
+            kind,
+            g.x_m,
+            g.y_m,
+            yaw_rad=g.yaw_rad,
+            opening_m=g.opening_m,
+            post_radius_m=g.post_radius_m,
+            height_m=height,
+        )
+    b = fit_box(component)
+    return Obstacle(
+        name, kind, b.x_m, b.y_m, yaw_rad=b.yaw_rad, length_m=b.length_m, width_m=b.width_m, height_m=height
+    )
+
+
+def _component_distance_m(component: Component, point_m: np.ndarray) -> float:
+    return float(np.min(np.linalg.norm(component.points_m - point_m, axis=1)))
+
+
+def perceive_world(
+    image: np.ndarray,
+    camera,
+    reader: SceneReader,
+    retriever: Resolver,
+    arena: Arena,
+    config: PerceptionConfig | None = None,
+) -> PerceivedWorld:
+    """Perceive every obstacle of ``image``: class, centre, footprint, height, confidence and parameters.
+
+    Args:
+        image: (H, W, 3) uint8 RGB of the camera (``camera.width_px`` x ``camera.height_px``).
+        camera: the camera that took it (``pixels_to_metres`` / ``metres_to_pixels`` on the floor plane).
+        reader: the scene reader (it reads a ``config.reader_image_px`` orthographic top view of the arena).
+        retriever: a ``Retriever`` (or :class:`ClassNameResolver`) mapping each object to parameters.
+        arena: the floor the obstacles stand on.
+        config: thresholds (defaults when None).
+
+    Returns:
+        The perceived world (see the module docstring for how each obstacle is found).
+
+    Raises:
+        InputError: an image that is not (H, W, 3) uint8 or whose size is not the camera's.
+    """
+    config = config or PerceptionConfig()
+    check_image(image, "perceive_world")
+    if image.shape[:2] != (camera.height_px, camera.width_px):
+        raise InputError(
+            f"perceive_world: image is {image.shape[1]}x{image.shape[0]} px but the camera is "
+            f"{camera.width_px}x{camera.height_px} px"
+        )
+    size = config.reader_image_px
+    view = arena_top_view(image, camera, arena, size, config.supersample)
+    view_camera = OrthoTopCamera(arena.width_m, arena.height_m, size, size)
+    scene = reader.read(view).with_metric_positions(view_camera.pixels_to_metres)
+    resolutions = tuple(
+        retriever.resolve_labelled(
+            [o.class_text for o in scene.objects], [o.class_name for o in scene.objects]
+        )
+    )
+    segmentation = segment_obstacles(image, camera, arena, config.segmentation)
+    components = segmentation.components
+    owners: dict[int, list[int]] = {}
+    dropped = []
+    for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
+        if res.ignored or not components:
+            dropped.append(i)
+            continue
+        point = np.array([obj.x_m, obj.y_m])
+        dist = [_component_distance_m(c, point) for c in components]
+        k = int(np.argmin(dist))
+        if dist[k] > config.match_distance_m:
+            dropped.append(i)
+            continue
+        owners.setdefault(k, []).append(i)
+    items: list[PerceivedObstacle] = []
+    counters: dict[str, int] = {}
+
+    def add(
+        kind_class: str,
+        params: ImpedanceParameters,
+        comp: Component,
+        obj: DetectedObject | None,
+        index: int | None,
+    ) -> None:
+        kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+        counters[kind_class] = counters.get(kind_class, 0) + 1
+        name = f"{kind_class}_{counters[kind_class]}"
+        obstacle = _make_obstacle(name, kind, comp)
+        items.append(
+            PerceivedObstacle(
+                obstacle,
+                kind_class,
+                0.0 if obj is None else obj.confidence,
+                kind != UNKNOWN_CLASS,
+                params,
+                comp.area_m2,
+                index,
+            )
+        )
+
+    for k, comp in enumerate(components):
+        members = _dedupe(owners.get(k, []), scene.objects, resolutions, config.duplicate_distance_m, dropped)
+        if not members:
+            add(UNKNOWN_CLASS, retriever.table.conservative, comp, None, None)
+            continue
+        parts = (
+            [comp]
+            if len(members) == 1
+            else split_component(
+                comp, np.array([[scene.objects[i].x_m, scene.objects[i].y_m] for i in members])
+            )
+        )
+        for i, part in zip(members, parts, strict=True):
+            if part.pixels_uv.shape[0] == 0:
+                dropped.append(i)
+                continue
+            add(resolutions[i].class_name, resolutions[i].params, part, scene.objects[i], i)
+    assignments = [
+        ObstacleAssignment(item.obstacle.name, item.class_name, item.params, item.detection_index, None)
+        for item in items
+    ]
+    return PerceivedWorld(
+        tuple(items),
+        scene,
+        resolutions,
+        PerceivedParameters(assignments, retriever.table),
+        tuple(sorted(dropped)),
+    )
+
+
+def _dedupe(
+    members: list[int],
+    objects: Sequence[DetectedObject],
+    resolutions: Sequence[PhraseResolution],
+    distance_m: float,
+    dropped: list[int],
+) -> list[int]:
+    """``members`` without the less confident of two same-class detections closer than ``distance_m``."""
+    kept: list[int] = []
+    for i in sorted(members, key=lambda j: -objects[j].confidence):
+        duplicate = any(
+            resolutions[j].class_name == resolutions[i].class_name
+            and math.hypot(objects[j].x_m - objects[i].x_m, objects[j].y_m - objects[i].y_m) < distance_m
+            for j in kept
+        )
+        if duplicate:
+            dropped.append(i)
+        else:
+            kept.append(i)
+    return sorted(kept)
