@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from PIL import Image
 
 from impedance_diffusion.assets import TOPVIEW_CHECKPOINT, paper_scenarios_dir
@@ -108,6 +109,11 @@ def _train(tmp: Path, *extra: str) -> list[str]:
 
 def _generate(tmp: Path, *extra: str) -> list[str]:
     return ["data", "generate", "--split", "val", "--out", str(tmp / "data"), *extra]
+
+
+def _openai(tmp: Path, *extra: str) -> list[str]:
+    reader = ["--reader", "openai", "--base-url", "http://127.0.0.1:9", "--model", "m"]
+    return ["perceive", "--image", _image(tmp), *reader, *extra]
 
 
 def _validate(path: str) -> list[str]:
@@ -532,6 +538,17 @@ CASES: dict[str, Case] = {
         ],
         ["--size"],
     ),
+    # --- perception options ------------------------------------------------------------------------------
+    "perceive-image-bomb": lambda t: (
+        ["perceive", "--image", _write(t, "bomb.png", _png_header(10_000, 10_000))],
+        ["bomb.png", "pixels"],
+    ),
+    "perceive-camera-nan": lambda t: (
+        ["perceive", "--image", _image(t), "--camera", "ortho:nan,3"],
+        ["arena_width_m"],
+    ),
+    "perceive-timeout-nan": lambda t: (_openai(t, "--timeout-s", "nan"), ["timeout_s", "finite"]),
+    "perceive-timeout-huge": lambda t: (_openai(t, "--timeout-s", "1e12"), ["timeout_s"]),
     # --- arguments that are not UTF-8 ---------------------------------------------------------------------
     "argv-not-utf8-path": lambda t: (
         _validate(str(t / "caf\udce9.yaml")),
@@ -587,4 +604,13 @@ def test_valid_inputs_still_pass(tmp_path, capsys):
     from impedance_diffusion.retrieval.database import load_database
 
     assert load_database().parameter_table() is not None
+    from impedance_diffusion.assets import data_file
+    from impedance_diffusion.yaml_io import read_yaml
+
+    shipped = [
+        *paper_scenarios_dir().glob("*.yaml"),
+        *(data_file(n) for n in ("impedance_database.yaml", "rag_queries.yaml")),
+    ]
+    for path in shipped:
+        assert read_yaml(path) == yaml.safe_load(Path(path).read_text(encoding="utf-8")), path
     assert read_image(_image(tmp_path)).shape == (64, 64, 3)
