@@ -41,6 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.add_argument("--followers", type=int, default=None, help="override the scenario's follower count")
     fly.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
     fly.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    fly.add_argument(
+        "--backend",
+        choices=("sim", "crazyflie"),
+        default="sim",
+        help="what flies: the embedded simulator, or a Crazyflie swarm over cflib (docs/hardware.md)",
+    )
+    fly.add_argument("--swarm", default=None, help="swarm file (swarm.yaml) of --backend crazyflie")
+    fly.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="--backend crazyflie without the radio: ideal drones, the setpoint stream in setpoints.csv",
+    )
     add_json_flag(fly)
     add_diffusion_arguments(fly, seed_option="--sampler-seed")
     fly.set_defaults(handler=cmd_fly)
@@ -84,6 +96,26 @@ def _with_followers(scenario, followers: int | None):
     return replace(scenario, swarm=SwarmSettings(num_followers=followers))
 
 
+def _flight_backend(args: argparse.Namespace, scenario):
+    """None (the simulator) or the Crazyflie backend of ``--backend crazyflie --swarm FILE [--dry-run]``."""
+    if args.backend != "crazyflie":
+        if args.swarm is not None or args.dry_run:
+            raise ConfigError("--swarm and --dry-run need --backend crazyflie")
+        return None
+    if args.swarm is None:
+        raise ConfigError("--backend crazyflie needs --swarm swarm.yaml")
+    from impedance_diffusion.backends.crazyflie import CrazyflieBackend, load_swarm_file
+
+    swarm = load_swarm_file(args.swarm)
+    flown = 1 + scenario.swarm.num_followers
+    if swarm.num_drones != flown:
+        raise ConfigError(
+            f"--swarm {args.swarm}: {swarm.num_drones} drones, the scenario flies {flown}"
+            f" (--followers {swarm.num_drones - 1} flies them all)"
+        )
+    return CrazyflieBackend(swarm, dry_run=args.dry_run, setpoints_csv=Path(args.out) / "setpoints.csv")
+
+
 def cmd_fly(args: argparse.Namespace) -> int:
     from impedance_diffusion.flight.loop import FlightConfig
     from impedance_diffusion.pipeline import MissionConfig, run_mission
@@ -102,7 +134,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
         checkpoint=checkpoint,
         sampler=sampler,
     )
-    result = run_mission(scenario, config, out_dir=args.out, rng=rng)
+    backend = _flight_backend(args, scenario)
+    result = run_mission(scenario, config, out_dir=args.out, rng=rng, backend=backend)
     metrics = result.flight.metrics
     keys = ("success", "failure_reason", "time_to_goal_s", "collisions")
     brief = {k: metrics[k] for k in keys if k in metrics}

@@ -1,0 +1,317 @@
+"""The radio swarm: real Crazyflies through cflib's ``Swarm``, ``SyncCrazyflie`` and commanders (lazy import).
+
+:meth:`RadioSwarm.connect` opens every link in parallel with ``Swarm(uris, factory=...)`` (cflib's
+``CachedCfFactory`` unless a factory is injected), waits for the parameters, then on every drone in parallel:
+sets the Kalman estimator and the high-level commander, starts the pose source (``stateEstimate.*`` log blocks,
+or motion-capture frames forwarded with ``extpos``), resets the estimator and waits for it to converge, and
+reads the battery. A lost link is recorded (:meth:`lost_links`) and wakes the backend, which lands the others.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from impedance_diffusion.backends.crazyflie import preflight
+from impedance_diffusion.backends.crazyflie.clock import Clock
+from impedance_diffusion.backends.crazyflie.mocap import MocapSource, MotionCaptureSource
+from impedance_diffusion.backends.crazyflie.swarm_file import DroneEntry, SwarmFile
+from impedance_diffusion.errors import BackendError, ImpedanceDiffusionError
+
+logger = logging.getLogger(__name__)
+
+POSE_VARIABLES = (
+    "stateEstimate.x",
+    "stateEstimate.y",
+    "stateEstimate.z",
+    "stateEstimate.vx",
+    "stateEstimate.vy",
+    "stateEstimate.vz",
+)
+"""The onboard estimate streamed as the pose (6 floats, 24 bytes: one log packet)."""
+
+
+def import_cflib() -> Any:
+    """``cflib`` with its link drivers initialised, or a one-line error naming the extra to install."""
+    try:
+        import cflib.crtp
+    except ImportError:
+        raise BackendError(
+            "the Crazyflie backend needs cflib: pip install 'impedance-diffusion[hardware]'"
+        ) from None
+    if not cflib.crtp.CLASSES:
+        cflib.crtp.init_drivers()
+    return cflib
+
+
+def _version(module: Any) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("cflib")
+    except PackageNotFoundError:
+        return getattr(module, "__version__", "unknown")
+
+
+def _cause(exc: BaseException) -> BaseException:
+    """The first worker's error behind cflib's "One or more threads raised an exception"."""
+    return exc.__cause__ if exc.__cause__ is not None else exc
+
+
+class _Drone:
+    """One link's state: the SyncCrazyflie, the latest pose (world frame) and why the link was lost."""
+
+    def __init__(self, index: int, entry: DroneEntry, scf: Any) -> None:
+        self.index = index
+        self.entry = entry
+        self.scf = scf
+        self.label = f"drone {index} {entry.name} ({entry.uri})"
+        self.lock = threading.Lock()
+        self.pos_m = np.full(3, np.nan)
+        self.vel_m_s = np.zeros(3)
+        self.t_s = -math.inf
+        self.lost: str | None = None
+
+    @property
+    def cf(self) -> Any:
+        return self.scf.cf
+
+    @property
+    def usable(self) -> bool:
+        return self.lost is None and self.scf.cf.link is not None
+
+    def update(self, pos_m: np.ndarray, vel_m_s: np.ndarray | None, t_s: float) -> None:
+        with self.lock:
+            if vel_m_s is None:  # motion capture: finite difference of positions
+                dt = t_s - self.t_s
+                ok = math.isfinite(dt) and dt > 1e-4 and np.isfinite(self.pos_m).all()
+                vel_m_s = (pos_m - self.pos_m) / dt if ok else np.zeros(3)
+            self.pos_m, self.vel_m_s, self.t_s = pos_m, vel_m_s, t_s
+
+
+class RadioSwarm:
+    """Crazyflies over cflib (see the module docstring).
+
+    Args:
+        swarm: the swarm file (drones in flight order).
+        clock: the backend clock that stamps poses (real time).
+        factory: a cflib ``Swarm`` factory (``construct(uri) -> SyncCrazyflie``); ``CachedCfFactory`` when None.
+        mocap: the motion-capture source for ``pose_source: mocap``; built from the swarm file when None.
+        wake: set when a link is lost, so that the backend stops sleeping.
+    """
+
+    def __init__(
+        self,
+        swarm: SwarmFile,
+        clock: Clock,
+        factory: Any = None,
+        mocap: MocapSource | None = None,
+        wake: threading.Event | None = None,
+    ) -> None:
+        self.num_drones = swarm.num_drones
+        self._config = swarm
+        self._clock = clock
+        self._factory = factory
+        self._mocap = mocap
+        self._wake = wake or threading.Event()
+        self._swarm: Any = None
+        self._drones: list[_Drone] = []
+        self._mocap_thread: threading.Thread | None = None
+        self._stop_mocap = threading.Event()
+
+    # --- connection and preflight ------------------------------------------------------------------------
+
+    def connect(self) -> None:
+        cflib = import_cflib()
+        from cflib.crazyflie.swarm import CachedCfFactory, Swarm
+
+        cfg = self._config
+        factory = self._factory or CachedCfFactory(rw_cache=cfg.toc_cache_dir or None)
+        self._swarm = Swarm(cfg.uris, factory=factory)
+        logger.info(
+            "connecting %d Crazyflies (cflib %s)", self.num_drones, getattr(cflib, "__version__", "?")
+        )
+        try:
+            self._swarm.open_links()
+        except Exception as exc:  # noqa: BLE001 - cflib raises plain Exceptions
+            raise BackendError(f"cannot connect the swarm: {_cause(exc)}") from None
+        scfs: list[Any] = []
+        self._swarm.sequential(scfs.append)
+        self._drones = [
+            _Drone(i, entry, scf) for i, (entry, scf) in enumerate(zip(cfg.drones, scfs, strict=True))
+        ]
+        deadline = time.monotonic() + cfg.preflight.connect_timeout_s
+        for drone in self._drones:
+            while not drone.scf.is_params_updated():
+                if time.monotonic() > deadline:
+                    raise BackendError(
+                        f"{drone.label}: parameters not downloaded within "
+                        f"{cfg.preflight.connect_timeout_s:g} s"
+                    )
+                time.sleep(0.01)
+            drone.cf.connection_lost.add_callback(partial(self._on_link_lost, drone))
+        if cfg.pose_source == "mocap":
+            self._start_mocap()
+        self._parallel(self._preflight_one)
+
+    def _parallel(self, func: Any) -> None:
+        by_scf = {id(d.scf): d for d in self._drones}
+        try:
+            self._swarm.parallel_safe(lambda scf: func(by_scf[id(scf)]))
+        except Exception as exc:  # noqa: BLE001 - cflib wraps the workers' errors in a plain Exception
+            cause = _cause(exc)
+            if isinstance(cause, ImpedanceDiffusionError):
+                raise cause from None
+            raise BackendError(f"preflight failed: {cause}") from None
+
+    def _preflight_one(self, drone: _Drone) -> None:
+        cfg, cf = self._config, drone.cf
+        for name, value, required in preflight.REQUIRED_PARAMS:
+            preflight.ensure_param(cf, name, value, drone.label, required=required)
+        if cfg.pose_source == "onboard":
+            self._start_pose_log(drone)
+        pf = cfg.preflight
+        preflight.reset_estimator(
+            cf,
+            drone.label,
+            wake=self._wake,
+            threshold=pf.estimator_variance_threshold,
+            window=pf.estimator_window,
+            period_ms=pf.estimator_period_ms,
+            timeout_s=pf.estimator_timeout_s,
+        )
+        vbat = preflight.read_battery_v(cf, drone.label, pf.min_battery_v)
+        logger.info("%s: estimator converged, battery %.2f V", drone.label, vbat)
+
+    def _start_pose_log(self, drone: _Drone) -> None:
+        from cflib.crazyflie.log import LogConfig
+
+        config = LogConfig(name="pose", period_in_ms=self._config.pose_log_period_ms)
+        for variable in POSE_VARIABLES:
+            config.add_variable(variable, "float")
+
+        def received(timestamp: int, data: dict[str, float], block: Any) -> None:
+            values = np.array([data[v] for v in POSE_VARIABLES], float)
+            drone.update(values[:3], values[3:], self._clock.now_s())
+
+        config.data_received_cb.add_callback(received)
+        try:
+            drone.cf.log.add_config(config)
+        except (KeyError, AttributeError) as exc:
+            raise preflight.PreflightError(f"{drone.label}: pose log block refused: {exc}") from None
+        config.start()
+
+    def _start_mocap(self) -> None:
+        if self._mocap is None:
+            self._mocap = MotionCaptureSource(self._config.mocap)
+        self._mocap_thread = threading.Thread(target=self._forward_mocap, name="mocap-extpos", daemon=True)
+        self._mocap_thread.start()
+
+    def _forward_mocap(self) -> None:
+        """Each frame: every drone's rigid body -> its pose here and ``extpos`` to the drone."""
+        while not self._stop_mocap.is_set():
+            frame = self._mocap.next_frame(0.1)
+            if not frame:
+                continue
+            t = self._clock.now_s()
+            for drone in self._drones:
+                position = frame.get(drone.entry.rigid_body)
+                if position is None or not drone.usable:
+                    continue
+                drone.update(np.asarray(position, float), None, t)
+                drone.cf.extpos.send_extpos(*(float(v) for v in position))
+
+    def _on_link_lost(self, drone: _Drone, uri: str, message: str) -> None:
+        drone.lost = str(message).strip().splitlines()[0] if str(message).strip() else "link lost"
+        logger.error("%s: link lost (%s)", drone.label, drone.lost)
+        self._wake.set()
+
+    # --- state ---------------------------------------------------------------------------------------------
+
+    def poses(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        pos = np.zeros((self.num_drones, 3))
+        vel = np.zeros((self.num_drones, 3))
+        t = np.zeros(self.num_drones)
+        for drone in self._drones:
+            with drone.lock:
+                pos[drone.index], vel[drone.index], t[drone.index] = drone.pos_m, drone.vel_m_s, drone.t_s
+        return pos, vel, t
+
+    def lost_links(self) -> dict[int, str]:
+        return {d.index: d.lost for d in self._drones if d.lost is not None}
+
+    # --- commands (skipping lost links) --------------------------------------------------------------------
+
+    def _each(self, send: Any) -> None:
+        for drone in self._drones:
+            if drone.usable:
+                send(drone)
+
+    def arm(self) -> None:
+        self._each(lambda d: d.cf.supervisor.send_arming_request(True))
+
+    def takeoff(self, heights_m: np.ndarray, yaw_rad: float, duration_s: float) -> None:
+        self._each(
+            lambda d: d.cf.high_level_commander.takeoff(float(heights_m[d.index]), duration_s, yaw=yaw_rad)
+        )
+
+    def go_to(self, targets_m: np.ndarray, yaw_rad: float, duration_s: float) -> None:
+        def send(d: _Drone) -> None:
+            x, y, z = (float(v) for v in targets_m[d.index])
+            d.cf.high_level_commander.go_to(x, y, z, yaw_rad, duration_s)
+
+        self._each(send)
+
+    def send_positions(self, targets_m: np.ndarray, yaw_rad: float) -> None:
+        yaw_deg = math.degrees(yaw_rad)
+
+        def send(d: _Drone) -> None:
+            x, y, z = (float(v) for v in targets_m[d.index])
+            d.cf.commander.send_position_setpoint(x, y, z, yaw_deg)
+
+        self._each(send)
+
+    def notify_setpoint_stop(self) -> None:
+        self._each(lambda d: d.cf.commander.send_notify_setpoint_stop())
+
+    def land(self, heights_m: np.ndarray, yaw_rad: float, duration_s: float) -> None:
+        self._each(
+            lambda d: d.cf.high_level_commander.land(float(heights_m[d.index]), duration_s, yaw=yaw_rad)
+        )
+
+    def stop_motors(self) -> None:
+        def send(d: _Drone) -> None:
+            d.cf.high_level_commander.stop()
+            d.cf.supervisor.send_arming_request(False)
+
+        self._each(send)
+
+    def close(self) -> None:
+        self._stop_mocap.set()
+        if self._mocap_thread is not None:
+            self._mocap_thread.join(timeout=1.0)
+        if self._mocap is not None:
+            self._mocap.close()
+        if self._swarm is None:
+            return
+        threads = [threading.Thread(target=_close_quietly, args=(d,), daemon=True) for d in self._drones]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=5.0)
+        if not self._drones:  # connection failed half way: let cflib close what it opened
+            self._swarm.close_links()
+        self._swarm = None
+
+
+def _close_quietly(drone: _Drone) -> None:
+    try:
+        drone.scf.close_link()
+    except Exception:  # noqa: BLE001 - closing is best effort
+        logger.exception("%s: closing the link failed", drone.label)
