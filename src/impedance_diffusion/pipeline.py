@@ -1,36 +1,54 @@
-"""Perceive -> retrieve -> plan -> fly: the one function the CLI and the demo call.
+"""Image -> perceive -> retrieve -> plan -> fly: the main job, the one function the CLI and the demo call.
 
-A mission takes a scenario (the arena as the tracking system knows it: obstacles, start, goal, swarm), renders
-or receives its top-view image, identifies the obstacles and retrieves their impedance parameters (the VLM-RAG
-step), plans the global path (diffusion on the image, or the A* policy), and flies it on a backend (the
-embedded simulator by default). Every collaborator is typed by its protocol and may be injected; whatever is
+A mission starts from one image of the arena and the camera that took it (:mod:`impedance_diffusion.world.cameras`),
+a start and a goal in metres on the floor. The image is rectified to the arena's orthographic top view
+(:mod:`impedance_diffusion.world.rectify`); the scene reader reads that view and retrieval gives every obstacle
+its impedance parameters (the VLM-RAG step); the global planner plans on the rectified view at its own input
+size (diffusion) or on the obstacle geometry (the A* policy); the swarm flies the plan on a backend (the
+embedded simulator by default).
+
+The world the swarm flies in:
+
+- with ``ground_truth`` (a scenario: ``impdiff fly SCENARIO``, the demo), the simulator keeps the true scenario
+  for physics and the perceived classes are associated to its tracked obstacles (``ground_truth: "scenario"``);
+- with an image only, the perceived world (:func:`~impedance_diffusion.semantics.world.perceive_world`: every
+  obstacle's class, footprint and parameters) is what the controller flies and, in simulation, also the
+  simulated world (``ground_truth: "perceived"`` in ``mission.json``).
+
+The arena (floor extent ``[0, W] x [0, H]`` metres) is given explicitly, or taken from ``ground_truth``, or from
+an orthographic camera's coverage. Every collaborator is typed by its protocol and may be injected; whatever is
 not injected is built from :class:`MissionConfig`.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from impedance_diffusion.atomic_io import write_json_atomic
-from impedance_diffusion.errors import ConfigError, field_error
+from impedance_diffusion.atomic_io import prepare_output_dir, write_json_atomic
+from impedance_diffusion.errors import ConfigError, InputError, field_error
 from impedance_diffusion.flight.loop import FlightConfig, FlightResult, fly
 from impedance_diffusion.planning.base import Plan, Planner
 from impedance_diffusion.planning.scenario_planning import (
     PLANNER_NAMES,
+    GeometryPlanner,
     make_planner,
     plan_on_scenario,
+    planner_image_size_px,
     scenario_camera,
 )
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.validation import check_choice, check_int
+from impedance_diffusion.world.camera import Camera, OrthoTopCamera
+from impedance_diffusion.world.rectify import RectifiedView, rectify_to_topview
 from impedance_diffusion.world.render import render_topview
-from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario import Arena, Scenario, SwarmSettings
 
 if TYPE_CHECKING:
     from impedance_diffusion.backends.base import Backend
@@ -43,6 +61,10 @@ logger = logging.getLogger(__name__)
 
 #: Side of the square top view the scene reader is given, pixels (the embedded detector's training size).
 DEFAULT_PERCEPTION_IMAGE_PX = 128
+#: Side of the square top view written as ``scene.png``, pixels.
+SCENE_IMAGE_PX = 512
+#: Side of the orthographic ceiling image :func:`run_scenario_mission` renders of a scenario, pixels.
+SCENARIO_IMAGE_PX = 512
 
 
 @dataclass(frozen=True)
@@ -52,12 +74,12 @@ class MissionConfig:
     Attributes:
         planner: ``"diffusion"`` (the shipped top-view planner) or ``"astar"`` (the A* policy).
         semantics: ``"perceive"`` (image -> reader -> retrieval -> association) or ``"table"`` (each obstacle's
-            true class looked up in the database, e.g. from motion-capture names).
+            true class looked up in the database, e.g. from motion-capture names; needs a ground truth).
         reader: scene reader name for ``"perceive"`` (``default`` = the embedded detector).
         flight: flight settings.
         checkpoint: diffusion checkpoint folder; None = the shipped one. Diffusion only.
         sampler: diffusion sampler settings; None = the checkpoint's defaults. Diffusion only.
-        perception_image_px: side of the square top view rendered for the scene reader, pixels.
+        perception_image_px: side of the square top view given to the scene reader, pixels.
     """
 
     planner: str = "diffusion"
@@ -87,7 +109,7 @@ class MissionConfig:
             raise field_error(
                 src, "planner", self.planner, "checkpoint and sampler apply only to the diffusion planner"
             )
-        check_int(src, "perception_image_px", self.perception_image_px, 8)
+        check_int(src, "perception_image_px", self.perception_image_px, 8, 4096)
 
 
 @dataclass(frozen=True)
@@ -96,13 +118,19 @@ class MissionResult:
 
     Attributes:
         plan: the global plan that was flown (``path_m`` (M, 2) metres, with the planner's metadata).
-        perception: the perception as JSON (``Perception.to_dict()``), or None with ``semantics="table"``.
+        perception: the perception as JSON, or None with ``semantics="table"``.
         flight: the flight's outcome, metrics and log.
+        world: the scenario the swarm flew (the ground truth, or the perceived world).
+        ground_truth: ``"scenario"`` (the simulator had the true scenario) or ``"perceived"``.
+        view: the planner's rectified top view (None when the planner planned on geometry alone).
     """
 
     plan: Plan
     perception: dict | None
     flight: FlightResult
+    world: Scenario | None = None
+    ground_truth: str = "scenario"
+    view: RectifiedView | None = None
 
     @property
     def plan_path_m(self) -> np.ndarray:
@@ -124,6 +152,18 @@ def perceive_scenario(
         retriever: parameter retriever; the packaged database when None.
         image_px: side of the square top view given to the reader, pixels.
     """
+    camera = scenario_camera(scenario, image_px)
+    return _perceive_view(render_topview(scenario, camera), camera, scenario, reader, retriever)
+
+
+def _perceive_view(
+    view: np.ndarray,
+    camera: OrthoTopCamera,
+    scenario: Scenario,
+    reader: SceneReader | None,
+    retriever: Retriever | None,
+) -> Perception:
+    """Read a top view and associate the retrieved classes to ``scenario``'s tracked obstacles."""
     from impedance_diffusion.retrieval.retriever import Retriever
     from impedance_diffusion.semantics.perceive import perceive
 
@@ -131,66 +171,184 @@ def perceive_scenario(
         from impedance_diffusion.perception.readers import make_reader
 
         reader = make_reader("default")
-    camera = scenario_camera(scenario, image_px)
-    image = render_topview(scenario, camera)
-    return perceive(image, reader, retriever or Retriever(), camera.pixels_to_metres, scenario.obstacles)
+    return perceive(view, reader, retriever or Retriever(), camera.pixels_to_metres, scenario.obstacles)
+
+
+def _check_point(name: str, point: Any, arena: Arena) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in point)
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: expected two numbers (x_m, y_m)") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"{name} = {x:g},{y:g}: must be finite")
+    if not arena.contains(np.array([[x, y]]))[0]:
+        raise InputError(
+            f"{name} = {x:g},{y:g} m: outside the {arena.width_m:g} x {arena.height_m:g} m arena"
+        )
+    return x, y
+
+
+def _mission_arena(arena: Arena | None, camera: Camera, ground_truth: Scenario | None) -> Arena:
+    if arena is not None:
+        if not isinstance(arena, Arena):
+            raise field_error("run_mission", "arena", arena, "must be an Arena or None")
+        return arena
+    if ground_truth is not None:
+        return ground_truth.arena
+    if isinstance(camera, OrthoTopCamera) and camera.origin_m == (0.0, 0.0):
+        return Arena(camera.arena_width_m, camera.arena_height_m)
+    raise ConfigError(
+        "run_mission: give the arena (floor extent) for a camera other than an orthographic one"
+    )
+
+
+def _plan_on_view(planner: Planner, view: RectifiedView, start_m, goal_m) -> Plan:
+    """Plan on the rectified top view; the pixel path goes back to metres through the view's camera.
+
+    Returns:
+        The planner's plan with ``path_m`` (N, 2) metres whose ends are exactly ``start_m`` and ``goal_m``.
+
+    Raises:
+        InputError: if the planner returned fewer than two waypoints.
+    """
+    start_px, goal_px = view.camera.metres_to_pixels(np.array([start_m, goal_m]))
+    plan = planner.plan(view.image, tuple(start_px), tuple(goal_px))
+    path_m = view.camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
+    if len(path_m) < 2:
+        raise InputError(f"planner {plan.planner!r} returned fewer than two waypoints")
+    path_m[0], path_m[-1] = start_m, goal_m
+    return replace(plan, path_m=path_m)
 
 
 def run_mission(
-    scenario: Scenario,
+    image: np.ndarray,
+    camera: Camera,
+    start_m: tuple[float, float],
+    goal_m: tuple[float, float],
     config: MissionConfig = MissionConfig(),
     *,
+    arena: Arena | None = None,
     planner: Planner | None = None,
     reader: SceneReader | None = None,
     retriever: Retriever | None = None,
     backend: Backend | None = None,
+    swarm: SwarmSettings | None = None,
+    ground_truth: Scenario | None = None,
     out_dir: str | Path | None = None,
     rng: np.random.Generator | None = None,
 ) -> MissionResult:
-    """Perceive, plan and fly ``scenario``; with ``out_dir`` write the flight files plus ``mission.json``.
+    """Fly a mission from one image: rectify, perceive, retrieve, plan and fly from ``start_m`` to ``goal_m``.
 
     Args:
-        scenario: the mission's arena, obstacles, start, goal and swarm.
+        image: (H, W, 3) uint8 RGB of the arena, taken by ``camera``.
+        camera: the camera that took it (``camera.width_px x camera.height_px`` = the image's size).
+        start_m, goal_m: start and goal on the floor, metres (arena frame).
         config: mission settings; they build every collaborator that is not injected.
+        arena: the floor extent and flight altitude; None: the ground truth's, else an orthographic
+            camera's coverage.
         planner: global planner; ``make_planner(config.planner, config.checkpoint, config.sampler)`` when None.
         reader: scene reader for ``semantics="perceive"``; ``make_reader(config.reader)`` when None.
         retriever: parameter retriever for ``semantics="perceive"``; the packaged database when None.
         backend: what flies the drones; the embedded simulator when None.
-        out_dir: output folder; nothing is written when None.
+        swarm: the swarm's composition; None: the ground truth's, else the default (a leader, two followers).
+        ground_truth: the true scenario, when there is one (the simulator's physics and the tracked
+            obstacles); None: the perceived world is the world flown (and simulated).
+        out_dir: output folder (``scene.png``, ``perception.json``, the plan files, the flight files,
+            ``mission.json``); nothing is written when None.
         rng: generator for the start jitter and the simulator's noise.
 
     Raises:
-        ConfigError: a reader or retriever injected into a ``semantics="table"`` mission.
+        InputError: an image that is not the camera's size, a camera view that misses the arena, a start or
+            goal outside the arena or equal.
+        ConfigError: a reader or retriever injected into a ``semantics="table"`` mission, ``"table"`` without
+            a ground truth, or no arena known.
     """
-    # build the planner first: a bad checkpoint fails before the (slower) perception runs
-    planner = (
-        planner if planner is not None else make_planner(config.planner, config.checkpoint, config.sampler)
-    )
-    perception_dict = None
-    if config.semantics == "perceive":
-        if reader is None:
-            from impedance_diffusion.perception.readers import make_reader
-
-            reader = make_reader(config.reader)
-        perception = perceive_scenario(scenario, reader, retriever, config.perception_image_px)
-        parameters = perception.parameters
-        perception_dict = perception.to_dict()
-        logger.info(
-            "perceived: %s", ", ".join(f"{a.obstacle_name}={a.class_name}" for a in perception.assignments)
-        )
-    else:
+    arena = _mission_arena(arena, camera, ground_truth)
+    start = _check_point("start", start_m, arena)
+    goal = _check_point("goal", goal_m, arena)
+    if math.dist(start, goal) < 1e-6:
+        raise InputError(f"goal = {goal[0]:g},{goal[1]:g} m: start and goal are the same point")
+    if config.semantics == "table":
         if reader is not None or retriever is not None:
             raise ConfigError(
                 "mission: field 'semantics' = 'table': a reader or retriever was given but unused"
             )
-        parameters = default_parameter_table()
-    plan = plan_on_scenario(planner, scenario)
-    result = fly(scenario, plan.path_m, parameters, config.flight, out_dir, rng, backend)
+        if ground_truth is None:
+            raise ConfigError(
+                "mission: field 'semantics' = 'table' needs a ground-truth scenario (tracked names)"
+            )
+    arena_m = (arena.width_m, arena.height_m)
+    # the perception view first: a camera that misses the arena fails before any model is loaded
+    perception_view = rectify_to_topview(image, camera, arena_m, config.perception_image_px)
+    planner = (
+        planner if planner is not None else make_planner(config.planner, config.checkpoint, config.sampler)
+    )
+    if swarm is None:
+        swarm = ground_truth.swarm if ground_truth is not None else SwarmSettings()
+    perception_dict = None
+    if ground_truth is not None:
+        world = replace(ground_truth, arena=arena, start_m=start, goal_m=goal, swarm=swarm)
+        if config.semantics == "perceive":
+            if reader is None:
+                from impedance_diffusion.perception.readers import make_reader
+
+                reader = make_reader(config.reader)
+            # the controller flies the tracked obstacles; the perceived classes are associated to them
+            perception = _perceive_view(
+                perception_view.image, perception_view.camera, world, reader, retriever
+            )
+            parameters = perception.parameters
+            perception_dict = perception.to_dict()
+            logger.info(
+                "perceived: %s",
+                ", ".join(f"{a.obstacle_name}={a.class_name}" for a in perception.assignments),
+            )
+        else:
+            parameters = default_parameter_table()
+        truth = "scenario"
+    else:
+        from impedance_diffusion.retrieval.retriever import Retriever
+        from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
+
+        if reader is None:
+            from impedance_diffusion.perception.readers import make_reader
+
+            reader = make_reader(config.reader)
+        perceived = perceive_world(
+            image,
+            camera,
+            reader,
+            retriever or Retriever(),
+            arena,
+            PerceptionConfig(reader_image_px=config.perception_image_px),
+        )
+        world = perceived.to_scenario(arena, start, goal, swarm)
+        parameters = perceived.parameters
+        perception_dict = perceived.to_dict()
+        logger.info("perceived: %s", ", ".join(f"{o.name}" for o in perceived.obstacles) or "no obstacles")
+        truth = "perceived"
+    view: RectifiedView | None = None
+    if isinstance(planner, GeometryPlanner):
+        plan = plan_on_scenario(planner, world)
+    else:
+        view = rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
+        plan = _plan_on_view(planner, view, start, goal)
+    if out_dir is not None:
+        plan_view = view or rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
+        _write_mission_inputs(Path(out_dir), image, camera, arena_m, world, plan, plan_view, perception_dict)
+    result = fly(world, plan.path_m, parameters, config.flight, out_dir, rng, backend)
     if out_dir is not None:
         write_json_atomic(
             Path(out_dir) / "mission.json",
             {
-                "scenario": scenario.name,
+                "scenario": world.name,
+                "ground_truth": truth,
+                "camera": type(camera).__name__,
+                "image_size_px": [int(image.shape[1]), int(image.shape[0])],
+                "arena_m": list(arena_m),
+                "start_m": list(start),
+                "goal_m": list(goal),
+                "camera_missed_fraction": perception_view.missing_fraction,
                 "planner": plan.planner,
                 "semantics": config.semantics,
                 "perception": perception_dict,
@@ -201,4 +359,64 @@ def run_mission(
                 "time_to_goal_s": result.time_to_goal_s,
             },
         )
-    return MissionResult(plan, perception_dict, result)
+    return MissionResult(plan, perception_dict, result, world, truth, view)
+
+
+def _write_mission_inputs(
+    out: Path,
+    image: np.ndarray,
+    camera: Camera,
+    arena_m: tuple[float, float],
+    world: Scenario,
+    plan: Plan,
+    view: RectifiedView,
+    perception: dict | None,
+) -> None:
+    """``scene.png`` (the rectified top view), ``perception.json`` and the plan files (drawn on ``view``)."""
+    import io
+
+    from PIL import Image
+
+    from impedance_diffusion.atomic_io import write_bytes_atomic
+    from impedance_diffusion.planning.metrics import compute_path_metrics
+    from impedance_diffusion.planning.outputs import write_plan_outputs
+    from impedance_diffusion.planning.scenario_planning import reference_plan
+
+    prepare_output_dir(out, "mission output folder")
+    scene = rectify_to_topview(image, camera, arena_m, SCENE_IMAGE_PX).image
+    buffer = io.BytesIO()
+    Image.fromarray(scene).save(buffer, format="PNG")
+    write_bytes_atomic(out / "scene.png", buffer.getvalue())
+    if perception is not None:
+        write_json_atomic(out / "perception.json", perception)
+    try:
+        reference = reference_plan(world).path_m
+    except InputError:
+        reference = None
+    metrics = compute_path_metrics(plan.path_m, world.goal_m, world.clearance_fn(), reference).to_dict()
+    write_plan_outputs(out, plan, view.image, world.arena.altitude_m, metrics)
+
+
+def run_scenario_mission(
+    scenario: Scenario,
+    config: MissionConfig = MissionConfig(),
+    *,
+    camera: Camera | None = None,
+    **kwargs: Any,
+) -> MissionResult:
+    """Fly ``scenario`` the image-first way: render its ceiling image, then :func:`run_mission` on it.
+
+    The scenario is the mission's ground truth (the simulator's physics, the tracked obstacles), its start,
+    goal, arena and swarm the mission's.
+
+    Args:
+        scenario: the scenario.
+        config: mission settings.
+        camera: the ceiling camera to render with; None: an orthographic :data:`SCENARIO_IMAGE_PX` square view.
+        **kwargs: the keyword arguments of :func:`run_mission` (``planner``, ``reader``, ``backend``, ...).
+    """
+    camera = camera if camera is not None else scenario_camera(scenario, SCENARIO_IMAGE_PX)
+    image = render_topview(scenario, camera)
+    return run_mission(
+        image, camera, scenario.start_m, scenario.goal_m, config, ground_truth=scenario, **kwargs
+    )

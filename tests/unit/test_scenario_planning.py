@@ -11,7 +11,7 @@ from impedance_diffusion.cli.main import main
 from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.flight.loop import FlightConfig
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription
-from impedance_diffusion.pipeline import MissionConfig, run_mission
+from impedance_diffusion.pipeline import MissionConfig, run_scenario_mission
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.planning.scenario_planning import (
     AStarPolicyConfig,
@@ -134,7 +134,7 @@ def test_plan_verb_and_flight_fly_the_same_astar_path(tmp_path):
     with (tmp_path / "path.csv").open() as handle:
         planned = np.array([[float(r["x_m"]), float(r["y_m"])] for r in csv.DictReader(handle)])
     scenario = load_scenario(path)
-    flown = run_mission(
+    flown = run_scenario_mission(
         scenario, MissionConfig(planner="astar", semantics="table", flight=SHORT), out_dir=None
     ).plan_path_m
     assert planned.shape == flown.shape and np.allclose(planned, flown, atol=1e-4)
@@ -146,7 +146,7 @@ def test_run_mission_uses_the_injected_planner_reader_retriever_and_backend():
     planner, reader, retriever = RecordingPlanner(), RecordingReader(), RecordingRetriever()
     backend = RecordingBackend(scenario)
     config = MissionConfig(flight=SHORT, perception_image_px=72)
-    result = run_mission(
+    result = run_scenario_mission(
         scenario, config, planner=planner, reader=reader, retriever=retriever, backend=backend
     )
     assert len(planner.calls) == 1 and reader.shapes == [(72, 72, 3)] and retriever.labels == ["cylinder"]
@@ -159,7 +159,7 @@ def test_run_mission_uses_the_injected_planner_reader_retriever_and_backend():
 
 def test_table_semantics_rejects_an_unused_reader():
     with pytest.raises(ConfigError, match="semantics"):
-        run_mission(
+        run_scenario_mission(
             _scenario(),
             MissionConfig(semantics="table"),
             planner=RecordingPlanner(),

@@ -118,7 +118,7 @@ def _flight_backend(args: argparse.Namespace, scenario):
 
 def cmd_fly(args: argparse.Namespace) -> int:
     from impedance_diffusion.flight.loop import FlightConfig
-    from impedance_diffusion.pipeline import MissionConfig, run_mission
+    from impedance_diffusion.pipeline import MissionConfig, run_scenario_mission
     from impedance_diffusion.world.scenario_io import load_scenario
 
     rng = seeded_rng(args.seed)
@@ -135,7 +135,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         sampler=sampler,
     )
     backend = _flight_backend(args, scenario)
-    result = run_mission(scenario, config, out_dir=args.out, rng=rng, backend=backend)
+    result = run_scenario_mission(scenario, config, out_dir=args.out, rng=rng, backend=backend)
     metrics = result.flight.metrics
     keys = ("success", "failure_reason", "time_to_goal_s", "collisions")
     brief = {k: metrics[k] for k in keys if k in metrics}

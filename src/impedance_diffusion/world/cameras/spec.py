@@ -1,0 +1,266 @@
+"""Cameras from the command line and from files: ``ortho:``, ``pinhole:``, ``homography:`` and ``calib:``.
+
+A spec names the camera that took an image; the image gives the pixel size. Each spec also says what floor
+extent (the arena, ``[0, W] x [0, H]`` metres) it knows of, when none is given explicitly:
+
+- ``ortho:W,H``: an orthographic top view covering ``W x H`` metres; the arena is that coverage.
+- ``pinhole:HEIGHT_M,FOV_DEG``: a ceiling camera looking straight down from ``HEIGHT_M`` with a diagonal
+  field of view of ``FOV_DEG``, centred over the arena; without an explicit arena, the arena is its floor
+  footprint.
+- ``homography:FILE.yaml``: four or more ``pixel`` <-> ``floor_m`` pairs; the arena is the file's ``arena_m``
+  or else ``[0, max x] x [0, max y]`` of the marks.
+- ``calib:FILE.yaml``: OpenCV-style intrinsics ``fx, fy, cx, cy``, ``distortion: [k1, k2, p1, p2, k3]`` and the
+  camera's pose in the arena (``pose: {position_m, rotation | yaw_deg}`` or OpenCV's ``extrinsics: {rvec,
+  tvec}``); the arena is the file's ``arena_m`` (required unless given explicitly).
+
+Both files may carry ``image_size_px: [W, H]``, checked against the image.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impedance_diffusion.errors import ConfigError, ImpedanceDiffusionError, InputError, short_repr
+from impedance_diffusion.world.cameras.base import Camera
+from impedance_diffusion.world.cameras.calibrated import CalibratedCamera, look_down_rotation
+from impedance_diffusion.world.cameras.homography import HomographyCamera
+from impedance_diffusion.world.cameras.planar import OrthoTopCamera, PinholeCeilingCamera
+
+CAMERA_SPEC_HELP = "'ortho:W_M,H_M', 'pinhole:HEIGHT_M,FOV_DEG', 'homography:FILE.yaml' or 'calib:FILE.yaml'"
+#: Largest camera file accepted, bytes.
+MAX_CAMERA_FILE_BYTES = 1 << 20
+
+HOMOGRAPHY_KEYS = ("pairs", "arena_m", "image_size_px")
+CALIB_KEYS = (
+    "fx",
+    "fy",
+    "cx",
+    "cy",
+    "distortion",
+    "pose",
+    "extrinsics",
+    "arena_m",
+    "image_size_px",
+    "plane_z_m",
+)
+
+
+def _numbers(source: str, name: str, value: Any, count: int) -> tuple[float, ...]:
+    if isinstance(value, str) or not hasattr(value, "__len__") or len(value) != count:
+        raise ConfigError(f"{source}: field '{name}' = {short_repr(value)}: expected {count} numbers")
+    out = []
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, int | float) or not math.isfinite(item):
+            raise ConfigError(
+                f"{source}: field '{name}' = {short_repr(value)}: expected {count} finite numbers"
+            )
+        out.append(float(item))
+    return tuple(out)
+
+
+def _number(source: str, name: str, value: Any) -> float:
+    return _numbers(source, name, [value], 1)[0]
+
+
+def check_arena_m(source: str, arena_m: Any) -> tuple[float, float]:
+    """``(width_m, height_m)`` of an arena: two finite numbers > 0 (one-line :class:`ConfigError`)."""
+    width_m, height_m = _numbers(source, "arena_m", arena_m, 2)
+    if not (width_m > 0 and height_m > 0):
+        raise ConfigError(f"{source}: field 'arena_m' = {short_repr(arena_m)}: must be two numbers > 0")
+    return width_m, height_m
+
+
+def _check_keys(source: str, data: dict, allowed: tuple[str, ...], required: tuple[str, ...]) -> None:
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(
+                f"{source}: unknown key {short_repr(key)} (expected one of {', '.join(allowed)})"
+            )
+    for key in required:
+        if key not in data:
+            raise ConfigError(f"{source}: missing key '{key}'")
+
+
+def _check_image_size(source: str, data: dict, width_px: int, height_px: int) -> None:
+    if "image_size_px" in data:
+        size = _numbers(source, "image_size_px", data["image_size_px"], 2)
+        if size != (float(width_px), float(height_px)):
+            raise InputError(
+                f"{source}: made for {size[0]:g} x {size[1]:g} px images, "
+                f"the image is {width_px} x {height_px} px"
+            )
+
+
+def _read_file(path: str, what: str) -> dict:
+    from impedance_diffusion.yaml_io import read_yaml
+
+    return read_yaml(path, what=what, max_bytes=MAX_CAMERA_FILE_BYTES)
+
+
+def load_homography_camera(
+    path: str | Path, width_px: int, height_px: int
+) -> tuple[HomographyCamera, tuple[float, float]]:
+    """Fit a :class:`HomographyCamera` to a pairs file; returns it and the arena the file names or implies.
+
+    Raises:
+        ConfigError / InputError: one line naming the file (unreadable, bad keys or values, degenerate or
+            folding fit).
+    """
+    source = str(path)
+    data = _read_file(source, "homography file")
+    _check_keys(source, data, HOMOGRAPHY_KEYS, ("pairs",))
+    _check_image_size(source, data, width_px, height_px)
+    pairs = data["pairs"]
+    if not isinstance(pairs, list):
+        raise ConfigError(f"{source}: field 'pairs': expected a list of {{pixel: [u, v], floor_m: [x, y]}}")
+    points_px, points_m = [], []
+    for i, pair in enumerate(pairs):
+        if not isinstance(pair, dict) or set(pair) != {"pixel", "floor_m"}:
+            raise ConfigError(
+                f"{source}: field 'pairs[{i}]' = {short_repr(pair)}: expected {{pixel: [u, v], floor_m: [x, y]}}"
+            )
+        points_px.append(_numbers(source, f"pairs[{i}].pixel", pair["pixel"], 2))
+        points_m.append(_numbers(source, f"pairs[{i}].floor_m", pair["floor_m"], 2))
+    try:
+        camera = HomographyCamera.from_correspondences(
+            np.array(points_px), np.array(points_m), width_px, height_px
+        )
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    if "arena_m" in data:
+        arena = check_arena_m(source, data["arena_m"])
+    else:
+        marks = np.array(points_m)
+        arena = (float(marks[:, 0].max()), float(marks[:, 1].max()))
+        if not (arena[0] > 0 and arena[1] > 0):
+            raise ConfigError(
+                f"{source}: the floor marks give no arena [0, max x] x [0, max y]; add 'arena_m'"
+            )
+    return camera, arena
+
+
+def load_calibrated_camera(
+    path: str | Path, width_px: int, height_px: int
+) -> tuple[CalibratedCamera, tuple[float, float] | None]:
+    """Read a calibration file into a :class:`CalibratedCamera`; returns it and the file's ``arena_m`` (or None).
+
+    Raises:
+        ConfigError / InputError: one line naming the file.
+    """
+    source = str(path)
+    data = _read_file(source, "calibration file")
+    _check_keys(source, data, CALIB_KEYS, ("fx", "fy", "cx", "cy"))
+    _check_image_size(source, data, width_px, height_px)
+    if ("pose" in data) == ("extrinsics" in data):
+        raise ConfigError(f"{source}: give the camera's pose as exactly one of 'pose' or 'extrinsics'")
+    intrinsics: dict[str, Any] = {k: _number(source, k, data[k]) for k in ("fx", "fy", "cx", "cy")}
+    intrinsics.update(width_px=int(width_px), height_px=int(height_px))
+    if "distortion" in data:
+        values = data["distortion"]
+        if isinstance(values, list) and len(values) in (4, 5):
+            values = [*values, 0.0][:5]
+        k1, k2, p1, p2, k3 = _numbers(source, "distortion", values, 5)
+        intrinsics.update(k1=k1, k2=k2, p1=p1, p2=p2, k3=k3)
+    if "plane_z_m" in data:
+        intrinsics["plane_z_m"] = _number(source, "plane_z_m", data["plane_z_m"])
+    try:
+        if "pose" in data:
+            pose = data["pose"]
+            if not isinstance(pose, dict):
+                raise ConfigError(
+                    f"{source}: field 'pose': expected a mapping {{position_m, rotation | yaw_deg}}"
+                )
+            _check_keys(f"{source}: pose", pose, ("position_m", "rotation", "yaw_deg"), ("position_m",))
+            if ("rotation" in pose) == ("yaw_deg" in pose):
+                raise ConfigError(f"{source}: field 'pose': give exactly one of 'rotation' or 'yaw_deg'")
+            if "rotation" in pose:
+                rows = pose["rotation"]
+                if not isinstance(rows, list) or len(rows) != 3:
+                    raise ConfigError(
+                        f"{source}: field 'pose.rotation' = {short_repr(rows)}: expected a 3x3 matrix"
+                    )
+                rotation = np.array([_numbers(source, "pose.rotation", row, 3) for row in rows])
+            else:
+                rotation = look_down_rotation(_number(source, "pose.yaw_deg", pose["yaw_deg"]))
+            position = _numbers(source, "pose.position_m", pose["position_m"], 3)
+            camera = CalibratedCamera(rotation=tuple(map(tuple, rotation)), position_m=position, **intrinsics)
+        else:
+            ext = data["extrinsics"]
+            if not isinstance(ext, dict):
+                raise ConfigError(f"{source}: field 'extrinsics': expected a mapping {{rvec, tvec}}")
+            _check_keys(f"{source}: extrinsics", ext, ("rvec", "tvec"), ("rvec", "tvec"))
+            rvec = _numbers(source, "extrinsics.rvec", ext["rvec"], 3)
+            tvec = _numbers(source, "extrinsics.tvec", ext["tvec"], 3)
+            camera = CalibratedCamera.from_opencv_extrinsics(rvec, tvec, **intrinsics)
+    except ImpedanceDiffusionError as exc:
+        text = str(exc)
+        raise type(exc)(text if text.startswith(source) else f"{source}: {text}") from None
+    arena = check_arena_m(source, data["arena_m"]) if "arena_m" in data else None
+    return camera, arena
+
+
+def _two_numbers(text: str, rest: str, usage: str) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in rest.split(","))
+    except ValueError:
+        raise ConfigError(f"--camera = {short_repr(text)}: expected {usage}") from None
+    if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
+        raise ConfigError(f"--camera = {short_repr(text)}: {usage} must be two numbers > 0")
+    return a, b
+
+
+def parse_camera_spec(
+    text: str, width_px: int, height_px: int, arena_m: tuple[float, float] | None = None
+) -> tuple[Camera, tuple[float, float]]:
+    """The camera a spec names for a ``width_px`` x ``height_px`` image, and the arena it sees.
+
+    Args:
+        text: the spec (see the module docstring).
+        width_px, height_px: the image's size.
+        arena_m: the arena ``(width_m, height_m)`` when known (``--arena``); None: the spec's own.
+
+    Returns:
+        ``(camera, (arena_width_m, arena_height_m))``.
+
+    Raises:
+        ConfigError: an unknown kind, malformed numbers, an unreadable or invalid file, a calibration file
+            without an arena when none is given.
+        InputError: a file whose pairs or calibration do not make a valid camera for this image.
+    """
+    if not isinstance(text, str):
+        raise ConfigError(f"--camera = {short_repr(text)}: expected {CAMERA_SPEC_HELP}")
+    kind, sep, rest = text.partition(":")
+    if arena_m is not None:
+        arena_m = check_arena_m("--arena", arena_m)
+    if not sep or not rest:
+        raise ConfigError(f"--camera = {short_repr(text)}: expected {CAMERA_SPEC_HELP}")
+    if kind == "ortho":
+        w_m, h_m = _two_numbers(text, rest, "'ortho:W_M,H_M' (metres covered)")
+        return OrthoTopCamera(w_m, h_m, width_px, height_px), arena_m or (w_m, h_m)
+    if kind == "pinhole":
+        height_m, fov_deg = _two_numbers(text, rest, "'pinhole:HEIGHT_M,FOV_DEG'")
+        if not fov_deg < 180:
+            raise ConfigError(
+                f"--camera = {short_repr(text)}: the diagonal field of view must be below 180 deg"
+            )
+        probe = PinholeCeilingCamera(height_m, fov_deg, width_px, height_px)
+        arena = arena_m or probe.floor_footprint_m()
+        return PinholeCeilingCamera(
+            height_m, fov_deg, width_px, height_px, (arena[0] / 2, arena[1] / 2)
+        ), arena
+    if kind == "homography":
+        camera, arena = load_homography_camera(rest, width_px, height_px)
+        return camera, arena_m or arena
+    if kind == "calib":
+        camera, arena = load_calibrated_camera(rest, width_px, height_px)
+        arena = arena_m or arena
+        if arena is None:
+            raise ConfigError(f"{rest}: the calibration file names no 'arena_m'; give --arena W_M,H_M")
+        return camera, arena
+    raise ConfigError(
+        f"--camera = {short_repr(text)}: unknown camera kind {short_repr(kind)}; expected {CAMERA_SPEC_HELP}"
+    )
