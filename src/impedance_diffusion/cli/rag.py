@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from impedance_diffusion.atomic_io import prepare_output_dir
+from impedance_diffusion.atomic_io import prepare_output_dir, prepare_output_file
 from impedance_diffusion.cli.common import (
     add_database_arguments,
     add_json_flag,
@@ -15,7 +16,7 @@ from impedance_diffusion.cli.common import (
     parse_camera,
     read_image,
 )
-from impedance_diffusion.errors import ConfigError, OutputError
+from impedance_diffusion.errors import ConfigError, OutputError, short_repr
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +39,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument("--image", help="top-view image")
     source.add_argument("--scenario", help="scenario YAML (its render is perceived, obstacles associated)")
     perceive.add_argument("--camera", help="with --image: 'ortho:WIDTH_M,HEIGHT_M' for metric positions")
+    world = perceive.add_argument_group("perceived world (--image with --camera)")
+    world.add_argument(
+        "--scenario-out",
+        default=None,
+        help="write the perceived obstacles (classes, footprints, unknown obstacles) as a scenario YAML",
+    )
+    world.add_argument("--arena", default=None, help="arena 'WIDTH_M,HEIGHT_M' (default: the ortho camera's)")
+    world.add_argument(
+        "--start", default=None, help="mission start 'X_M,Y_M' (default: a free point on the left)"
+    )
+    world.add_argument(
+        "--goal", default=None, help="mission goal 'X_M,Y_M' (default: a free point on the right)"
+    )
     add_json_flag(perceive)
     add_reader_arguments(perceive)
     add_database_arguments(perceive)
@@ -85,9 +99,67 @@ def cmd_rag_query(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pair(text: str | None, flag: str) -> tuple[float, float] | None:
+    """``'A,B'`` -> (A, B) finite floats; None stays None."""
+    import math
+
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{flag} = {short_repr(text)}: expected two numbers 'A,B'") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ConfigError(f"{flag} = {short_repr(text)}: expected finite numbers")
+    return a, b
+
+
+def cmd_perceive_world(args: argparse.Namespace) -> int:
+    """`impdiff perceive --image IMG --camera SPEC --scenario-out scene.yaml`: the perceived world as a scenario."""
+    from impedance_diffusion.semantics.world import default_mission_points, perceive_world
+    from impedance_diffusion.world.scenario import Arena
+    from impedance_diffusion.world.scenario_io import save_scenario
+
+    if args.image is None or args.camera is None:
+        raise ConfigError("--scenario-out needs --image and --camera (the obstacles are placed in metres)")
+    prepare_output_file(args.scenario_out, "scenario file")
+    image = read_image(args.image)
+    camera = parse_camera(args.camera, image)
+    size = _pair(args.arena, "--arena")
+    if size is None:
+        size = (getattr(camera, "arena_width_m", None), getattr(camera, "arena_height_m", None))
+        if None in size:
+            raise ConfigError("--arena 'WIDTH_M,HEIGHT_M' is needed with this camera")
+    if not (size[0] > 0 and size[1] > 0):
+        raise ConfigError(f"--arena = {short_repr(args.arena)}: both sides must be > 0")
+    arena = Arena(float(size[0]), float(size[1]))
+    world = perceive_world(image, camera, make_scene_reader(args), make_retriever(args), arena)
+    start, goal = _pair(args.start, "--start"), _pair(args.goal, "--goal")
+    if start is None or goal is None:
+        free_start, free_goal = default_mission_points(world.obstacles, arena)
+        start, goal = start or free_start, goal or free_goal
+    scenario = world.to_scenario(arena, start, goal, name=Path(args.scenario_out).stem)
+    save_scenario(scenario, args.scenario_out)
+    result = world.to_dict() | {
+        "scenario": str(args.scenario_out),
+        "start_m": list(start),
+        "goal_m": list(goal),
+    }
+    lines = [
+        f"{o['name']:<14} {o['class']:<10} ({o['x_m']:.2f}, {o['y_m']:.2f}) m  "
+        f"radius {o['bounding_radius_m']:.2f} m  confidence {o['confidence']:.2f}"
+        for o in result["obstacles"]
+    ]
+    lines.append(f"wrote {args.scenario_out}")
+    emit_result(args, result, "\n".join(lines))
+    return 0
+
+
 def cmd_perceive(args: argparse.Namespace) -> int:
     from impedance_diffusion.semantics.perceive import perceive
 
+    if args.scenario_out is not None:
+        return cmd_perceive_world(args)
     reader = make_scene_reader(args)
     obstacles = ()
     if args.scenario:

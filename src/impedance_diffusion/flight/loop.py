@@ -15,7 +15,8 @@ import io
 import logging
 import math
 import re
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +48,7 @@ from impedance_diffusion.validation import (
 )
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.polyline import as_polyline
-from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario import Obstacle, Scenario
 
 logger = logging.getLogger(__name__)
 
@@ -246,6 +247,49 @@ class _FlightRecorder:
         )
 
 
+class _PerceivedToTruth:
+    """Maps the controller's per-obstacle outputs (perceived obstacles) onto the true obstacles for the log.
+
+    Each true obstacle takes the perceived obstacle nearest to it at time 0 (surface distance of the perceived
+    footprint to the true centre, within ``max_distance_m``); each perceived obstacle the true one nearest to
+    its centre.
+    """
+
+    def __init__(self, perceived: ObstacleField, truth: ObstacleField, max_distance_m: float = 0.5) -> None:
+        self.truth = truth
+        self.columns = np.full(truth.num_obstacles, -1, dtype=int)
+        self.owner = np.full(perceived.num_obstacles + 1, -1, dtype=int)  # last entry: no active obstacle
+        if perceived.num_obstacles and truth.num_obstacles:
+            dist, _ = perceived.query(truth.base_xy_m)  # (O_true, O_perceived)
+            best = np.argmin(dist, axis=1)
+            ok = dist[np.arange(truth.num_obstacles), best] <= max_distance_m
+            self.columns[ok] = best[ok]
+            back, _ = truth.query(perceived.base_xy_m)  # (O_perceived, O_true)
+            nearest = np.argmin(back, axis=1)
+            near = back[np.arange(perceived.num_obstacles), nearest] <= max_distance_m
+            self.owner[:-1] = np.where(near, nearest, -1)
+
+    def output(self, out: ControlOutput) -> ControlOutput:
+        pair = np.asarray(out.pair_deflection_m)
+        mapped = np.zeros(pair.shape[:-1] + (self.truth.num_obstacles,))
+        has = self.columns >= 0
+        mapped[..., has] = pair[..., self.columns[has]]
+        return replace(
+            out, pair_deflection_m=mapped, active_obstacle=int(self.owner[int(out.active_obstacle)])
+        )
+
+    def deflection_radius_m(self, perceived_d_def: np.ndarray, parameters: ParameterSource) -> np.ndarray:
+        """(O_true,) each true obstacle's ``d_def``: its perceived obstacle's, else its class's."""
+        d_def = np.asarray(perceived_d_def, float).reshape(-1)
+        return np.array(
+            [
+                d_def[k] if k >= 0 else parameters.for_class(kind).obstacle_deflection_m
+                for k, kind in zip(self.columns, self.truth.kinds, strict=True)
+            ],
+            dtype=float,
+        )
+
+
 def fly(
     scenario: Scenario,
     plan_path_m: np.ndarray,
@@ -254,6 +298,7 @@ def fly(
     out_dir: str | Path | None = None,
     rng: np.random.Generator | None = None,
     backend: Backend | None = None,
+    perceived_obstacles: Sequence[Obstacle] | None = None,
 ) -> FlightResult:
     """Fly ``scenario`` along ``plan_path_m`` and return the outcome, metrics and log.
 
@@ -266,15 +311,21 @@ def fly(
         out_dir: folder for trajectory.csv, metrics.json, plots and animation; nothing is written when None.
         rng: generator for the start jitter and the simulator's noise; ``default_rng(0)`` when None.
         backend: backend to fly on; the embedded simulator when None.
+        perceived_obstacles: the controller's world (e.g. ``semantics.world.PerceivedWorld.obstacles``): the APF
+            and both impedance laws read these obstacles, at the positions of their own motion (if any),
+            while the simulator, the contacts and the metrics keep the scenario's true obstacles. ``parameters``
+            is then keyed by these obstacles' names. None: the controller reads the scenario's obstacles and
+            the backend's obstacle positions.
     """
     config = config or FlightConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
     ccfg = config.controller
     field_ = ObstacleField(scenario.obstacles)
+    control_field = field_ if perceived_obstacles is None else ObstacleField(tuple(perceived_obstacles))
     angles = scenario.swarm.angles_rad()
     path = _mission_path(plan_path_m, scenario, ccfg.apf.goal_tolerance_m)
     controller = SwarmController(
-        field_, path, parameters, angles, scenario.arena.altitude_m, ccfg, scenario.arena
+        control_field, path, parameters, angles, scenario.arena.altitude_m, ccfg, scenario.arena
     )
     n = 1 + angles.size
     if backend is None:
@@ -291,6 +342,7 @@ def fly(
     dt = ccfg.dt_s
     steps = int(math.ceil(config.max_time_s / dt)) + 1
     recorder = _FlightRecorder(steps, n, field_.num_obstacles)
+    to_truth = None if control_field is field_ else _PerceivedToTruth(control_field, field_)
     failure: str | None = "timeout"
     time_to_goal: float | None = None
     collisions: list[CollisionEvent] = []
@@ -312,7 +364,8 @@ def fly(
             if obstacles is None:
                 obstacles = field_.centres_at(now)
             if status == "fresh":
-                out = controller.step(reading, obstacles)
+                seen = obstacles if to_truth is None else control_field.centres_at(now)
+                out = controller.step(reading, seen)
                 setpoints = out.setpoints_m
             else:
                 setpoints = reading.pos_m
@@ -325,7 +378,7 @@ def fly(
                 measured=reading,
                 setpoints_m=sent,
                 obstacle_xy_m=obstacles,
-                output=out,
+                output=out if to_truth is None or out is None else to_truth.output(out),
                 stale=status != "fresh",
             )
             if reporter is not None:
@@ -345,7 +398,9 @@ def fly(
     metrics = compute_flight_metrics(
         log,
         field_,
-        controller.deflection_radius_m,
+        controller.deflection_radius_m
+        if to_truth is None
+        else to_truth.deflection_radius_m(controller.deflection_radius_m, parameters),
         config.simulator.drone_radius_m,
         success=success,
         failure_reason=failure,

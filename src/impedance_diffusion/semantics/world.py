@@ -12,8 +12,9 @@
    component with several detections is split among them; the footprint is fitted by class (a disc for
    cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
 5. every component no detection explains becomes an ``unknown`` obstacle with its box footprint and the
-   conservative parameter set; a detection with no component under it is dropped (nothing is on the floor
-   there) and listed in :attr:`PerceivedWorld.dropped`.
+   conservative parameter set, and so does a detection whose component is far larger than its class ever is
+   (:data:`MAX_BOUNDING_RADIUS_M`: a large dark box the detector calls a chair); a detection with no
+   component under it is dropped (nothing is on the floor there) and listed in :attr:`PerceivedWorld.dropped`.
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -44,6 +45,7 @@ from impedance_diffusion.semantics.footprints import (
     split_component,
 )
 from impedance_diffusion.world.camera import OrthoTopCamera
+from impedance_diffusion.world.geometry import union_signed_distance_m
 from impedance_diffusion.world.scenario import (
     DEFAULT_SIZES_M,
     OBSTACLE_KINDS,
@@ -55,6 +57,15 @@ from impedance_diffusion.world.scenario import (
 
 #: Classes whose footprint is fitted as a disc.
 DISC_KINDS = frozenset({"cylinder", "human"})
+#: Largest bounding radius (m) an obstacle of each class plausibly has (the random scenes' largest, plus a
+#: margin); a detection whose image component is larger is not trusted: it becomes an ``unknown`` obstacle.
+MAX_BOUNDING_RADIUS_M: dict[str, float] = {
+    "cylinder": 0.25,
+    "human": 0.35,
+    "chair": 0.45,
+    "trolley": 0.65,
+    "gate": 0.75,
+}
 
 
 class Resolver(Protocol):
@@ -385,6 +396,11 @@ def perceive_world(
         index: int | None,
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+        if kind in MAX_BOUNDING_RADIUS_M:
+            fitted = _make_obstacle("probe", kind, comp)
+            if fitted.bounding_radius_m() > MAX_BOUNDING_RADIUS_M[kind]:  # too large for its class
+                kind = kind_class = UNKNOWN_CLASS
+                params, obj = retriever.table.conservative, None
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
@@ -450,3 +466,37 @@ def _dedupe(
         else:
             kept.append(i)
     return sorted(kept)
+
+
+def default_mission_points(
+    obstacles: Sequence[Obstacle], arena: Arena, clearance_m: float = 0.35, step_m: float = 0.05
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A start near the arena's left middle and a goal near its right middle, each clear of the obstacles.
+
+    Each is the grid point (``step_m``) nearest to ``(0.2 W, H / 2)`` resp. ``(0.8 W, H / 2)`` with at least
+    ``clearance_m`` to every footprint and to the arena edge (less clearance when none has that much).
+
+    Raises:
+        InputError: the arena has no free point at all.
+    """
+    xs = np.arange(step_m / 2, arena.width_m, step_m)
+    ys = np.arange(step_m / 2, arena.height_m, step_m)
+    gx, gy = np.meshgrid(xs, ys)
+    grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    edge = np.minimum.reduce(
+        [grid[:, 0], arena.width_m - grid[:, 0], grid[:, 1], arena.height_m - grid[:, 1]]
+    )
+    prims = tuple(p for o in obstacles for p in o.footprint(0.0))
+    clear = np.minimum(edge, union_signed_distance_m(prims, grid)) if prims else edge
+    out = []
+    for fx in (0.2, 0.8):
+        want = np.array([fx * arena.width_m, arena.height_m / 2])
+        for need in (clearance_m, clearance_m / 2, 0.12):
+            ok = clear >= need
+            if ok.any():
+                best = np.flatnonzero(ok)[np.argmin(np.linalg.norm(grid[ok] - want, axis=1))]
+                out.append((round(float(grid[best, 0]), 4), round(float(grid[best, 1]), 4)))
+                break
+        else:
+            raise InputError("the perceived obstacles leave no free point in the arena for a start or goal")
+    return out[0], out[1]
