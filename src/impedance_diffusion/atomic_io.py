@@ -93,12 +93,12 @@ def _make_dirs(path: Path, what: str, named: Path | None = None) -> None:
         raise output_error(named, exc, f"cannot create the {what}") from None
 
 
-def _probe_writable(folder: Path, what: str) -> None:
-    """Create and remove a temporary file in ``folder``; OutputError when the system refuses."""
+def _probe_writable(folder: Path, what: str, named: Path | None = None) -> None:
+    """Create and remove a temporary file in ``folder``; OutputError naming ``named`` when the system refuses."""
     try:
         fd, tmp = tempfile.mkstemp(prefix=".impdiff-probe.", suffix=TEMP_SUFFIX, dir=folder)
     except OSError as exc:
-        raise output_error(folder, exc, f"the {what} is not writable") from None
+        raise output_error(named or folder, exc, f"the {what} is not writable") from None
     os.close(fd)
     Path(tmp).unlink(missing_ok=True)
 
@@ -123,7 +123,7 @@ def prepare_output_dir(path: str | Path, what: str = "output folder", private: b
     """
     path = Path(path)
     if private and not path.exists():
-        _make_dirs(path.parent, what)
+        _make_dirs(path.parent, f"folder of the {what}", named=path)
         try:
             make_private_dir(path)
         except OSError as exc:
@@ -148,7 +148,7 @@ def prepare_output_file(path: str | Path, what: str = "output file") -> Path:
     if path.name in ("", ".", ".."):
         raise OutputError(f"{path}: the {what} names no file")
     _make_dirs(path.parent, f"folder of the {what}", named=path)
-    _probe_writable(path.parent, f"folder of the {what}")
+    _probe_writable(path.parent, f"folder of the {what}", named=path)
     return path
 
 
