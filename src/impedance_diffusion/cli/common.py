@@ -225,20 +225,22 @@ def check_start_goal_px(start: tuple[float, float], goal: tuple[float, float], i
         raise InputError(f"--goal = {goal[0]:g},{goal[1]:g}: start and goal are the same point")
 
 
-def parse_camera(text: str | None, image: np.ndarray):
-    """``'ortho:WIDTH_M,HEIGHT_M'`` -> an :class:`OrthoTopCamera` over ``image`` (H, W, 3); None -> None."""
-    from impedance_diffusion.world.camera import OrthoTopCamera
+def parse_camera(text: str | None, image: np.ndarray, arena_m: tuple[float, float] | None = None):
+    """``--camera SPEC`` -> the camera that took ``image`` (H, W, 3); None -> None.
 
+    SPEC is ``ortho:W_M,H_M``, ``pinhole:HEIGHT_M,FOV_DEG``, ``homography:FILE.yaml`` or ``calib:FILE.yaml``
+    (:mod:`impedance_diffusion.world.cameras.spec`); the image gives the pixel size.
+    """
     if text is None:
         return None
-    kind, _, rest = text.partition(":")
-    if kind != "ortho":
-        raise ConfigError(f"--camera = {short_repr(text)}: expected 'ortho:WIDTH_M,HEIGHT_M'")
-    try:
-        width_m, height_m = (float(v) for v in rest.split(","))
-    except ValueError:
-        raise ConfigError(f"--camera = {short_repr(text)}: expected 'ortho:WIDTH_M,HEIGHT_M'") from None
-    return OrthoTopCamera(width_m, height_m, image.shape[1], image.shape[0])
+    return parse_camera_and_arena(text, image, arena_m)[0]
+
+
+def parse_camera_and_arena(text: str, image: np.ndarray, arena_m: tuple[float, float] | None = None):
+    """``(camera, (arena_width_m, arena_height_m))`` of ``--camera SPEC``; ``arena_m`` (``--arena``) wins."""
+    from impedance_diffusion.world.cameras import parse_camera_spec
+
+    return parse_camera_spec(text, int(image.shape[1]), int(image.shape[0]), arena_m)
 
 
 def read_image(path: str) -> np.ndarray:

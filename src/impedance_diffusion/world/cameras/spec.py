@@ -204,12 +204,11 @@ def load_calibrated_camera(
 
 
 def _two_numbers(text: str, rest: str, usage: str) -> tuple[float, float]:
+    """Two comma-separated numbers; the camera that takes them checks their range (naming its field)."""
     try:
         a, b = (float(v) for v in rest.split(","))
     except ValueError:
         raise ConfigError(f"--camera = {short_repr(text)}: expected {usage}") from None
-    if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
-        raise ConfigError(f"--camera = {short_repr(text)}: {usage} must be two numbers > 0")
     return a, b
 
 
