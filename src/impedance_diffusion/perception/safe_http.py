@@ -260,5 +260,7 @@ def _exchange(
         if total > max_bytes:
             raise ImpedanceDiffusionError(f"{where} sent more than max_response_bytes={max_bytes}")
     if length is not None and total < length:
+        if time.monotonic() >= deadline:
+            raise TimeoutError  # the watchdog shut the socket at the deadline
         raise ImpedanceDiffusionError(f"{where} closed the connection after {total} of {length} bytes")
     return b"".join(chunks)
