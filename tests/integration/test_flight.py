@@ -59,8 +59,8 @@ def test_open_flight_reaches_goal_and_writes_every_output(tmp_path):
     cfg = FlightConfig(max_time_s=30.0, animation_max_frames=8)
     result = fly(sc, np.array([sc.start_m, sc.goal_m]), table(), cfg, out_dir=tmp_path)
     assert result.success and result.failure_reason is None
-    # 2.1 m at the APF's speed (k_att x (tolerance + spacing) ~ 0.6 m/s), plus the final approach
-    assert 3.0 < result.time_to_goal_s < 10.0
+    # 2.1 m at the APF's cruise speed (1.1 m/s), plus the final approach
+    assert 1.9 < result.time_to_goal_s < 10.0
     assert set(result.files) == {"trajectory", "metrics", "top_view", "time_series", "animation"}
     lines = (tmp_path / "trajectory.csv").read_text().splitlines()
     header = lines[0].split(",")

@@ -10,6 +10,11 @@ total artificial force
   footprint (see :mod:`~impedance_diffusion.world.obstacle_field`); the paper's point obstacles are the case
   of a zero-size footprint. Repulsions of all obstacles within ``d_safe`` add up.
 
+Cruise speed: a waypoint inside the path tolerance is close by, so ``k_att d_g`` alone flies at about ``k_att``
+times the tolerance (0.45-0.75 m/s for Table I), half the paper's observed 1.0-1.2 m/s. While the temporary goal
+is not the final one, the attraction's magnitude is therefore floored at ``cruise_speed_m_s`` (its direction is
+the law's); towards the final goal the plain law decelerates the leader onto it.
+
 The force is read as a velocity command (unit mobility: ``k_att`` in 1/s, ``k_rep`` in m^4/s), limited in
 speed and in acceleration, and turned into the leader's position setpoint in one of two ways
 (``APFConfig.mode``):
@@ -77,6 +82,8 @@ class APFConfig:
         path_cap_lookahead_m: path length ahead of (and behind) the current waypoint that the cap considers.
         path_cap_min_m: the capped radius never falls below this (drone radius plus margin), so a plan that
             grazes an obstacle is still corrected.
+        cruise_speed_m_s: floor on the attraction's magnitude while the temporary goal is not the final one
+            (None: the plain law everywhere); see the module docstring.
     """
 
     attraction_gain_per_s: float = 1.5
@@ -95,6 +102,7 @@ class APFConfig:
     path_cap_factor: float = 0.9
     path_cap_lookahead_m: float = 0.6
     path_cap_min_m: float = 0.15
+    cruise_speed_m_s: float | None = 1.1
 
     def __post_init__(self) -> None:
         positive = (
@@ -115,6 +123,8 @@ class APFConfig:
         check_fields(self, check_positive, positive)
         check_fields(self, check_bool, ("cap_safety_radius_at_goal", "cap_safety_radius_at_path"))
         check_choice("APFConfig", "mode", self.mode, APF_MODES)
+        if self.cruise_speed_m_s is not None:  # the speed limit still applies after it
+            check_fields(self, check_positive, ("cruise_speed_m_s",))
         if self.min_distance_m >= self.safety_radius_m:
             raise field_error("APFConfig", "min_distance_m", self.min_distance_m, "must be < safety_radius_m")
 
@@ -222,14 +232,28 @@ def apf_velocity(
     normal: np.ndarray,
     config: APFConfig,
     safety_radius_m: float | np.ndarray | None = None,
+    at_final: bool = True,
 ) -> np.ndarray:
     """Unlimited (2,) velocity command ``F_att + F_rep`` at ``position_m``.
 
-    ``safety_radius_m`` overrides ``config.safety_radius_m`` (scalar or (O,) per obstacle).
+    ``safety_radius_m`` overrides ``config.safety_radius_m`` (scalar or (O,) per obstacle). Unless
+    ``at_final`` (the waypoint is the final goal), the attraction is floored at ``config.cruise_speed_m_s``.
     """
     radius = config.safety_radius_m if safety_radius_m is None else safety_radius_m
     rep = repulsive_force(dist_m, normal, config.repulsion_gain_m4_per_s, radius, config.min_distance_m)
-    return attractive_force(position_m, waypoint_m, config.attraction_gain_per_s) + rep
+    att = attractive_force(position_m, waypoint_m, config.attraction_gain_per_s)
+    if not at_final and config.cruise_speed_m_s is not None:
+        att = cruise_attraction(att, config.cruise_speed_m_s)
+    return att + rep
+
+
+def cruise_attraction(attraction_m_s: np.ndarray, cruise_speed_m_s: float) -> np.ndarray:
+    """(2,) attraction with its magnitude floored at ``cruise_speed_m_s`` (direction kept; zero stays zero)."""
+    a = np.asarray(attraction_m_s, float)
+    norm = float(np.hypot(a[0], a[1]))
+    if norm <= 1e-9 or norm >= cruise_speed_m_s:
+        return a
+    return a * (cruise_speed_m_s / norm)
 
 
 def path_safety_radius_m(
@@ -278,13 +302,38 @@ class LeaderCommand:
             self.reference_m.copy() if self.config.mode == "reference" else np.asarray(leader_xy_m, float)[:2]
         )
 
-    def update(self, leader_xy_m: np.ndarray, desired_m_s: np.ndarray) -> np.ndarray:
-        """Limit ``desired_m_s`` (2,), advance the setpoint and return it (2,)."""
+    def limited(self, desired_m_s: np.ndarray, max_speed_m_s: float | None = None) -> np.ndarray:
+        """(2,) ``desired_m_s`` limited in speed (``max_speed_m_s`` or the config's) and in acceleration."""
         cfg = self.config
-        self.velocity_m_s = limit_velocity(
-            desired_m_s, self.velocity_m_s, cfg.max_speed_m_s, cfg.max_accel_m_s2, self.dt_s
-        )
+        top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
+        return limit_velocity(desired_m_s, self.velocity_m_s, top, cfg.max_accel_m_s2, self.dt_s)
+
+    def update(
+        self,
+        leader_xy_m: np.ndarray,
+        desired_m_s: np.ndarray,
+        max_speed_m_s: float | None = None,
+        yielding: bool = False,
+    ) -> np.ndarray:
+        """Limit ``desired_m_s`` (2,), advance the setpoint and return it (2,).
+
+        ``max_speed_m_s`` lowers the speed limit for this step. ``yielding``: the command is a yield to a
+        person (``control.people``): it is taken as it is, without the acceleration limit, and the setpoint is
+        pulled back to the measured leader (``x + v * setpoint_lead_s``), so the drone cannot go on towards a
+        reference that ran ahead into the person's path.
+        """
+        cfg = self.config
         x = np.asarray(leader_xy_m, float)[:2]
+        if yielding:
+            v = np.asarray(desired_m_s, float)[:2].copy()
+            top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
+            speed = float(np.hypot(v[0], v[1]))
+            if speed > top:
+                v *= top / speed
+            self.velocity_m_s = v
+            self.reference_m = x + v * cfg.setpoint_lead_s
+            return self.reference_m.copy()
+        self.velocity_m_s = self.limited(desired_m_s, max_speed_m_s)
         if cfg.mode == "measured":
             return x + self.velocity_m_s * cfg.setpoint_lead_s
         r = self.reference_m + self.velocity_m_s * self.dt_s

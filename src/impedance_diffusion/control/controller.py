@@ -39,12 +39,14 @@ from impedance_diffusion.control.apf import (
     goal_safety_radius_m,
     path_safety_radius_m,
 )
+from impedance_diffusion.control.escape import EscapeConfig, FollowerEscape
 from impedance_diffusion.control.formation import (
     FormationConfig,
     FormationImpedance,
     SeparationFilter,
     enforce_separation,
     formation_offsets_m,
+    min_formation_radius_m,
 )
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
 from impedance_diffusion.control.obstacle_impedance import (
@@ -53,6 +55,14 @@ from impedance_diffusion.control.obstacle_impedance import (
     keep_clear,
 )
 from impedance_diffusion.control.parameter_source import LinkLike, ParametersLike, ParameterSource
+from impedance_diffusion.control.people import (
+    PeopleConfig,
+    PeopleTracker,
+    choose_safe_velocity,
+    clamp_steps,
+    speed_cap_m_s,
+    ttc_repulsion,
+)
 from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import (
@@ -93,6 +103,10 @@ class ControllerConfig:
         default_class: class used for tolerance and separation when the scenario has no obstacle.
         safety_rounds: alternations of the drone-separation and obstacle-clearance projections of the
             follower targets (obstacle clearance last).
+        escape: grid paths for followers whose way to the slot is blocked
+            (:mod:`~impedance_diffusion.control.escape`; needs the arena).
+        people: the layer for people who move and the per-class speed limits
+            (:mod:`~impedance_diffusion.control.people`).
     """
 
     control_rate_hz: float = 24.0
@@ -107,6 +121,8 @@ class ControllerConfig:
     hard_class: str = "cylinder"
     default_class: str = "cylinder"
     safety_rounds: int = 2
+    people: PeopleConfig = field(default_factory=PeopleConfig)
+    escape: EscapeConfig = field(default_factory=EscapeConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_range, ("control_rate_hz",), 0.0, MAX_CONTROL_RATE_HZ, low_open=True)
@@ -114,12 +130,18 @@ class ControllerConfig:
         check_fields(self, check_instance, ("formation",), FormationConfig)
         check_fields(self, check_instance, ("obstacle_impedance",), ObstacleImpedanceConfig)
         check_fields(self, check_instance, ("human_hysteresis",), HysteresisConfig)
+        check_fields(self, check_instance, ("people",), PeopleConfig)
+        check_fields(self, check_instance, ("escape",), EscapeConfig)
         check_fields(self, check_int, ("safety_rounds",), 1, 20)
         check_fields(self, check_str, ("hard_class", "default_class"))
 
     @property
     def dt_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+
+def _limit(value: float | None) -> float:
+    return float("inf") if value is None else float(value)
 
 
 def _link_array(links: list[LinkLike]) -> np.ndarray:
@@ -193,27 +215,44 @@ class SwarmController:
         )
         self._soft_idx = np.flatnonzero(self._soft)
         unit = formation_offsets_m(self.angles_rad, 1.0)[:, :2]
+        self.min_radius_m = min_formation_radius_m(self.angles_rad, self.config.formation.min_slot_spacing_m)
         self._slot_gap = np.linalg.norm(
             unit[:, None, :] - unit[None, :, :], axis=2
         )  # (F, F) slot distance / R
         self.leader = LeaderCommand(self.config.apf, self.config.dt_s)
+        self.escape = (
+            FollowerEscape(self.num_followers, field_, arena, self.config.escape, self.config.dt_s)
+            if arena is not None
+            else None
+        )
         self._prev_leader: np.ndarray | None = None
         self._prev_t: float | None = None
         self._leader_vel = np.zeros(3)
         self._prev_centres: np.ndarray | None = None
         self._prev_centres_t: float | None = None
         self._obstacle_vel: np.ndarray | None = None
+        self.people = PeopleTracker(field_.num_obstacles, self.config.people.velocity_smoothing)
+        self._radius = np.array([o.bounding_radius_m() for o in field_.obstacles], float)
+        self._speed_limit = np.array(
+            [_limit(getattr(p, "max_speed_near_m_s", None)) for p in per_obstacle], float
+        )
+        self._speed_radius = np.array(
+            [getattr(p, "speed_limit_radius_m", None) or 0.0 for p in per_obstacle], float
+        )
+        self.yielding = np.zeros(1 + self.num_followers, dtype=bool)
+        self._walking = np.zeros(field_.num_obstacles, dtype=bool)
 
     @property
     def goal_m(self) -> np.ndarray:
         return self.tracker.goal_m
 
     def initial_separation_m(self, leader_xy_m: np.ndarray) -> float:
-        """Formation radius of the class nearest to ``leader_xy_m`` (the radius used at the first step)."""
+        """Formation radius of the class nearest to ``leader_xy_m`` (the radius used at the first step), at
+        least :attr:`min_radius_m`."""
         dist, _ = self.field.query(np.asarray(leader_xy_m, float).reshape(1, 2))
         if dist.shape[1] == 0:
-            return float(self._default.separation_distance_m)
-        return float(self._separation[int(np.argmin(dist[0]))])
+            return max(float(self._default.separation_distance_m), self.min_radius_m)
+        return max(float(self._separation[int(np.argmin(dist[0]))]), self.min_radius_m)
 
     def reset(self, state: SwarmState) -> None:
         """Clear all state before a flight; the formation radius starts at the nearest class's value."""
@@ -221,12 +260,16 @@ class SwarmController:
         self.formation.reset()
         self.hysteresis.reset()
         self.obstacle_impedance.reset()
+        if self.escape is not None:
+            self.escape.reset()
         self.separation.value_m = self.initial_separation_m(state.pos_m[0, :2])
         self.leader.reset(state.pos_m[0, :2])
         self._prev_leader = None
         self._prev_t = None
         self._leader_vel = np.zeros(3)
         self._prev_centres, self._prev_centres_t, self._obstacle_vel = None, None, None
+        self.people.reset()
+        self.yielding[:] = False
 
     def _leader_velocity(self, leader_m: np.ndarray, t_s: float) -> np.ndarray:
         if self._prev_leader is not None and self._prev_t is not None and t_s > self._prev_t:
@@ -268,6 +311,110 @@ class SwarmController:
         inward = np.broadcast_to(_WALL_NORMALS, (xy.shape[0], 4, 2))
         return np.hstack([dist, walls]), np.concatenate([normal, inward], axis=1)
 
+    def _safe_targets(
+        self,
+        xy: np.ndarray,
+        pos: np.ndarray,
+        leader_sp_xy: np.ndarray,
+        f_dist: np.ndarray,
+        f_normal: np.ndarray,
+        centres: np.ndarray,
+        pair_sep: np.ndarray,
+    ) -> np.ndarray:
+        """(F, 2) follower targets after the safety projections, alternated (the obstacle clearance wins)."""
+        cfg = self.config
+        for _ in range(cfg.safety_rounds):
+            xy = enforce_separation(
+                xy,
+                pos[1:, :2],
+                pos[0, :2],
+                leader_sp_xy,
+                cfg.formation.min_separation_m,
+                pair_separation_m=pair_sep,
+                leader_mode=cfg.formation.leader_clearance,
+                slide_cap_m=cfg.formation.escape_slide_m,
+            )
+            xy = keep_clear(
+                xy,
+                pos[1:, :2],
+                f_dist,
+                f_normal,
+                cfg.obstacle_impedance.min_clearance_m,
+                iterations=16,
+                slide=self._slidable(xy, centres, f_dist.shape[1]),
+                slide_cap_m=cfg.obstacle_impedance.escape_slide_m,
+            )
+        return xy
+
+    def _slidable(self, targets_xy_m: np.ndarray, centres: np.ndarray, num_constraints: int) -> np.ndarray:
+        """(F, K) bool: follower j may go around obstacle k, as its target is clear of that obstacle.
+
+        Only the obstacles now (the first O of the K constraints) qualify; look-ahead positions and walls
+        never do, so a slot outside the arena or inside an obstacle is not chased around it.
+        """
+        out = np.zeros((targets_xy_m.shape[0], num_constraints), bool)
+        if self.field.num_obstacles and self.config.obstacle_impedance.escape_slide_m > 0.0:
+            dist, _ = self.field.query(targets_xy_m, centres)
+            out[:, : self.field.num_obstacles] = dist >= self.config.obstacle_impedance.min_clearance_m
+        return out
+
+    def _walkers(self, centres: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Tracked walkers (centres (P, 2), velocities (P, 2), radii (P,)), or None (none, or layer off)."""
+        if not self.config.people.enabled or self.field.num_obstacles == 0:
+            return None
+        vel = self.people.update(centres, t_s)
+        moving = np.hypot(vel[:, 0], vel[:, 1]) > self.config.people.moving_speed_m_s
+        self._walking = moving
+        if not moving.any():
+            return None
+        return np.asarray(centres, float)[moving], vel[moving], self._radius[moving]
+
+    def _speed_caps(self, dist: np.ndarray) -> np.ndarray:
+        """(D,) speed allowed to each drone by the per-class limits (inf: none), from (D, O) distances."""
+        people = self.config.people
+        if not (people.enabled and people.speed_limits) or not np.isfinite(self._speed_limit).any():
+            return np.full(dist.shape[0], np.inf)
+        return speed_cap_m_s(dist, self._speed_limit, self._speed_radius, self.config.people.braking_m_s2)
+
+    def _back_direction(self) -> np.ndarray | None:
+        """Unit (2,) vector back along the path at the current waypoint (None on a one-point path)."""
+        wp, i = self.tracker.waypoints_m, self.tracker.index
+        tangent = wp[min(i + 1, len(wp) - 1)] - wp[max(i - 1, 0)]
+        norm = float(np.hypot(tangent[0], tangent[1]))
+        return None if norm < 1e-9 else -tangent / norm
+
+    def _people_filter(
+        self,
+        xy: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        walkers: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        caps: np.ndarray,
+        dist: np.ndarray,
+        normal: np.ndarray,
+    ) -> np.ndarray:
+        """Follower targets after the yield check against walkers and the per-class speed caps (F, 2)."""
+        people = self.config.people
+        lead = people.follower_lead_s
+        out = np.asarray(xy, float).copy()
+        if walkers is not None:
+            for j in range(self.num_followers):
+                x = pos[1 + j, :2]
+                braking = x + vel[1 + j, :2] * 0.25
+                v, yielded = choose_safe_velocity(
+                    np.stack([x, braking]),
+                    (out[j] - x) / lead,
+                    *walkers,
+                    people,
+                    static_dist_m=dist[j][~self._walking],
+                    static_normal=normal[j][~self._walking],
+                )
+                self.yielding[1 + j] = yielded
+                out[j] = x + v * lead
+        if np.isfinite(caps).any():
+            out = clamp_steps(out, pos[1:, :2], caps, lead)
+        return out
+
     def _active(self, dist_apf: np.ndarray) -> tuple[int, str, float, float, np.ndarray]:
         """Active obstacle (nearest to the APF point), its class, tolerance, separation and the hard link."""
         if dist_apf.shape[0] == 0:
@@ -303,9 +450,27 @@ class SwarmController:
             )
         if self.tracker.at_final and cfg.apf.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(dist[1], cfg.apf))
-        sp_xy = self.leader.update(
-            leader[:2], apf_velocity(apf_point, waypoint, dist[0], normal[0], cfg.apf, radius)
+        desired = apf_velocity(
+            apf_point, waypoint, dist[0], normal[0], cfg.apf, radius, self.tracker.at_final
         )
+        walkers = self._walkers(centres, state.t_s)
+        caps = self._speed_caps(dist[[0, *range(2, dist.shape[0])]])  # (1 + F,) leader (APF point), followers
+        swarm_cap = float(caps.min()) if np.isfinite(caps).any() else None
+        yielded = False
+        if walkers is not None:
+            desired = desired + ttc_repulsion(apf_point, self.leader.velocity_m_s, *walkers, cfg.people)
+            braking = leader[:2] + np.asarray(state.vel_m_s, float)[0, :2] * 0.25
+            desired, yielded = choose_safe_velocity(
+                np.stack([leader[:2], apf_point, braking]),
+                self.leader.limited(desired, swarm_cap),
+                *walkers,
+                cfg.people,
+                back_dir=self._back_direction(),
+                static_dist_m=dist[0][~self._walking],
+                static_normal=normal[0][~self._walking],
+            )
+        self.yielding[0] = yielded
+        sp_xy = self.leader.update(leader[:2], desired, swarm_cap, yielding=yielded)
         goal_reached = bool(np.hypot(leader[0] - goal[0], leader[1] - goal[1]) <= cfg.apf.goal_tolerance_m)
         leader_sp = np.array([sp_xy[0], sp_xy[1], self.altitude_m])
 
@@ -321,7 +486,7 @@ class SwarmController:
             human = self.hysteresis.update(np.full(self.num_followers, np.inf))
         v_lead = self._leader_velocity(leader, state.t_s)
         bz = self.formation.step(v_lead, links[:, 0], links[:, 1], links[:, 2], dt)
-        sep = self.separation.update(sep_target, dt)
+        sep = self.separation.update(max(sep_target, self.min_radius_m), dt)
         anchor = (
             leader_sp
             if cfg.formation.anchor == "setpoint"
@@ -342,9 +507,15 @@ class SwarmController:
         if self.arena is not None:
             f_dist, f_normal = self._with_walls(pos[1:, :2], f_dist, f_normal)
         pair_sep = np.minimum(cfg.formation.min_separation_m, 0.8 * sep * self._slot_gap)
-        for _ in range(cfg.safety_rounds):  # alternate; the obstacle clearance comes last and wins
-            xy = enforce_separation(
-                xy, pos[1:, :2], leader[:2], sp_xy, cfg.formation.min_separation_m, pair_separation_m=pair_sep
+        wanted = xy
+        xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
+        if self.escape is not None:  # a follower blocked for a while takes a grid path around
+            detour = self.escape.update(wanted, xy, pos[1:, :2], centres, leader[:2])
+            if detour is not None:
+                xy = self._safe_targets(detour, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
+        if walkers is not None or np.isfinite(caps[1:]).any():  # people layer, then obstacle clearance again
+            xy = self._people_filter(
+                xy, pos, np.asarray(state.vel_m_s, float), walkers, caps[1:], dist[2:], normal[2:]
             )
             xy = keep_clear(xy, pos[1:, :2], f_dist, f_normal, cfg.obstacle_impedance.min_clearance_m)
         targets[:, :2] = xy

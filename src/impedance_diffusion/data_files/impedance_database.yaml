@@ -5,6 +5,10 @@
 # drone_obstacle: the follower-obstacle interaction link (same units)
 # separation_distance_m: follower circle radius R; obstacle_deflection_m: radius inside which the
 # obstacle interaction is active; global_path_tolerance_m: waypoint reached within this distance.
+# max_speed_near_m_s / speed_limit_radius_m: every drone within this surface distance of an obstacle of the
+# class flies at most this fast (the paper's observed speeds: about 0.6 m/s near people, 1.0-1.2 m/s near
+# hard obstacles; speed-and-separation monitoring in the spirit of ISO/TS 15066). The radius is the class's
+# deflection radius.
 #
 # descriptions: texts indexed with Sentence-BERT + FAISS; a VLM's description of an obstacle is matched
 # against them. scenarios: whole-scene texts for mixed scenes. ignore: phrases that name no obstacle.
@@ -12,7 +16,8 @@
 # No `conservative` entry: the parameters for unknown obstacles are derived from the classes
 # (impedance_diffusion.retrieval.parameters.most_cautious): drone-drone link of the most compliant class
 # (human: 5 kg, 1 N/m, 2 Ns/m), drone-obstacle mass/stiffness/damping each the largest (1.2 kg, 16 N/m,
-# 5.5 Ns/m), the largest separation (0.55 m), deflection (1.2 m) and tolerance (0.5 m), soft: true.
+# 5.5 Ns/m), the largest separation (0.55 m), deflection (1.2 m) and tolerance (0.5 m), soft: true, the
+# slowest speed limit (0.6 m/s) with the widest radius (1.2 m).
 version: "1.0.0"
 description: "ImpedanceDiffusion Table I (cylinder, chair, trolley, gate, human)"
 
@@ -24,6 +29,8 @@ classes:
     separation_distance_m: 0.5
     obstacle_deflection_m: 0.65
     global_path_tolerance_m: 0.3
+    max_speed_near_m_s: 1.2
+    speed_limit_radius_m: 0.65
     descriptions:
       - "a cylinder"
       - "cylinders"
@@ -54,6 +61,8 @@ classes:
     separation_distance_m: 0.5
     obstacle_deflection_m: 0.8
     global_path_tolerance_m: 0.4
+    max_speed_near_m_s: 1.2
+    speed_limit_radius_m: 0.8
     descriptions:
       - "a chair"
       - "chairs"
@@ -77,6 +86,8 @@ classes:
     separation_distance_m: 0.55
     obstacle_deflection_m: 1.2
     global_path_tolerance_m: 0.5
+    max_speed_near_m_s: 1.2
+    speed_limit_radius_m: 1.2
     descriptions:
       - "a trolley"
       - "trolleys"
@@ -99,6 +110,8 @@ classes:
     separation_distance_m: 0.4
     obstacle_deflection_m: 0.45
     global_path_tolerance_m: 0.5
+    max_speed_near_m_s: 1.2
+    speed_limit_radius_m: 0.45
     descriptions:
       - "a gate"
       - "gates"
@@ -123,6 +136,8 @@ classes:
     separation_distance_m: 0.55
     obstacle_deflection_m: 1
     global_path_tolerance_m: 0.5
+    max_speed_near_m_s: 0.6
+    speed_limit_radius_m: 1
     descriptions:
       - "a person"
       - "a person standing"

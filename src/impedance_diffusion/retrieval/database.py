@@ -18,6 +18,8 @@ File layout::
         separation_distance_m: 0.5
         obstacle_deflection_m: 0.8
         global_path_tolerance_m: 0.4
+        max_speed_near_m_s: 1.2       # optional, with speed_limit_radius_m: every drone within that surface
+        speed_limit_radius_m: 0.8     # distance of an obstacle of the class flies at most this fast
         descriptions: ["a chair", ...]
     scenarios:                  # optional: whole-scene descriptions mapping to a set of classes
       - name: chairs_and_person
@@ -57,7 +59,8 @@ _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 _TOP_KEYS = {"version", "description", "classes", "scenarios", "ignore", "conservative"}
 _LINK_KEYS = ("mass_kg", "stiffness_n_per_m", "damping_ns_per_m")
 _PATH_KEYS = ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m")
-_PARAM_KEYS = {"drone_drone", "drone_obstacle", "soft", *_PATH_KEYS}
+_LIMIT_KEYS = ("max_speed_near_m_s", "speed_limit_radius_m")
+_PARAM_KEYS = {"drone_drone", "drone_obstacle", "soft", *_PATH_KEYS, *_LIMIT_KEYS}
 _CLASS_KEYS = {"name", "descriptions", *_PARAM_KEYS}
 _SCENARIO_KEYS = {"name", "classes", "descriptions"}
 
@@ -379,7 +382,17 @@ def _parse_params(source: str, field: str, value: Any, default_soft: bool) -> Im
         drone_obstacle=_parse_link(source, f"{field}.drone_obstacle", value["drone_obstacle"]),
         soft=soft,
         **{key: _number(source, f"{field}.{key}", value[key]) for key in _PATH_KEYS},
+        **_parse_speed_limit(source, field, value),
     )
+
+
+def _parse_speed_limit(source: str, field: str, value: dict) -> dict[str, float]:
+    """The optional speed limit near the class: both keys or neither."""
+    given = [key for key in _LIMIT_KEYS if key in value]
+    if len(given) == 1:
+        missing = next(key for key in _LIMIT_KEYS if key not in value)
+        raise field_error(source, f"{field}.{missing}", None, f"required with {given[0]}")
+    return {key: _number(source, f"{field}.{key}", value[key]) for key in given}
 
 
 def _parse_class(source: str, field: str, item: Any) -> ClassEntry:

@@ -64,6 +64,11 @@ class ImpedanceParameters:
         obstacle_deflection_m: radius around the obstacle inside which the interaction is active, metres.
         global_path_tolerance_m: a waypoint counts as reached within this distance, metres.
         soft: True for soft obstacles (humans): the controller switches the formation link near them.
+        max_speed_near_m_s: speed limit of every drone within ``speed_limit_radius_m`` of an obstacle of the
+            class, m/s (None: no limit; the paper observed about 0.6 near people, 1.0-1.2 near hard
+            obstacles).
+        speed_limit_radius_m: influence radius of that limit, surface distance in metres (given together with
+            ``max_speed_near_m_s``).
     """
 
     drone_drone: LinkImpedance
@@ -72,6 +77,8 @@ class ImpedanceParameters:
     obstacle_deflection_m: float
     global_path_tolerance_m: float
     soft: bool = False
+    max_speed_near_m_s: float | None = None
+    speed_limit_radius_m: float | None = None
 
     def __post_init__(self) -> None:
         check_fields(self, check_instance, ("drone_drone", "drone_obstacle"), LinkImpedance)
@@ -81,10 +88,20 @@ class ImpedanceParameters:
             ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m"),
         )
         check_fields(self, check_bool, ("soft",))
+        limits = (self.max_speed_near_m_s, self.speed_limit_radius_m)
+        if (limits[0] is None) != (limits[1] is None):
+            raise field_error(
+                "ImpedanceParameters",
+                "speed_limit_radius_m",
+                self.speed_limit_radius_m,
+                "max_speed_near_m_s and speed_limit_radius_m are given together",
+            )
+        if limits[0] is not None:
+            check_fields(self, check_positive, ("max_speed_near_m_s", "speed_limit_radius_m"))
 
     def to_dict(self) -> dict[str, object]:
-        """The parameters as a JSON/YAML-ready mapping (the database file's layout)."""
-        return config_to_dict(self)
+        """The parameters as a JSON/YAML-ready mapping (the database file's layout; absent limits omitted)."""
+        return {k: v for k, v in config_to_dict(self).items() if v is not None}
 
 
 def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParameters:
@@ -102,6 +119,8 @@ def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParamet
       elementwise mix such as m = 5, k = 7, d = 3 is far less damped than any validated link.
     * ``soft``: True, so the controller applies the soft-obstacle (human) behaviour: the obstacle may be a
       person.
+    * ``max_speed_near_m_s`` / ``speed_limit_radius_m``: the slowest limit of any class, with the widest
+      radius of any class (none when no class has a limit).
 
     For the paper's Table I this gives drone--drone (5 kg, 1 N/m, 2 Ns/m) (the human link), drone--obstacle
     (1.2 kg, 16 N/m, 5.5 Ns/m), separation 0.55 m, deflection 1.2 m, tolerance 0.5 m.
@@ -129,7 +148,19 @@ def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParamet
         obstacle_deflection_m=max(p.obstacle_deflection_m for p in values),
         global_path_tolerance_m=max(p.global_path_tolerance_m for p in values),
         soft=True,
+        **_most_cautious_speed_limit(values),
     )
+
+
+def _most_cautious_speed_limit(values: list[ImpedanceParameters]) -> dict[str, float]:
+    """The slowest speed limit of any class with the widest influence radius (nothing if no class has one)."""
+    limited = [p for p in values if p.max_speed_near_m_s is not None]
+    if not limited:
+        return {}
+    return {
+        "max_speed_near_m_s": min(p.max_speed_near_m_s for p in limited),
+        "speed_limit_radius_m": max(p.speed_limit_radius_m for p in limited),
+    }
 
 
 class ParameterTable(Mapping[str, ImpedanceParameters]):

@@ -18,22 +18,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.world.geometry import Disc, OrientedBox
-from impedance_diffusion.world.scenario import Obstacle
+from impedance_diffusion.world.scenario import Obstacle, schedule_position
 
 
 @dataclass(frozen=True)
 class _Track:
-    """Piecewise-linear motion of one obstacle, precomputed for fast evaluation (same law as ``Motion``)."""
+    """Keyframe schedule of one moving obstacle, precomputed (the law of ``Motion.position_at``)."""
 
     index: int
-    points_m: np.ndarray  # (K, 2), the obstacle's own position first
-    cum_m: np.ndarray  # (K,) arc length at each point
-    speed_m_s: float
-    loop: bool
-
-    @property
-    def total_m(self) -> float:
-        return float(self.cum_m[-1])
+    times_s: np.ndarray  # (K,)
+    points_m: np.ndarray  # (K, 2)
+    period_s: float | None
 
 
 class ObstacleField:
@@ -89,13 +84,8 @@ class ObstacleField:
 
     @staticmethod
     def _make_track(index: int, obstacle: Obstacle) -> _Track:
-        motion = obstacle.motion
-        points = np.array(((obstacle.x_m, obstacle.y_m), *motion.waypoints_m), dtype=float)
-        if motion.loop:
-            points = np.vstack([points, points[:1]])
-        seg = np.hypot(*np.diff(points, axis=0).T)
-        cum = np.concatenate([[0.0], np.cumsum(seg)])
-        return _Track(index, points, cum, float(motion.speed_m_s), bool(motion.loop))
+        times, points, period = obstacle.motion.schedule((obstacle.x_m, obstacle.y_m))
+        return _Track(index, times, points, period)
 
     @property
     def num_obstacles(self) -> int:
@@ -109,13 +99,7 @@ class ObstacleField:
         """(O, 2) obstacle centres in metres at time ``t_s`` (the law of ``Obstacle.position_at``)."""
         out = self.base_xy_m.copy()
         for tr in self._tracks:
-            total = tr.total_m
-            if total <= 0.0 or tr.speed_m_s <= 0.0:
-                continue
-            s = tr.speed_m_s * max(t_s, 0.0)
-            s = s % total if tr.loop else min(s, total)
-            out[tr.index, 0] = np.interp(s, tr.cum_m, tr.points_m[:, 0])
-            out[tr.index, 1] = np.interp(s, tr.cum_m, tr.points_m[:, 1])
+            out[tr.index] = schedule_position(tr.times_s, tr.points_m, tr.period_s, t_s)
         return out
 
     def query(

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from impedance_diffusion.errors import field_error
 from impedance_diffusion.world.geometry import Disc, OrientedBox, Primitive, union_signed_distance_m
 
 #: The paper's five obstacle classes, ``wall`` for the structure of indoor floor plans, and ``unknown`` for
@@ -18,6 +19,8 @@ from impedance_diffusion.world.geometry import Disc, OrientedBox, Primitive, uni
 OBSTACLE_KINDS: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human", "wall", "unknown")
 #: Classes the paper calls soft (compliant interaction); all others are hard.
 SOFT_KINDS: frozenset[str] = frozenset({"human"})
+#: Fastest walking speed of a moving obstacle (a brisk walk is about 1.5 m/s).
+MAX_MOTION_SPEED_M_S = 5.0
 
 DEFAULT_SIZES_M: dict[str, dict[str, float]] = {
     "cylinder": {"radius_m": 0.10, "height_m": 2.0},
@@ -51,32 +54,102 @@ class Arena:
 
 @dataclass(frozen=True)
 class Motion:
-    """Piecewise-linear motion from the obstacle's own position through ``waypoints_m`` at ``speed_m_s``.
+    """Piecewise-linear motion from the obstacle's own position through ``waypoints_m``.
 
-    ``loop`` returns to the start and repeats; otherwise the obstacle stops at the last waypoint.
+    The path is cut into legs: origin -> waypoint 1 -> ... -> last waypoint (-> origin again when ``loop``).
+    Leg ``i`` is walked at ``leg_speeds_m_s[i]`` (``speed_m_s`` when None) and followed by a stop of
+    ``pauses_s[i]`` plus a random extra stop drawn uniformly in ``[0, random_pause_max_s]`` from
+    ``random_pause_seed`` (drawn once per leg: every lap repeats the same schedule, so the position is a pure
+    function of time). ``loop`` repeats the schedule; otherwise the obstacle stops at the last waypoint.
+
+    Attributes:
+        waypoints_m: points (x, y) visited after the obstacle's own position, metres.
+        speed_m_s: walking speed of every leg without its own speed.
+        loop: return to the start and repeat.
+        leg_speeds_m_s: one speed per leg (len(waypoints_m), plus one when ``loop``), or None.
+        pauses_s: one stop per leg, at its end, seconds, or None.
+        random_pause_max_s: largest random extra stop at each leg's end, seconds (0: none).
+        random_pause_seed: seed of the random stops.
     """
 
     waypoints_m: tuple[tuple[float, float], ...]
     speed_m_s: float
     loop: bool = True
+    leg_speeds_m_s: tuple[float, ...] | None = None
+    pauses_s: tuple[float, ...] | None = None
+    random_pause_max_s: float = 0.0
+    random_pause_seed: int = 0
 
-    def position_at(self, origin_m: tuple[float, float], t_s: float) -> tuple[float, float]:
-        """Position (x, y) in metres at time ``t_s`` for a motion starting at ``origin_m``."""
+    def __post_init__(self) -> None:
+        legs = self.num_legs
+        for name in ("leg_speeds_m_s", "pauses_s"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            value = tuple(float(v) for v in value)
+            object.__setattr__(self, name, value)
+            if len(value) != legs:
+                raise field_error("Motion", name, list(value), f"expected one value per leg ({legs} legs)")
+            if name == "leg_speeds_m_s":
+                ok, reason = (
+                    all(0 < v <= MAX_MOTION_SPEED_M_S for v in value),
+                    f"each > 0, <= {MAX_MOTION_SPEED_M_S:g}",
+                )
+            else:
+                ok, reason = all(math.isfinite(v) and v >= 0 for v in value), "each finite, >= 0"
+            if not ok:
+                raise field_error("Motion", name, list(value), reason)
+        if not math.isfinite(self.random_pause_max_s) or self.random_pause_max_s < 0:
+            raise field_error("Motion", "random_pause_max_s", self.random_pause_max_s, "must be finite, >= 0")
+
+    @property
+    def num_legs(self) -> int:
+        """Legs of the path: one per waypoint, plus the way back when ``loop``."""
+        return len(self.waypoints_m) + (1 if self.loop else 0)
+
+    def schedule(self, origin_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """The motion as keyframes: (K,) times, (K, 2) positions, and the period (None without ``loop``).
+
+        The position at any time is the linear interpolation between keyframes (a stop is two keyframes at
+        the same place); a looping motion repeats with the period (None also when it never moves).
+        """
         points = np.array((origin_m, *self.waypoints_m), dtype=float)
         if self.loop:
             points = np.vstack([points, points[:1]])
-        seg = np.diff(points, axis=0)
-        seg_len = np.hypot(seg[:, 0], seg[:, 1])
-        total = float(seg_len.sum())
-        if total <= 0.0 or self.speed_m_s <= 0.0:
-            return float(points[0, 0]), float(points[0, 1])
-        s = self.speed_m_s * max(t_s, 0.0)
-        s = s % total if self.loop else min(s, total)
-        cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-        i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg_len) - 1))
-        frac = 0.0 if seg_len[i] == 0 else (s - cum[i]) / seg_len[i]
-        p = points[i] + frac * seg[i]
-        return float(p[0]), float(p[1])
+        legs = len(points) - 1
+        speeds = self.leg_speeds_m_s or (self.speed_m_s,) * legs
+        pauses = np.array(self.pauses_s or (0.0,) * legs, dtype=float)
+        if self.random_pause_max_s > 0:
+            rng = np.random.default_rng(self.random_pause_seed)
+            pauses = pauses + rng.uniform(0.0, self.random_pause_max_s, legs)
+        times, keys = [0.0], [points[0]]
+        for i in range(legs):
+            length = float(np.hypot(*(points[i + 1] - points[i])))
+            speed = float(speeds[i])
+            times.append(times[-1] + (length / speed if speed > 0 else 0.0))
+            keys.append(points[i + 1])
+            if pauses[i] > 0:
+                times.append(times[-1] + float(pauses[i]))
+                keys.append(points[i + 1])
+        t = np.array(times)
+        moving = self.speed_m_s > 0 and t[-1] > 0
+        return t, np.array(keys), (float(t[-1]) if self.loop and moving else None)
+
+    def position_at(self, origin_m: tuple[float, float], t_s: float) -> tuple[float, float]:
+        """Position (x, y) in metres at time ``t_s`` for a motion starting at ``origin_m``."""
+        times, keys, period = self.schedule(origin_m)
+        x, y = schedule_position(times, keys, period, t_s)
+        return float(x), float(y)
+
+
+def schedule_position(
+    times_s: np.ndarray, points_m: np.ndarray, period_s: float | None, t_s: float
+) -> tuple[float, float]:
+    """Position on a keyframe schedule of :meth:`Motion.schedule` at time ``t_s`` (metres)."""
+    t = max(float(t_s), 0.0)
+    if period_s is not None and period_s > 0:
+        t = t % period_s
+    return float(np.interp(t, times_s, points_m[:, 0])), float(np.interp(t, times_s, points_m[:, 1]))
 
 
 @dataclass(frozen=True)
@@ -160,11 +233,13 @@ class SwarmSettings:
     """Swarm composition: one leader plus ``num_followers`` followers on a circle around it.
 
     ``formation_angles_deg`` gives each follower's angle theta_j (world frame, degrees); by default they are
-    spread evenly, leaving the leader's +x side free: theta_j = 360 (j + 1) / (N + 1).
+    spread evenly, leaving the leader's +x side free: theta_j = 360 (j + 1) / (N + 1). ``spawn_radius_m`` is
+    the radius of the circle the followers start on (None: the formation radius of the first control step).
     """
 
     num_followers: int = 2
     formation_angles_deg: tuple[float, ...] | None = None
+    spawn_radius_m: float | None = None
 
     def angles_rad(self) -> np.ndarray:
         """(num_followers,) follower angles theta_j in radians."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.world.scenario import DEFAULT_SIZES_M, OBSTACLE_KINDS
+from impedance_diffusion.world.scenario import DEFAULT_SIZES_M, MAX_MOTION_SPEED_M_S, OBSTACLE_KINDS
 from impedance_diffusion.world.validation import (
     MISSING,
     check_keys,
@@ -29,8 +29,12 @@ from impedance_diffusion.world.validation import (
 
 #: Follower count limit of ``swarm.num_followers``.
 MAX_FOLLOWERS = 64
+#: Largest ``swarm.spawn_radius_m``.
+MAX_SPAWN_RADIUS_M = 10.0
 #: Fastest ``motion.speed_m_s`` accepted (a brisk walk is about 1.5 m/s).
-MAX_OBSTACLE_SPEED_M_S = 5.0
+MAX_OBSTACLE_SPEED_M_S = MAX_MOTION_SPEED_M_S
+#: Longest stop of a moving obstacle at a leg's end (``motion.pauses_s``, ``motion.random_pause_max_s``).
+MAX_PAUSE_S = 600.0
 
 
 #: Start and goal must keep at least this clearance from every obstacle (drone radius plus margin).
@@ -204,7 +208,7 @@ SECTIONS: dict[str, tuple[FieldSpec, ...]] = {
         FieldSpec(
             "speed_m_s",
             "number",
-            "Constant speed along the path.",
+            "Walking speed of every leg without its own (leg_speeds_m_s).",
             unit="m/s",
             positive=True,
             maximum=MAX_OBSTACLE_SPEED_M_S,
@@ -214,6 +218,41 @@ SECTIONS: dict[str, tuple[FieldSpec, ...]] = {
             "boolean",
             "true: return to the start position and repeat; false: stop at the last waypoint.",
             default=True,
+        ),
+        FieldSpec(
+            "leg_speeds_m_s",
+            "vector",
+            "Speed of each leg (origin to the first waypoint, ..., the way back when looping), each > 0 and "
+            f"<= {MAX_OBSTACLE_SPEED_M_S:g}; one number per leg.",
+            unit="m/s",
+            default=None,
+            default_text="speed_m_s on every leg",
+            nullable=True,
+        ),
+        FieldSpec(
+            "pauses_s",
+            "vector",
+            "Stop at the end of each leg, each >= 0; one number per leg.",
+            unit="s",
+            default=None,
+            default_text="no stops",
+            nullable=True,
+        ),
+        FieldSpec(
+            "random_pause_max_s",
+            "number",
+            "Largest random extra stop at the end of each leg (drawn once per leg from random_pause_seed).",
+            unit="s",
+            default=0.0,
+            minimum=0.0,
+            maximum=MAX_PAUSE_S,
+        ),
+        FieldSpec(
+            "random_pause_seed",
+            "integer",
+            "Seed of the random stops.",
+            default=0,
+            minimum=0,
         ),
     ),
     "swarm": (
@@ -234,6 +273,18 @@ SECTIONS: dict[str, tuple[FieldSpec, ...]] = {
             default_text="360 (j + 1) / (N + 1) for follower j = 0..N-1",
             nullable=True,
             length_of="num_followers",
+        ),
+        FieldSpec(
+            "spawn_radius_m",
+            "number",
+            "Radius of the circle around start_m the followers start on, at their formation angles; every "
+            "start spot must lie inside the arena, clear of obstacles and of the other drones.",
+            unit="m",
+            default=None,
+            default_text="the formation radius of the first control step (checked when the flight starts)",
+            nullable=True,
+            positive=True,
+            maximum=MAX_SPAWN_RADIUS_M,
         ),
     ),
 }
@@ -291,6 +342,8 @@ def read_field(
     """
     key = spec.name
     fallback = spec.default if default is REQUIRED else default
+    if spec.nullable and spec.type != "section" and key in mapping and mapping[key] is None:
+        return fallback
     if spec.type == "number":
         return read_float(
             mapping,
@@ -327,6 +380,10 @@ def read_field(
         return tuple(int(c) for c in rgb)
     if spec.type == "vector" and length is not None:
         return read_vector(value, source, field, length)
+    if spec.type == "vector" and spec.length_of is None:
+        if not isinstance(value, list) or not value:
+            raise field_error(source, field, value, "expected a non-empty list of numbers")
+        return read_vector(value, source, field, len(value))
     raise ValueError(f"read_field cannot read {spec.type!r} fields ({field}); the caller reads them")
 
 

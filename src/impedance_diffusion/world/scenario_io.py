@@ -36,9 +36,18 @@ from impedance_diffusion.world.scenario_fields import (
 from impedance_diffusion.world.validation import join_path, require_mapping
 from impedance_diffusion.yaml_io import read_yaml
 
+#: Body radius assumed by the start-spot check (a Crazyflie 2.1, as the simulator's default).
+DRONE_RADIUS_M = 0.05
+#: Start spots closer than this to each other overlap (two bodies plus a margin).
+MIN_START_SPACING_M = 0.15
+
 __all__ = [
+    "DRONE_RADIUS_M",
     "MAX_FOLLOWERS",
+    "MIN_START_SPACING_M",
     "START_GOAL_CLEARANCE_M",
+    "check_start_spots",
+    "follower_start_spots_m",
     "load_scenario",
     "obstacle_list",
     "parse_scenario",
@@ -97,7 +106,72 @@ def parse_scenario(data: Any, source: str, default_name: str = "scenario") -> Sc
             )
     if math.dist(start_m, goal_m) < 1e-6:
         raise field_error(source, "goal_m", list(goal_m), "start and goal are the same point")
+    if swarm.spawn_radius_m is not None:
+        check_start_spots(scenario, follower_start_spots_m(scenario, swarm.spawn_radius_m), source)
     return scenario
+
+
+def follower_start_spots_m(
+    scenario: Scenario, radius_m: float, leader_xy_m: tuple[float, float] | np.ndarray | None = None
+) -> np.ndarray:
+    """(N, 2) start spots: the leader at ``leader_xy_m`` (the scenario's start when None), then follower j at
+    ``radius_m`` along its formation angle."""
+    leader = np.asarray(scenario.start_m if leader_xy_m is None else leader_xy_m, float).reshape(2)
+    a = scenario.swarm.angles_rad()
+    followers = leader[None, :] + radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+    return np.vstack([leader[None, :], followers])
+
+
+def check_start_spots(
+    scenario: Scenario,
+    spots_m: np.ndarray,
+    source: str = "scenario",
+    drone_radius_m: float = DRONE_RADIUS_M,
+    min_spacing_m: float = MIN_START_SPACING_M,
+) -> None:
+    """Raise :class:`~impedance_diffusion.errors.ConfigError` naming the first follower whose start spot lies
+    outside the arena (by less than the body radius from a wall), inside an obstacle (clearance under
+    :data:`START_GOAL_CLEARANCE_M`) or closer than ``min_spacing_m`` to another drone's spot.
+
+    Args:
+        scenario: the scenario (arena, obstacles, swarm).
+        spots_m: (N, 2) start spots, leader first (:func:`follower_start_spots_m`).
+        source: file name for the message.
+        drone_radius_m: body radius.
+        min_spacing_m: smallest distance between two spots.
+    """
+    spots = np.asarray(spots_m, float)[:, :2]
+    arena = scenario.arena
+    clearance = scenario.clearance_m(spots) if scenario.obstacles else np.full(len(spots), np.inf)
+    for j in range(1, len(spots)):
+        field = f"swarm.follower[{j - 1}]"
+        spot = [round(float(v), 3) for v in spots[j]]
+        if not arena.contains(spots[j : j + 1], drone_radius_m)[0]:
+            raise field_error(
+                source,
+                field,
+                spot,
+                f"start spot of follower {j} lies outside the arena {arena.width_m} x {arena.height_m} m "
+                f"(needs {drone_radius_m} m from every wall): move start_m or set swarm.spawn_radius_m",
+            )
+        if clearance[j] < START_GOAL_CLEARANCE_M:
+            raise field_error(
+                source,
+                field,
+                spot,
+                f"start spot of follower {j} lies inside an obstacle inflated by {START_GOAL_CLEARANCE_M} m "
+                f"(clearance {clearance[j]:.3f} m)",
+            )
+        gaps = np.hypot(*(spots[:j] - spots[j]).T)
+        k = int(np.argmin(gaps))
+        if gaps[k] < min_spacing_m:
+            other = "the leader" if k == 0 else f"follower {k}"
+            raise field_error(
+                source,
+                field,
+                spot,
+                f"start spot of follower {j} overlaps {other} ({gaps[k]:.3f} m apart, needs {min_spacing_m} m)",
+            )
 
 
 def _parse_arena(value: Any, source: str) -> Arena:
@@ -167,10 +241,18 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
                 "speed_m_s": o.motion.speed_m_s,
                 "loop": o.motion.loop,
             }
+            for key in ("leg_speeds_m_s", "pauses_s"):
+                if getattr(o.motion, key) is not None:
+                    item["motion"][key] = list(getattr(o.motion, key))
+            if o.motion.random_pause_max_s:
+                item["motion"]["random_pause_max_s"] = o.motion.random_pause_max_s
+                item["motion"]["random_pause_seed"] = o.motion.random_pause_seed
         obstacles.append(item)
     swarm: dict[str, Any] = {"num_followers": scenario.swarm.num_followers}
     if scenario.swarm.formation_angles_deg is not None:
         swarm["formation_angles_deg"] = list(scenario.swarm.formation_angles_deg)
+    if scenario.swarm.spawn_radius_m is not None:
+        swarm["spawn_radius_m"] = scenario.swarm.spawn_radius_m
     out: dict[str, Any] = {
         "name": scenario.name,
         "arena": {

@@ -119,7 +119,7 @@ def scenario_json_schema() -> dict[str, Any]:
     defs["arena"] = _object_schema(SECTIONS["arena"], "A rectangular floor; all coordinates are metres.")
     defs["motion"] = _object_schema(
         SECTIONS["motion"],
-        "Piecewise-linear motion from the obstacle's own position through the waypoints at constant speed.",
+        "Piecewise-linear motion from the obstacle's own position through the waypoints (per-leg speeds, stops).",
     )
     defs["swarm"] = _object_schema(SECTIONS["swarm"], "One leader plus num_followers followers.")
     defs["obstacle"] = _obstacle_schema()

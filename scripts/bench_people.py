@@ -1,0 +1,134 @@
+"""Benchmark of flights among walking people: the paper's dynamic scenes at several walking speeds.
+
+Usage: python scripts/bench_people.py [--speeds 0.35 0.7 1.0 1.4] [--runs 5] [--planners astar diffusion]
+[--out runs/bench_people.json]
+
+Every dynamic configuration of ``scenarios/paper/index.yaml`` (E7, E8 and their variants) is flown with every
+person's walking speed set to each value, ``--runs`` seeded runs each (campaign settings: 0.5 mm pose noise,
+3 cm start jitter, ``default_rng([seed, scenario, run])``), on the plan of each planner (planned once per
+scenario on its time-0 image, which does not depend on the walking speed). Reports success and contacts per
+(planner, speed), and the follower and leader speeds near people.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from impedance_diffusion.evaluation.campaign import CampaignConfig, load_campaign_entries
+from impedance_diffusion.flight.loop import fly
+from impedance_diffusion.planning.scenario_planning import make_planner, plan_on_scenario
+from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.world.scenario import Scenario
+
+
+def with_walking_speed(scenario: Scenario, speed_m_s: float) -> Scenario:
+    """``scenario`` with every moving obstacle walking at ``speed_m_s`` (every leg, pauses kept)."""
+    obstacles = []
+    for o in scenario.obstacles:
+        if o.motion is not None:
+            changes: dict[str, object] = {"speed_m_s": speed_m_s}
+            legs = getattr(o.motion, "leg_speeds_m_s", None)
+            if legs is not None:
+                changes["leg_speeds_m_s"] = (speed_m_s,) * len(legs)
+            o = replace(o, motion=replace(o.motion, **changes))
+        obstacles.append(o)
+    return replace(scenario, obstacles=tuple(obstacles))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--index", default="scenarios/paper/index.yaml")
+    parser.add_argument("--speeds", type=float, nargs="+", default=[0.35, 0.7, 1.0, 1.4])
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--planners", nargs="+", default=["astar", "diffusion"])
+    parser.add_argument("--out", default=None, help="write the per-run records and summary as JSON")
+    parser.add_argument(
+        "--people", nargs="*", default=[], metavar="KEY=VALUE", help="PeopleConfig overrides, e.g. enabled=false"
+    )
+    args = parser.parse_args(argv)
+    entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
+    table = default_parameter_table()
+    campaign = CampaignConfig()
+    overrides = {}
+    for item in args.people:
+        key, _, value = item.partition("=")
+        overrides[key] = value.lower() == "true" if value.lower() in ("true", "false") else float(value)
+    people = replace(campaign.flight.controller.people, **overrides)
+    cfg = replace(
+        campaign.flight,
+        controller=replace(campaign.flight.controller, people=people),
+        start_jitter_m=campaign.start_jitter_m,
+        simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
+        write_plots=False,
+        write_animation=False,
+    )
+    records, summary = [], []
+    for planner_name in args.planners:
+        planner = make_planner(planner_name)
+        plans = {}
+        for e in entries:
+            t0 = time.perf_counter()
+            plans[e.scenario.name] = plan_on_scenario(planner, e.scenario).path_m
+            print(f"{planner_name} plan {e.scenario.name}: {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+        for speed in args.speeds:
+            rows = []
+            for i, e in enumerate(entries):
+                scenario = with_walking_speed(e.scenario, speed)
+                for k in range(args.runs):
+                    rng = np.random.default_rng([args.seed, i, k])
+                    m = fly(scenario, plans[e.scenario.name], table, cfg, rng=rng).metrics
+                    rows.append(
+                        {
+                            "planner": planner_name,
+                            "speed_m_s": speed,
+                            "scenario": e.scenario.name,
+                            "run": k,
+                            "success": m["success"],
+                            "failure_reason": m["failure_reason"],
+                            "collisions": m["collisions"],
+                            "contact_classes": [c["obstacle_class"] for c in m["collision_events"]],
+                            "time_to_goal_s": m["time_to_goal_s"],
+                            "follower_speed_near_human_m_s": m["follower_speed_near_m_s"].get("human"),
+                            "leader_speed_near_human_m_s": m["leader_speed_near_m_s"].get("human"),
+                            "min_clearance_human_m": m["min_clearance_m"].get("human"),
+                        }
+                    )
+            records += rows
+
+            def mean(key: str, rows: list[dict] = rows) -> float | None:
+                vals = [r[key] for r in rows if r[key] is not None]
+                return float(np.mean(vals)) if vals else None
+
+            row = {
+                "planner": planner_name,
+                "speed_m_s": speed,
+                "runs": len(rows),
+                "successes": sum(r["success"] for r in rows),
+                "runs_with_contact": sum(r["collisions"] > 0 for r in rows),
+                "failures": sorted({f"{r['scenario']}:{r['failure_reason']}" for r in rows if not r["success"]}),
+                "time_to_goal_s": mean("time_to_goal_s"),
+                "follower_speed_near_human_m_s": mean("follower_speed_near_human_m_s"),
+                "leader_speed_near_human_m_s": mean("leader_speed_near_human_m_s"),
+                "min_clearance_human_m": min(
+                    (r["min_clearance_human_m"] for r in rows if r["min_clearance_human_m"] is not None),
+                    default=None,
+                ),
+            }
+            summary.append(row)
+            print(json.dumps(row))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps({"summary": summary, "records": records}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,351 @@
+"""People who move: constant-velocity tracking, predicted closest approach, TTC repulsion, yielding, speed limits.
+
+This layer sits on top of the paper's laws (APF tracking, formation and obstacle impedance), which only see where
+an obstacle *is*. A person walking at 1-1.5 m/s covers the formation's width in well under a second, so the
+swarm also reacts to where a person is *going*:
+
+* **tracking** (:class:`PeopleTracker`): each obstacle's velocity is the finite difference of the centres the
+  backend reports at successive control steps, smoothed by an exponential filter (no ground-truth velocity);
+  an obstacle is a *walker* while its tracked speed exceeds ``moving_speed_m_s``;
+* **closest approach** (:func:`closest_approach`): with both the drone and the person moving at constant
+  velocity, the time ``t* = clip(-p.w / |w|^2, 0, horizon)`` of their smallest distance and that distance
+  (``p``: drone minus person, ``w``: drone velocity minus person velocity);
+* **TTC repulsion** (:func:`ttc_repulsion`, velocity-obstacle style): a velocity added to the leader's APF
+  command, pointing from the person's predicted position to the drone's at ``t*`` (away from the predicted
+  closest approach), of magnitude ``gain * (s_req - s*) / max(t*, ttc_floor_s)`` when the predicted surface
+  separation ``s*`` falls below ``s_req = min_separation_m + ttc_buffer_m``: the sooner the approach, the
+  stronger the push;
+* **yielding** (:func:`choose_safe_velocity`): a velocity is *safe* when the predicted separation from every
+  walker over the horizon stays at least ``min_separation_m`` (or, for a drone already closer, does not
+  shrink). When the desired velocity is not safe, the drone yields: it takes the safe candidate nearest to the
+  desired velocity among slower versions of it, slight turns, hovering and backing off along the path; when no
+  candidate is safe, the one with the largest predicted separation. It never flies into a walker's predicted
+  path;
+* **speed near a class** (:func:`speed_cap_m_s`): each class may carry a speed limit with an influence radius
+  (the database's ``max_speed_near_m_s`` and ``speed_limit_radius_m``): a drone within the radius of the
+  class's surface flies at most that fast, and outside it at most ``sqrt(limit^2 + 2 a (d - radius))``, the
+  speed from which it can still brake to the limit at ``a = braking_m_s2`` by the radius (speed-and-separation
+  monitoring in the spirit of ISO/TS 15066).
+
+Everything here is a pure function of arrays except :class:`PeopleTracker`, which holds the previous centres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from impedance_diffusion.validation import check_bool, check_fields, check_positive, check_range
+
+
+@dataclass(frozen=True)
+class PeopleConfig:
+    """Settings of the people layer.
+
+    Attributes:
+        enabled: apply the layer (False: the paper's laws alone).
+        speed_limits: apply the per-class speed limits near obstacles (with ``enabled``).
+        horizon_s: prediction horizon of the constant-velocity model.
+        min_separation_m: required surface distance from a drone's centre to a walker's footprint.
+        moving_speed_m_s: an obstacle whose tracked speed exceeds this is a walker.
+        velocity_smoothing: weight of the newest finite difference in the velocity filter (1: raw).
+        ttc_gain_m_per_s: ``gain`` of the TTC repulsion, in m/s per (m/s) of separation deficit rate.
+        ttc_buffer_m: the repulsion starts this much above ``min_separation_m``.
+        ttc_floor_s: ``t*`` is floored at this in the repulsion (finite push at an approach happening now).
+        max_repulsion_m_s: largest TTC repulsion.
+        follower_lead_s: a follower's target is read as the velocity ``(target - position) / follower_lead_s``
+            for the yield check (the steady lag of the drone's position tracking).
+        braking_m_s2: deceleration assumed by the speed cap outside a class's influence radius.
+        static_clearance_m: a yield candidate must keep this surface distance from the other (static)
+            obstacles over ``static_horizon_s`` (or not come closer, if already closer).
+        static_horizon_s: look-ahead of that check (tangent-line approximation of each surface).
+    """
+
+    enabled: bool = True
+    speed_limits: bool = True
+    horizon_s: float = 1.5
+    min_separation_m: float = 0.30
+    moving_speed_m_s: float = 0.10
+    velocity_smoothing: float = 0.5
+    ttc_gain_m_per_s: float = 1.0
+    ttc_buffer_m: float = 0.25
+    ttc_floor_s: float = 0.25
+    max_repulsion_m_s: float = 1.5
+    follower_lead_s: float = 0.45
+    braking_m_s2: float = 1.5
+    static_clearance_m: float = 0.15
+    static_horizon_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        check_fields(self, check_bool, ("enabled", "speed_limits"))
+        positive = (
+            "horizon_s",
+            "min_separation_m",
+            "moving_speed_m_s",
+            "ttc_gain_m_per_s",
+            "ttc_buffer_m",
+            "ttc_floor_s",
+            "max_repulsion_m_s",
+            "follower_lead_s",
+            "braking_m_s2",
+            "static_clearance_m",
+            "static_horizon_s",
+        )
+        check_fields(self, check_positive, positive)
+        check_fields(self, check_range, ("velocity_smoothing",), 0.0, 1.0)
+
+
+class PeopleTracker:
+    """Constant-velocity tracks of O obstacles from their reported centres (finite differences, smoothed).
+
+    Args:
+        num_obstacles: O.
+        smoothing: weight of the newest finite difference (``PeopleConfig.velocity_smoothing``).
+    """
+
+    def __init__(self, num_obstacles: int, smoothing: float) -> None:
+        self.smoothing = float(smoothing)
+        self.velocity_m_s = np.zeros((num_obstacles, 2))
+        self._prev_xy: np.ndarray | None = None
+        self._prev_t: float | None = None
+
+    def reset(self) -> None:
+        self.velocity_m_s[:] = 0.0
+        self._prev_xy, self._prev_t = None, None
+
+    def update(self, centres_m: np.ndarray, t_s: float) -> np.ndarray:
+        """Feed the (O, 2) centres at time ``t_s``; return the (O, 2) velocity estimates (m/s)."""
+        xy = np.asarray(centres_m, float).reshape(-1, 2)
+        if self._prev_xy is not None and self._prev_t is not None and t_s > self._prev_t:
+            raw = (xy - self._prev_xy) / (t_s - self._prev_t)
+            first = not np.any(self.velocity_m_s)
+            a = 1.0 if first else self.smoothing
+            self.velocity_m_s = a * raw + (1.0 - a) * self.velocity_m_s
+        if self._prev_t is None or t_s > self._prev_t:
+            self._prev_xy, self._prev_t = xy.copy(), float(t_s)
+        return self.velocity_m_s.copy()
+
+
+def closest_approach(
+    rel_pos_m: np.ndarray, rel_vel_m_s: np.ndarray, horizon_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Time and relative position of the closest approach under constant velocities.
+
+    Args:
+        rel_pos_m: (..., 2) drone position minus person position now.
+        rel_vel_m_s: (..., 2) drone velocity minus person velocity.
+        horizon_s: the approach is searched in ``[0, horizon_s]``.
+
+    Returns:
+        ``(t_star_s, rel_at_star_m)``: (...,) time of the smallest distance and (..., 2) the relative position
+        then.
+    """
+    p = np.asarray(rel_pos_m, float)
+    w = np.asarray(rel_vel_m_s, float)
+    ww = (w * w).sum(axis=-1)
+    t = np.where(ww > 1e-12, -(p * w).sum(axis=-1) / np.maximum(ww, 1e-12), 0.0)
+    t = np.clip(t, 0.0, horizon_s)
+    return t, p + w * t[..., None]
+
+
+def predicted_separation_m(
+    drone_xy_m: np.ndarray,
+    drone_vel_m_s: np.ndarray,
+    person_xy_m: np.ndarray,
+    person_vel_m_s: np.ndarray,
+    person_radius_m: np.ndarray,
+    horizon_s: float,
+) -> np.ndarray:
+    """Smallest predicted surface distance between drones and walkers over the horizon.
+
+    Args:
+        drone_xy_m: (D, 2) drone positions; drone_vel_m_s: (K, D, 2) candidate velocities (K candidates) or
+            (D, 2).
+        person_xy_m, person_vel_m_s: (P, 2) walker centres and velocities.
+        person_radius_m: (P,) footprint radius of each walker.
+        horizon_s: prediction horizon.
+
+    Returns:
+        (K, D, P) (or (D, P)) separations: centre distance at closest approach minus the walker's radius.
+    """
+    v = np.asarray(drone_vel_m_s, float)
+    p = np.asarray(drone_xy_m, float)[..., :, None, :2] - np.asarray(person_xy_m, float)[None, :, :]
+    w = v[..., :, None, :] - np.asarray(person_vel_m_s, float)[None, :, :]
+    _, rel = closest_approach(np.broadcast_to(p, w.shape), w, horizon_s)
+    return np.hypot(rel[..., 0], rel[..., 1]) - np.asarray(person_radius_m, float)
+
+
+def ttc_repulsion(
+    drone_xy_m: np.ndarray,
+    drone_vel_m_s: np.ndarray,
+    person_xy_m: np.ndarray,
+    person_vel_m_s: np.ndarray,
+    person_radius_m: np.ndarray,
+    config: PeopleConfig,
+) -> np.ndarray:
+    """(2,) velocity pushing one drone away from the predicted closest approach of every walker.
+
+    See the module docstring: per walker ``gain * (s_req - s*) / max(t*, ttc_floor_s)`` along the direction
+    from the walker to the drone at ``t*`` (perpendicular to the relative velocity, on the drone's side, when the
+    predicted positions coincide), summed and limited to ``max_repulsion_m_s``.
+
+    Args:
+        drone_xy_m, drone_vel_m_s: (2,) the drone's position and velocity.
+        person_xy_m, person_vel_m_s: (P, 2) walker centres and velocities.
+        person_radius_m: (P,) walker radii.
+        config: settings.
+    """
+    if np.asarray(person_xy_m).size == 0:
+        return np.zeros(2)
+    p = np.asarray(drone_xy_m, float)[:2] - np.asarray(person_xy_m, float).reshape(-1, 2)
+    w = np.asarray(drone_vel_m_s, float)[:2] - np.asarray(person_vel_m_s, float).reshape(-1, 2)
+    t, rel = closest_approach(p, w, config.horizon_s)
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    sep = dist - np.asarray(person_radius_m, float).reshape(-1)
+    deficit = config.min_separation_m + config.ttc_buffer_m - sep
+    active = deficit > 0
+    if not active.any():
+        return np.zeros(2)
+    side = np.stack([-w[:, 1], w[:, 0]], axis=1)  # perpendicular to the relative motion
+    side *= np.where((side * p).sum(axis=1) >= 0, 1.0, -1.0)[:, None]
+    side /= np.maximum(np.hypot(side[:, 0], side[:, 1]), 1e-9)[:, None]
+    direction = np.where((dist > 1e-6)[:, None], rel / np.maximum(dist, 1e-9)[:, None], side)
+    magnitude = config.ttc_gain_m_per_s * np.maximum(deficit, 0.0) / np.maximum(t, config.ttc_floor_s)
+    total = (np.where(active, magnitude, 0.0)[:, None] * direction).sum(axis=0)
+    norm = float(np.hypot(total[0], total[1]))
+    if norm > config.max_repulsion_m_s:
+        total *= config.max_repulsion_m_s / norm
+    return total
+
+
+def yield_candidates(
+    desired_m_s: np.ndarray, back_dir: np.ndarray | None, away_dirs: np.ndarray | None = None
+) -> np.ndarray:
+    """(K, 2) velocities tried when the desired one is unsafe, the desired velocity first.
+
+    Slower versions of it (3/4, 1/2, 1/4), turns of +-30, +-60 and +-90 degrees at full and half speed,
+    hovering, backing off along ``back_dir`` (a unit vector, e.g. back along the path) at 0.2-0.6 m/s, and
+    stepping aside along each of the (P, 2) unit ``away_dirs`` (away from each walker) at 0.3-0.9 m/s.
+    """
+    v = np.asarray(desired_m_s, float)[:2]
+    out = [v * s for s in (1.0, 0.75, 0.5, 0.25)]
+    for deg in (30.0, -30.0, 60.0, -60.0, 90.0, -90.0):
+        a = np.deg2rad(deg)
+        rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        out += [rot @ v, 0.5 * (rot @ v)]
+    out.append(np.zeros(2))
+    if back_dir is not None:
+        b = np.asarray(back_dir, float)[:2]
+        out += [b * s for s in (0.2, 0.4, 0.6)]
+    if away_dirs is not None:
+        for d in np.asarray(away_dirs, float).reshape(-1, 2):
+            out += [d * s for s in (0.3, 0.6, 0.9)]
+    return np.array(out)
+
+
+def choose_safe_velocity(
+    drone_xy_m: np.ndarray,
+    desired_m_s: np.ndarray,
+    person_xy_m: np.ndarray,
+    person_vel_m_s: np.ndarray,
+    person_radius_m: np.ndarray,
+    config: PeopleConfig,
+    back_dir: np.ndarray | None = None,
+    candidates_m_s: np.ndarray | None = None,
+    static_dist_m: np.ndarray | None = None,
+    static_normal: np.ndarray | None = None,
+) -> tuple[np.ndarray, bool]:
+    """The yield decision for one drone: the desired (2,) velocity if safe, else the best safe candidate.
+
+    A velocity is safe when, over ``horizon_s``, the predicted separation from every walker stays at least
+    ``min_separation_m``, or at least the current separation for a walker already closer than that.
+
+    Args:
+        drone_xy_m: (2,) or (E, 2) positions of the drone to check (E points, e.g. the measured drone and its
+            reference: a velocity must be safe from all of them).
+        desired_m_s: (2,) desired velocity.
+        person_xy_m, person_vel_m_s: (P, 2) walker centres and velocities.
+        person_radius_m: (P,) walker radii.
+        config: settings.
+        back_dir: unit (2,) direction to back off along (None: no back-off candidates).
+        candidates_m_s: (K, 2) candidates instead of :func:`yield_candidates` (the first is the desired one).
+        static_dist_m, static_normal: (S,) surface distances and (S, 2) outward normals of the static
+            obstacles at the drone: a yield candidate that would bring it within ``static_clearance_m`` of one
+            of them in ``static_horizon_s`` is refused (the desired velocity is the planner's business).
+
+    Returns:
+        ``(velocity, yielded)``: the chosen (2,) velocity and whether it differs from the desired one.
+    """
+    desired = np.asarray(desired_m_s, float)[:2]
+    if np.asarray(person_xy_m).size == 0:
+        return desired.copy(), False
+    points = np.asarray(drone_xy_m, float).reshape(-1, 2)
+    if candidates_m_s is None:
+        away = points[0][None, :] - np.asarray(person_xy_m, float).reshape(-1, 2)
+        away /= np.maximum(np.hypot(away[:, 0], away[:, 1]), 1e-9)[:, None]
+        cands = yield_candidates(desired, back_dir, away)
+    else:
+        cands = np.asarray(candidates_m_s, float)
+    vel = np.broadcast_to(cands[:, None, :], (cands.shape[0], points.shape[0], 2))
+    sep = predicted_separation_m(points, vel, person_xy_m, person_vel_m_s, person_radius_m, config.horizon_s)
+    now = np.hypot(*(points[:, None, :] - np.asarray(person_xy_m, float)[None]).transpose(2, 0, 1))
+    now = now - np.asarray(person_radius_m, float)[None]  # (E, P)
+    required = np.minimum(config.min_separation_m, now - 1e-3)[None]  # (1, E, P)
+    margin = (sep - required).min(axis=(1, 2))  # (K,)
+    safe = margin >= 0.0
+    if safe[0]:
+        return desired.copy(), False
+    if static_dist_m is not None and np.asarray(static_dist_m).size:
+        d = np.asarray(static_dist_m, float).reshape(-1)
+        ahead = (
+            d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * config.static_horizon_s
+        )
+        blocked = (ahead < np.minimum(config.static_clearance_m, d)[None, :] - 1e-6).any(axis=1)
+        blocked[0] = False
+        safe &= ~blocked
+        margin = np.where(blocked, -np.inf, margin)
+    if safe.any():
+        cost = np.hypot(cands[:, 0] - desired[0], cands[:, 1] - desired[1])
+        k = int(np.argmin(np.where(safe, cost, np.inf)))
+    else:
+        k = int(np.argmax(margin))
+    return cands[k].copy(), True
+
+
+def speed_cap_m_s(
+    dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
+) -> np.ndarray:
+    """Speed allowed to each drone by the per-class limits near obstacles.
+
+    Args:
+        dist_m: (D, O) surface distance of each drone to each obstacle.
+        limit_m_s: (O,) speed limit near each obstacle (inf: none).
+        radius_m: (O,) influence radius of each limit.
+        braking_m_s2: deceleration; outside the radius the cap is ``sqrt(limit^2 + 2 a (d - radius))``.
+
+    Returns:
+        (D,) allowed speed (inf where no limit applies).
+    """
+    d = np.asarray(dist_m, float)
+    if d.ndim != 2 or d.shape[1] == 0:
+        return np.full(d.shape[0] if d.ndim else 1, np.inf)
+    lim = np.asarray(limit_m_s, float).reshape(1, -1)
+    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
+    cap = np.sqrt(lim**2 + 2.0 * braking_m_s2 * beyond)
+    cap = np.where(np.isfinite(lim), cap, np.inf)
+    return cap.min(axis=1)
+
+
+def clamp_steps(
+    targets_m: np.ndarray, positions_m: np.ndarray, cap_m_s: np.ndarray, lead_s: float
+) -> np.ndarray:
+    """(D, 2) targets no farther than ``cap * lead_s`` from each (D, 2) position (the speed the target asks)."""
+    t = np.asarray(targets_m, float)[:, :2].copy()
+    x = np.asarray(positions_m, float)[:, :2]
+    step = t - x
+    n = np.hypot(step[:, 0], step[:, 1])
+    most = np.asarray(cap_m_s, float).reshape(-1) * lead_s
+    over = n > most
+    t[over] = x[over] + step[over] * (most[over] / n[over])[:, None]
+    return t
