@@ -101,7 +101,9 @@ class HomographyCamera:
         _check_spread(pm, "floor")
         fit = ProjectiveTransform.from_estimate(pm, px)
         if not fit:
-            raise InputError("homography: the points are degenerate (no projective fit)")
+            raise InputError(
+                "homography: the points are degenerate or folded (no projective fit; check their order)"
+            )
         h = np.asarray(fit.params, dtype=float)
         normalised = _normaliser(px) @ h @ np.linalg.inv(_normaliser(pm))
         if not np.isfinite(h).all() or np.linalg.cond(normalised) > MAX_CONDITION:

@@ -242,10 +242,6 @@ def parse_camera_spec(
         return OrthoTopCamera(w_m, h_m, width_px, height_px), arena_m or (w_m, h_m)
     if kind == "pinhole":
         height_m, fov_deg = _two_numbers(text, rest, "'pinhole:HEIGHT_M,FOV_DEG'")
-        if not fov_deg < 180:
-            raise ConfigError(
-                f"--camera = {short_repr(text)}: the diagonal field of view must be below 180 deg"
-            )
         probe = PinholeCeilingCamera(height_m, fov_deg, width_px, height_px)
         arena = arena_m or probe.floor_footprint_m()
         return PinholeCeilingCamera(
