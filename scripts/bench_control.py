@@ -11,6 +11,7 @@ Reports, on this machine:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -40,7 +41,8 @@ def bench_controller(
     ctl = SwarmController(field, path, table, angles, scenario.arena.altitude_m, cfg)
     sim = SimulatedBackend(scenario, followers + 1)
     start = np.asarray(scenario.start_m, float)
-    sim.reset(initial_positions_m(scenario, start, angles, ctl.initial_separation_m(start), field))
+    swarm = dataclasses.replace(scenario, swarm=SwarmSettings(num_followers=followers))
+    sim.reset(initial_positions_m(swarm, start, ctl.initial_separation_m(start)))
     r = sim.read_poses()
     ctl.reset(r)
     times = []

@@ -22,6 +22,8 @@ from impedance_diffusion.validation import (
 )
 
 ANCHORS = ("setpoint", "position")
+#: How follower targets are kept off the leader (see :func:`enforce_separation`).
+LEADER_CLEARANCE_MODES = ("relative", "capsule")
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,17 @@ class FormationConfig:
             velocity lead, see :mod:`~impedance_diffusion.control.apf`), so followers and leader share the
             same tracking lag and the flown offset is ``beta z + r_j``; ``"position"`` uses the measured
             leader position literally, and followers then trail by the lag.
+        min_slot_spacing_m: the formation radius grows, where the class's separation distance is too small
+            for the follower count, until neighbouring slots (and each slot and the leader) are at least this
+            far apart (:func:`min_formation_radius_m`; 0 = never grows).
+        escape_slide_m: a follower whose way to its slot the leader blocks slides around the leader by at
+            most this much per step (:func:`enforce_separation`'s ``slide_cap_m``; 0 = off).
+        leader_clearance: how :func:`enforce_separation` keeps follower targets off the leader:
+            ``"relative"`` (default) compares like with like, the follower's target with the leader's setpoint
+            along the direction from the leader to the follower now, so a follower holding its slot behind a
+            moving leader is never pushed aside; ``"capsule"`` treats the leader as standing anywhere between
+            its position and its setpoint (conservative: at speed it pushes trailing followers off their
+            slots by up to the setpoint lead).
     """
 
     beta: float = 0.2
@@ -48,18 +61,49 @@ class FormationConfig:
     separation_rate_m_s: float = 0.5
     min_separation_m: float = 0.30
     anchor: str = "setpoint"
+    leader_clearance: str = "relative"
+    escape_slide_m: float = 0.30
+    min_slot_spacing_m: float = 0.20
 
     def __post_init__(self) -> None:
-        non_negative = ("beta", "force_coefficient_ns_per_m", "separation_rate_m_s", "min_separation_m")
+        non_negative = (
+            "beta",
+            "force_coefficient_ns_per_m",
+            "separation_rate_m_s",
+            "min_separation_m",
+            "escape_slide_m",
+            "min_slot_spacing_m",
+        )
         check_fields(self, check_non_negative, non_negative)
         check_fields(self, check_int, ("substeps",), 1, 1000)
         check_choice("FormationConfig", "anchor", self.anchor, ANCHORS)
+        check_choice("FormationConfig", "leader_clearance", self.leader_clearance, LEADER_CLEARANCE_MODES)
 
 
 def formation_offsets_m(angles_rad: np.ndarray, radius_m: float) -> np.ndarray:
     """(F, 3) offsets ``r_j = R (cos theta_j, sin theta_j, 0)`` for (F,) angles."""
     a = np.asarray(angles_rad, float).reshape(-1)
     return np.stack([radius_m * np.cos(a), radius_m * np.sin(a), np.zeros_like(a)], axis=1)
+
+
+def min_formation_radius_m(angles_rad: np.ndarray, min_slot_spacing_m: float) -> float:
+    """Smallest radius at which the (F,) slots are ``min_slot_spacing_m`` from each other and from the leader.
+
+    Two slots at angles a, b on a circle of radius R are ``2 R sin(|a - b| / 2)`` apart, so
+    ``R = spacing / (2 sin(gap / 2))`` for the smallest angular gap (and at least the spacing itself). With
+    16 followers spread evenly and 0.20 m spacing: 0.545 m. Slots at the same angle cannot be separated: the
+    radius is then just the spacing.
+    """
+    a = np.asarray(angles_rad, float).reshape(-1)
+    if a.size == 0 or min_slot_spacing_m <= 0.0:
+        return 0.0
+    chord = np.inf
+    if a.size > 1:
+        unit = np.stack([np.cos(a), np.sin(a)], axis=1)
+        gaps = np.linalg.norm(unit[:, None, :] - unit[None, :, :], axis=2)[np.triu_indices(a.size, 1)]
+        gaps = gaps[gaps > 1e-9]
+        chord = float(gaps.min()) if gaps.size else np.inf
+    return float(min_slot_spacing_m * max(1.0, 1.0 / chord))
 
 
 def msd_rk4_step(
@@ -175,15 +219,22 @@ def enforce_separation(
     min_separation_m: float,
     iterations: int = 2,
     pair_separation_m: np.ndarray | None = None,
+    leader_mode: str = "capsule",
+    slide_cap_m: float = 0.0,
 ) -> np.ndarray:
     """Keep follower targets away from the leader and from each other.
 
     A safety projection beyond the paper (obstacle deflections can push a follower onto another drone):
 
-    * leader: a capsule from its measured position to its setpoint (where it is going). A follower's target
-      must lie at least ``min_separation_m`` beyond the line through the capsule point nearest to the
-      follower's measured position, perpendicular to the follower's direction from it, so the follower's
-      straight way to its target does not cross the leader (the leader never yields);
+    * leader, ``leader_mode="relative"``: the follower's target relative to the leader's setpoint must reach
+      at least ``min_separation_m`` along ``n``, the unit vector from the leader to the follower now:
+      ``(T_j - S_L) . n >= need``. Both drones track their setpoints with the same lag, so their relative
+      position moves from ``x_j - x_L`` (beyond the line already when they are apart) to ``T_j - S_L``, and
+      every point between stays beyond it: the straight relative way never crosses the leader;
+    * leader, ``leader_mode="capsule"``: a capsule from its measured position to its setpoint (where it is
+      going). A follower's target must lie at least ``min_separation_m`` beyond the line through the capsule
+      point nearest to the follower's measured position, perpendicular to the follower's direction from it,
+      so the follower's straight way to its target does not cross the leader (the leader never yields);
     * two followers: their targets must keep the order the drones have now along the line joining them, at
       least the separation apart, ``(T_i - T_j) . n_ij >= need`` with ``n_ij`` the unit vector from drone j
       to drone i; a shortfall is split evenly. Targets that translate together (the formation moving) always
@@ -199,6 +250,10 @@ def enforce_separation(
         iterations: projection sweeps.
         pair_separation_m: optional (F, F) separation per follower pair (default ``min_separation_m``), e.g.
             smaller for neighbours whose formation slots are closer than that.
+        leader_mode: ``"relative"`` or ``"capsule"`` (see above).
+        slide_cap_m: a target that the leader constraint moves (the leader stands in the follower's way) is
+            also moved along the constraint line, towards the side where it lay, by the depth removed, at most
+            this much: the follower goes around the leader instead of waiting behind it (0 = off).
 
     Returns:
         (F, 2) adjusted targets (a new array).
@@ -209,16 +264,26 @@ def enforce_separation(
     x = np.asarray(followers_xy_m, float)[:, :2]
     a = np.asarray(leader_xy_m, float)[:2]
     ab = np.asarray(leader_setpoint_xy_m, float)[:2] - a
-    ab2 = float(ab @ ab)
-    s = np.clip((x - a) @ ab / ab2, 0.0, 1.0) if ab2 > 1e-12 else np.zeros(x.shape[0])
-    anchor = a + s[:, None] * ab  # (F, 2) capsule point nearest to each follower
-    n_lead = _unit(x - anchor)
+    if leader_mode == "relative":
+        n_lead = _unit(x - a)
+        anchor = np.broadcast_to(a + ab, x.shape)  # targets are compared with the leader's setpoint
+    elif leader_mode == "capsule":
+        ab2 = float(ab @ ab)
+        s = np.clip((x - a) @ ab / ab2, 0.0, 1.0) if ab2 > 1e-12 else np.zeros(x.shape[0])
+        anchor = a + s[:, None] * ab  # (F, 2) capsule point nearest to each follower
+        n_lead = _unit(x - anchor)
+    else:
+        raise ValueError(f"leader_mode must be one of {LEADER_CLEARANCE_MODES}, got {leader_mode!r}")
     need = min_separation_m if pair_separation_m is None else np.asarray(pair_separation_m, float)
     n_pair = _unit(x[:, None, :] - x[None, :, :])  # (F, F, 2) from drone j towards drone i
     off_diag = ~np.eye(x.shape[0], dtype=bool)
-    for _ in range(iterations):
+    tangent = np.stack([-n_lead[:, 1], n_lead[:, 0]], axis=1)
+    side = np.where(((out - anchor) * tangent).sum(axis=1) < 0.0, -1.0, 1.0)
+    for k in range(iterations):
         short = np.maximum(min_separation_m - ((out - anchor) * n_lead).sum(axis=1), 0.0)
         out += short[:, None] * n_lead
+        if k == 0 and slide_cap_m > 0.0:
+            out += (np.minimum(short, slide_cap_m) * side)[:, None] * tangent
         if out.shape[0] > 1:
             gap = ((out[:, None, :] - out[None, :, :]) * n_pair).sum(axis=2)
             short = np.where(off_diag, np.maximum(need - gap, 0.0), 0.0)

@@ -32,6 +32,12 @@ the impedance does, a follower's final target must lie on the follower's side of
 obstacle at the obstacle point nearest to the follower, at least ``min_clearance_m`` from it. For a convex
 footprint the straight way from the drone to its target then never crosses the obstacle, even when the
 undeflected target passes through a small obstacle's centre.
+
+A target behind an obstacle (the obstacle blocks the way, not the destination) projects onto the follower's
+own tangent line: the follower would come to rest at the obstacle, a local minimum of the potential. With
+``slide`` (see :func:`keep_clear`), such a target is also moved along the tangent line, towards the side where
+the target lies, by the depth the projection removed (at most ``slide_cap_m``): the follower slides around the
+obstacle until its way to the slot is free.
 """
 
 from __future__ import annotations
@@ -63,6 +69,9 @@ class ObstacleImpedanceConfig:
             (:func:`keep_clear`; 0 = off, the paper).
         obstacle_lookahead_s: moving obstacles are also kept clear of at their position this far ahead
             (finite-difference velocity; about the drones' tracking lag 2 zeta / w_n).
+        escape_slide_m: a target blocked by an obstacle it is clear of is moved along the follower's tangent
+            line by at most this much per step, so the follower goes around the obstacle instead of stalling
+            at it (:func:`keep_clear`'s ``slide_cap_m``; 0 = off).
     """
 
     horizon_s: float | None = None
@@ -70,13 +79,14 @@ class ObstacleImpedanceConfig:
     evaluate_at: str = "target"
     min_clearance_m: float = 0.0
     obstacle_lookahead_s: float = 0.45
+    escape_slide_m: float = 0.30
 
     def __post_init__(self) -> None:
         check_choice("ObstacleImpedanceConfig", "evaluate_at", self.evaluate_at, EVALUATION_POINTS)
         if self.horizon_s is not None:
             check_fields(self, check_positive, ("horizon_s",))
         check_bool("ObstacleImpedanceConfig", "unilateral", self.unilateral)
-        check_fields(self, check_non_negative, ("min_clearance_m", "obstacle_lookahead_s"))
+        check_fields(self, check_non_negative, ("min_clearance_m", "obstacle_lookahead_s", "escape_slide_m"))
 
 
 def impedance_force_n(
@@ -214,6 +224,8 @@ def keep_clear(
     normal: np.ndarray,
     clearance_m: float,
     iterations: int = 4,
+    slide: np.ndarray | None = None,
+    slide_cap_m: float = 0.0,
 ) -> np.ndarray:
     """Project (F, 2) targets onto the followers' safe half-planes (see the module docstring).
 
@@ -227,6 +239,12 @@ def keep_clear(
         dist_m, normal: (F, O) distances and (F, O, 2) outward normals of the obstacles at ``followers_m``.
         clearance_m: required distance of each target from each tangent line; 0 disables the projection.
         iterations: sweeps over the violated obstacles, each projected in turn (several can be close at once).
+        slide: optional (F, O) bool, constraint ``o`` may be gone around by follower ``j`` (the target itself
+            is clear of that obstacle, so the obstacle only blocks the way). Of the constraints that cut the
+            target deepest, the deepest slidable one moves the projected target along the tangent line by
+            ``min(depth, slide_cap_m)`` towards the target's side (counter-clockwise when it lies straight
+            behind), and the projection runs again.
+        slide_cap_m: largest slide per call in metres (0 = no sliding).
 
     Returns:
         (F, 2) projected targets (a new array).
@@ -235,7 +253,19 @@ def keep_clear(
     if clearance_m <= 0.0 or dist_m.shape[1] == 0:
         return out
     x = np.asarray(followers_m, float)[:, :2]
+    wanted = out.copy()
     out = _project_half_planes(out, x, dist_m, normal, clearance_m, iterations)
+    if slide is not None and slide_cap_m > 0.0:
+        depth = np.where(slide, clearance_m - tangent_distance_m(wanted, x, dist_m, normal), 0.0)  # (F, O)
+        worst = np.argmax(depth, axis=1)
+        rows = np.arange(out.shape[0])
+        amount = np.minimum(depth[rows, worst], slide_cap_m)
+        if (amount > 1e-9).any():
+            n = normal[rows, worst]  # (F, 2) outward normal of the deepest slidable constraint
+            tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)  # counter-clockwise around the obstacle
+            side = np.where(((wanted - x) * tangent).sum(axis=1) < 0.0, -1.0, 1.0)
+            out += np.maximum(amount, 0.0)[:, None] * side[:, None] * tangent
+            out = _project_half_planes(out, x, dist_m, normal, clearance_m, iterations)
     stuck = (tangent_distance_m(out, x, dist_m, normal) < clearance_m - 1e-6).any(axis=1)
     if stuck.any():
         xs, ds, ns = x[stuck], dist_m[stuck], normal[stuck]

@@ -1,12 +1,19 @@
 """Fly one scenario along a global path: the closed loop backend -> safety -> controller -> backend.
 
 :func:`fly` builds the swarm controller for the scenario and parameters, runs it on a backend (the embedded
-simulator by default) at the control rate until the leader reaches the goal, a safety stop, a collision or the
-time limit, then lands. With ``out_dir`` it writes ``trajectory.csv`` (one row per control step: time, every
-drone's x, y, z, vx, vy, vz, every obstacle's x, y), ``metrics.json``, ``top_view.png``, ``time_series.png``
-and ``flight.gif``.
+simulator by default) at the control rate until the whole swarm has arrived, a safety stop, a collision or the
+time limit, then lands. The swarm has arrived when the leader is within the goal tolerance and every follower
+within ``slot_tolerance_m`` of its formation slot around the leader (``x_L + R (cos theta_j, sin theta_j)``,
+moved by the drone--obstacle impedance where it lies inside an obstacle's deflection radius);
+after the leader's arrival the followers get ``settle_time_s`` to take their slots. ``metrics.json`` names
+every drone that did not arrive and why (:func:`~impedance_diffusion.flight.metrics.drone_outcomes`).
+With ``out_dir`` it writes ``trajectory.csv`` (one row per control step: time, every drone's
+x, y, z, vx, vy, vz, every obstacle's x, y), ``metrics.json``, ``top_view.png``, ``time_series.png`` and
+``flight.gif``.
 
-Failure reasons: ``"timeout"``, ``"collision"``, ``"geofence"``, ``"stale_poses"``.
+Failure reasons: ``"timeout"`` (the leader did not reach the goal in ``max_time_s``), ``"follower_stalled"``
+(a follower stood still away from its slot), ``"formation_timeout"`` (followers still on their way when the
+settle time or the time limit ran out), ``"collision"``, ``"geofence"``, ``"stale_poses"``.
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ import io
 import logging
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -33,11 +40,10 @@ from impedance_diffusion.backends.base import (
     safe_flight,
 )
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
-from impedance_diffusion.control.formation import formation_offsets_m
 from impedance_diffusion.control.parameter_source import ParameterSource
 from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics
+from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics, slot_errors_m
 from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import (
@@ -49,6 +55,7 @@ from impedance_diffusion.validation import (
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.polyline import as_polyline
 from impedance_diffusion.world.scenario import Obstacle, Scenario
+from impedance_diffusion.world.scenario_io import check_start_spots, follower_start_spots_m
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +82,12 @@ class FlightConfig:
         write_animation: write the GIF when an output folder is given.
         animation_max_frames: frames of the GIF at most (the flight is subsampled evenly).
         animation_fps: GIF frame rate.
+        require_formation: success needs every follower in its slot (False: the leader at the goal is enough,
+            the flight ends there).
+        slot_tolerance_m: a follower is in its slot within this distance of it.
+        settle_time_s: after the leader reached the goal, the followers have this long to take their slots.
+        stall_speed_m_s, stall_time_s: a follower away from its slot that stayed slower than
+            ``stall_speed_m_s`` for the last ``stall_time_s`` of the flight has stalled.
     """
 
     controller: ControllerConfig = field(default_factory=ControllerConfig)
@@ -87,6 +100,11 @@ class FlightConfig:
     write_animation: bool = True
     animation_max_frames: int = 60
     animation_fps: int = 12
+    require_formation: bool = True
+    slot_tolerance_m: float = 0.15
+    settle_time_s: float = 8.0
+    stall_speed_m_s: float = 0.05
+    stall_time_s: float = 1.5
 
     def __post_init__(self) -> None:
         for name, kind in (
@@ -113,7 +131,14 @@ class FlightConfig:
             "start_jitter_m",
             check_range("FlightConfig", "start_jitter_m", self.start_jitter_m, 0.0, MAX_START_JITTER_M),
         )
-        for name in ("stop_on_collision", "write_plots", "write_animation"):
+        for name in ("slot_tolerance_m", "settle_time_s", "stall_speed_m_s", "stall_time_s"):
+            limit = MAX_FLIGHT_TIME_S if name.endswith("_s") else 10.0
+            set_checked(
+                self,
+                name,
+                check_range("FlightConfig", name, getattr(self, name), 0.0, limit, low_open=True),
+            )
+        for name in ("stop_on_collision", "write_plots", "write_animation", "require_formation"):
             check_bool("FlightConfig", name, getattr(self, name))
         check_int("FlightConfig", "animation_max_frames", self.animation_max_frames, 2, 1000)
         check_int("FlightConfig", "animation_fps", self.animation_fps, 1, 60)
@@ -135,38 +160,44 @@ class FlightResult:
 def initial_positions_m(
     scenario: Scenario,
     leader_xy_m: np.ndarray,
-    angles_rad: np.ndarray,
     radius_m: float,
-    field_: ObstacleField,
+    drone_radius_m: float = 0.05,
     clearance_m: float = 0.15,
-    margin_m: float = 0.10,
+    spacing_m: float = 0.20,
+    cell_m: float = 0.025,
 ) -> np.ndarray:
     """(N, 3) start positions: the leader at ``leader_xy_m``, the followers on their circle of ``radius_m``.
 
-    Every drone is moved inside the arena (``margin_m``) and out of obstacles (``clearance_m`` from every
-    surface).
+    A follower spot closer than ``clearance_m`` to an obstacle surface moves to the nearest point (on a grid of
+    ``cell_m``) that is that clear of every obstacle, inside the arena and ``spacing_m`` from every drone
+    placed before it (logged). Nothing else is moved: a spot outside the arena or too close to another drone's
+    raises :class:`~impedance_diffusion.errors.ConfigError` naming the follower
+    (:func:`~impedance_diffusion.world.scenario_io.check_start_spots`).
     """
-    xy = np.vstack(
-        [
-            np.asarray(leader_xy_m, float)[None, :2],
-            np.asarray(leader_xy_m, float)[None, :2] + formation_offsets_m(angles_rad, radius_m)[:, :2],
-        ]
-    )
-    low, high = (
-        np.array([margin_m, margin_m]),
-        np.array([scenario.arena.width_m, scenario.arena.height_m]) - margin_m,
-    )
-    for _ in range(10):
-        xy = np.clip(xy, low, high)
-        if field_.num_obstacles == 0:
-            break
-        dist, normal = field_.query(xy)
-        worst = np.argmin(dist, axis=1)
-        d = dist[np.arange(len(xy)), worst]
-        if (d >= clearance_m - 1e-9).all():
-            break
-        push = np.maximum(clearance_m - d, 0.0)[:, None] * normal[np.arange(len(xy)), worst]
-        xy = xy + push
+    xy = follower_start_spots_m(scenario, radius_m, np.asarray(leader_xy_m, float)[:2])
+    field_ = ObstacleField(scenario.obstacles)
+    blocked = np.zeros(len(xy), bool)
+    if field_.num_obstacles and len(xy) > 1:
+        blocked[1:] = field_.query(xy[1:])[0].min(axis=1) < clearance_m
+    if blocked.any():
+        arena = scenario.arena
+        gx = np.arange(drone_radius_m, arena.width_m - drone_radius_m + 1e-9, cell_m)
+        gy = np.arange(drone_radius_m, arena.height_m - drone_radius_m + 1e-9, cell_m)
+        grid = np.stack(np.meshgrid(gx, gy), axis=-1).reshape(-1, 2)
+        grid = grid[field_.query(grid)[0].min(axis=1) >= clearance_m]
+        for j in np.flatnonzero(blocked):
+            placed = xy[~blocked]  # the leader, the unmoved followers and those moved already
+            free = grid[
+                (np.hypot(*(grid[:, None, :] - placed[None]).transpose(2, 0, 1)) >= spacing_m).all(axis=1)
+            ]
+            if free.size == 0:
+                break  # the check below names the follower
+            new = free[int(np.argmin(np.hypot(*(free - xy[j]).T)))]
+            logger.info(
+                "follower %d: start spot inside an obstacle, moved %.3f m", j, float(np.hypot(*(new - xy[j])))
+            )
+            xy[j], blocked[j] = new, False
+    check_start_spots(scenario, xy, scenario.name, drone_radius_m=drone_radius_m)
     return np.hstack([xy, np.full((len(xy), 1), scenario.arena.altitude_m)])
 
 
@@ -299,6 +330,7 @@ def fly(
     rng: np.random.Generator | None = None,
     backend: Backend | None = None,
     perceived_obstacles: Sequence[Obstacle] | None = None,
+    perceived_positions: Callable[[float], np.ndarray] | None = None,
 ) -> FlightResult:
     """Fly ``scenario`` along ``plan_path_m`` and return the outcome, metrics and log.
 
@@ -316,6 +348,9 @@ def fly(
             while the simulator, the contacts and the metrics keep the scenario's true obstacles. ``parameters``
             is then keyed by these obstacles' names. None: the controller reads the scenario's obstacles and
             the backend's obstacle positions.
+        perceived_positions: with ``perceived_obstacles``, a pose stream ``t_s -> (O, 2)`` of their centres
+            (e.g. ``semantics.tracker.PerceivedPoseStream``, humans tracked in camera frames); None: their own
+            motion.
     """
     config = config or FlightConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -337,7 +372,9 @@ def fly(
     start = np.asarray(scenario.start_m, float)
     if config.start_jitter_m > 0:
         start = start + rng.normal(0.0, config.start_jitter_m, 2)
-    initial = initial_positions_m(scenario, start, angles, controller.initial_separation_m(start), field_)
+    spawn = scenario.swarm.spawn_radius_m
+    radius = spawn if spawn is not None else controller.initial_separation_m(start)
+    initial = initial_positions_m(scenario, start, radius, config.simulator.drone_radius_m)
     safety = SafetyLayer(scenario.arena, config.safety)
     dt = ccfg.dt_s
     steps = int(math.ceil(config.max_time_s / dt)) + 1
@@ -345,6 +382,7 @@ def fly(
     to_truth = None if control_field is field_ else _PerceivedToTruth(control_field, field_)
     failure: str | None = "timeout"
     time_to_goal: float | None = None
+    leader_arrival: float | None = None
     collisions: list[CollisionEvent] = []
     reporter = backend if isinstance(backend, CollisionReporter) else None
     truth_source = backend if isinstance(backend, GroundTruthSource) else None
@@ -364,7 +402,12 @@ def fly(
             if obstacles is None:
                 obstacles = field_.centres_at(now)
             if status == "fresh":
-                seen = obstacles if to_truth is None else control_field.centres_at(now)
+                if to_truth is None:
+                    seen = obstacles
+                elif perceived_positions is not None:
+                    seen = np.asarray(perceived_positions(float(now)), float).reshape(-1, 2)
+                else:
+                    seen = control_field.centres_at(now)
                 out = controller.step(reading, seen)
                 setpoints = out.setpoints_m
             else:
@@ -386,14 +429,37 @@ def fly(
             if collisions and config.stop_on_collision:
                 failure = "collision"
                 break
-            if out is not None and out.goal_reached and status == "fresh":
-                failure, time_to_goal = None, float(now)
-                break
+            if out is not None and status == "fresh":
+                if out.goal_reached and leader_arrival is None:
+                    leader_arrival = float(now)
+                if out.goal_reached and (
+                    not config.require_formation
+                    or (
+                        slot_errors_m(reading.pos_m, angles, out.separation_m, out.deflection_m)
+                        <= config.slot_tolerance_m
+                    ).all()
+                ):
+                    failure, time_to_goal = None, float(now)
+                    break
+                if leader_arrival is not None and now - leader_arrival >= config.settle_time_s:
+                    failure = "formation_timeout"
+                    break
             backend.advance(dt)
         if reporter is not None:
             collisions = reporter.collisions()
         backend.land()
     log = recorder.freeze(angles, field_)
+    if failure is None and collisions:
+        failure, time_to_goal = "collision", None  # arrived, but not without contact
+    if failure == "timeout" and leader_arrival is not None:
+        failure = "formation_timeout"
+    outcome = dict(
+        slot_tolerance_m=config.slot_tolerance_m if config.require_formation else math.inf,
+        goal_tolerance_m=ccfg.apf.goal_tolerance_m,
+        stall_speed_m_s=config.stall_speed_m_s,
+        stall_time_s=config.stall_time_s,
+        leader_time_to_goal_s=leader_arrival,
+    )
     success = failure is None
     metrics = compute_flight_metrics(
         log,
@@ -407,7 +473,10 @@ def fly(
         time_to_goal_s=time_to_goal,
         collisions=collisions,
         goal_m=np.asarray(scenario.goal_m),
+        **outcome,
     )
+    if failure == "formation_timeout" and any(d["reason"] == "stalled" for d in metrics["failed_drones"]):
+        failure = metrics["failure_reason"] = "follower_stalled"
     metrics["scenario"] = scenario.name
     files: dict[str, Path] = {}
     if out_dir is not None:

@@ -13,7 +13,16 @@ Definitions (all distances horizontal, at flight altitude):
   deflection radius (surface distance ``< d_def``) of an obstacle of class ``c``;
 * ``formation_error_rms_m``: RMS over time and followers of ``|x_j - (x_L + r_j)|`` with ``r_j`` on the circle
   of the radius in use at that step;
-* ``max_deflection_m[c]``: largest obstacle-impedance displacement caused by an obstacle of class ``c``.
+* ``formation_error_open_rms_m``: the same RMS over the samples where the follower and its slot are both
+  outside every obstacle's deflection radius (open space); ``formation_error_max_outside_deflection_m``: the
+  largest error over the samples where the follower is outside every deflection radius;
+* ``max_deflection_m[c]``: largest obstacle-impedance displacement caused by an obstacle of class ``c``;
+* ``drones``: one entry per drone (0 = leader) with ``arrived``, ``final_error_m`` (leader: to the goal,
+  follower: to its slot at the end, the slot moved by the drone--obstacle impedance where it lies inside an
+  obstacle's deflection radius, the paper's ``x_j + u``) and ``reason`` (None when arrived): ``"collision"``
+  (the drone was in a contact), ``"not_at_goal"`` (leader), ``"stalled"`` (a follower slower than the stall
+  speed over the last stall time, away from its slot; ``near_obstacle`` names the obstacle nearest to it)
+  or ``"not_in_slot"`` (still on its way); ``failed_drones`` lists the entries that did not arrive.
 """
 
 from __future__ import annotations
@@ -117,6 +126,89 @@ def _per_class(kinds: tuple[str, ...], values: dict[str, float | None]) -> dict[
     return {k: values.get(k) for k in sorted(set(kinds))}
 
 
+def slot_errors_m(
+    pos_m: np.ndarray,
+    angles_rad: np.ndarray,
+    radius_m: float | np.ndarray,
+    deflection_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """Distance of each follower from its formation slot around the leader.
+
+    Args:
+        pos_m: (N, 2+) or (T, N, 2+) drone positions, leader first.
+        angles_rad: (F,) formation angles, F = N - 1.
+        radius_m: formation radius R, a scalar or (T,).
+        deflection_m: optional (F, 2) or (T, F, 2) drone--obstacle impedance displacement of each slot (the
+            paper's ``x_j + u``: a slot inside an obstacle's deflection radius is moved by it).
+
+    Returns:
+        (F,) or (T, F) distances ``|x_j - (x_L + R (cos theta_j, sin theta_j) + u_j)|`` in metres.
+    """
+    pos = np.asarray(pos_m, float)
+    unit = formation_offsets_m(angles_rad, 1.0)[:, :2]
+    r = np.asarray(radius_m, float)
+    slots = pos[..., :1, :2] + r[..., None, None] * unit
+    if deflection_m is not None:
+        slots = slots + np.asarray(deflection_m, float)[..., :2]
+    return np.linalg.norm(pos[..., 1:, :2] - slots, axis=-1)
+
+
+def drone_outcomes(
+    log: FlightLog,
+    field: ObstacleField,
+    collisions: list[CollisionEvent],
+    goal_m: np.ndarray,
+    goal_tolerance_m: float,
+    slot_tolerance_m: float,
+    stall_speed_m_s: float,
+    stall_time_s: float,
+) -> list[dict[str, object]]:
+    """Per-drone arrival and, for those that did not arrive, why (see the module docstring)."""
+    t_steps, n = log.pos_m.shape[:2]
+    if t_steps == 0:
+        return [
+            {
+                "drone": i,
+                "role": "leader" if i == 0 else "follower",
+                "arrived": False,
+                "final_error_m": None,
+                "reason": "not_at_goal" if i == 0 else "not_in_slot",
+            }
+            for i in range(n)
+        ]
+    in_contact = {c.drone for c in collisions} | {int(c.other) for c in collisions if c.kind == "drone"}
+    final = np.concatenate(
+        [
+            [float(np.hypot(*(log.pos_m[-1, 0, :2] - np.asarray(goal_m, float)[:2])))],
+            slot_errors_m(log.pos_m[-1], log.angles_rad, log.separation_m[-1], log.deflection_m[-1]),
+        ]
+    )
+    recent = log.t_s >= log.t_s[-1] - stall_time_s
+    long_enough = log.t_s[-1] - log.t_s[0] >= stall_time_s
+    slow = (log.speeds_m_s()[recent] < stall_speed_m_s).all(axis=0) & long_enough  # (N,)
+    out: list[dict[str, object]] = []
+    for i in range(n):
+        tolerance = goal_tolerance_m if i == 0 else slot_tolerance_m
+        entry: dict[str, object] = {
+            "drone": i,
+            "role": "leader" if i == 0 else "follower",
+            "arrived": bool(final[i] <= tolerance and i not in in_contact),
+            "final_error_m": float(final[i]),
+            "reason": None,
+        }
+        if i in in_contact:
+            entry["reason"] = "collision"
+        elif final[i] > tolerance:
+            entry["reason"] = "not_at_goal" if i == 0 else ("stalled" if slow[i] else "not_in_slot")
+            if field.num_obstacles:
+                dist, _ = field.query(log.pos_m[-1, i : i + 1, :2], log.obstacle_xy_m[-1])
+                j = int(np.argmin(dist[0]))
+                entry["near_obstacle"] = field.obstacles[j].name
+                entry["near_obstacle_clearance_m"] = float(dist[0, j])
+        out.append(entry)
+    return out
+
+
 def distances_over_time(log: FlightLog, field: ObstacleField) -> np.ndarray:
     """(T, N, O) surface distance of every drone to every obstacle at every step."""
     if field.num_obstacles == 0 or log.num_steps == 0:
@@ -136,6 +228,11 @@ def compute_flight_metrics(
     time_to_goal_s: float | None,
     collisions: list[CollisionEvent],
     goal_m: np.ndarray,
+    goal_tolerance_m: float = 0.10,
+    slot_tolerance_m: float = 0.15,
+    stall_speed_m_s: float = 0.05,
+    stall_time_s: float = 1.5,
+    leader_time_to_goal_s: float | None = None,
 ) -> dict[str, object]:
     """Reduce a flight to its metrics (a JSON-ready mapping; see the module docstring for definitions).
 
@@ -147,6 +244,9 @@ def compute_flight_metrics(
         success, failure_reason, time_to_goal_s: outcome of the flight.
         collisions: contact onsets reported by the backend.
         goal_m: (2,) mission goal.
+        goal_tolerance_m, slot_tolerance_m: arrival tolerances of the leader and of the followers.
+        stall_speed_m_s, stall_time_s: what counts as a stalled follower.
+        leader_time_to_goal_s: when the leader reached the goal (None: it did not).
     """
     kinds = field.kinds
     t_steps, n = log.pos_m.shape[:2]
@@ -175,9 +275,22 @@ def compute_flight_metrics(
         unit = formation_offsets_m(log.angles_rad, 1.0)[:, :2]
         offsets = log.separation_m[:, None, None] * unit[None]  # (T, F, 2)
         err = log.pos_m[:, 1:, :2] - (log.pos_m[:, :1, :2] + offsets)
-        formation_rms = float(np.sqrt((err**2).sum(axis=2).mean()))
+        err2 = (err**2).sum(axis=2)  # (T, F)
+        formation_rms = float(np.sqrt(err2.mean()))
+        outside = ~(dist[:, 1:] + drone_radius_m < d_def).any(axis=2)  # (T, F) follower in open space
+        if field.num_obstacles:
+            slots = log.pos_m[:, :1, :2] + offsets
+            slot_dist, _ = field.query_batched(slots, log.obstacle_xy_m)
+            open_space = outside & ~(slot_dist < d_def).any(axis=2)
+        else:
+            open_space = outside
+        open_rms = float(np.sqrt(err2[open_space].mean())) if open_space.any() else None
+        outside_max = float(np.sqrt(err2[outside].max())) if outside.any() else None
     else:
-        min_inter, formation_rms = None, None
+        min_inter, formation_rms, open_rms, outside_max = None, None, None, None
+    drones = drone_outcomes(
+        log, field, collisions, goal_m, goal_tolerance_m, slot_tolerance_m, stall_speed_m_s, stall_time_s
+    )
     leader_xy = log.pos_m[:, 0, :2]
     leader_len = float(np.hypot(*np.diff(leader_xy, axis=0).T).sum()) if t_steps > 1 else 0.0
     goal_err = float(np.hypot(*(leader_xy[-1] - np.asarray(goal_m)[:2]))) if t_steps else None
@@ -186,9 +299,14 @@ def compute_flight_metrics(
         "success": bool(success),
         "failure_reason": failure_reason,
         "time_to_goal_s": time_to_goal_s,
+        "leader_time_to_goal_s": leader_time_to_goal_s,
         "flight_time_s": float(log.t_s[-1]) if t_steps else 0.0,
         "collisions": len(collisions),
         "collision_events": [c.to_dict() for c in collisions],
+        "drone_contacts": sum(1 for c in collisions if c.kind == "drone"),
+        "obstacle_contacts": sum(1 for c in collisions if c.kind != "drone"),
+        "drones": drones,
+        "failed_drones": [d for d in drones if not d["arrived"]],
         "min_clearance_m": _per_class(kinds, min_clear),
         "follower_min_clearance_m": _per_class(kinds, follower_clear),
         "min_inter_drone_m": min_inter,
@@ -198,6 +316,8 @@ def compute_flight_metrics(
         "leader_mean_speed_m_s": float(speed[:, 0].mean()) if t_steps else None,
         "leader_max_speed_m_s": float(speed[:, 0].max()) if t_steps else None,
         "formation_error_rms_m": formation_rms,
+        "formation_error_open_rms_m": open_rms,
+        "formation_error_max_outside_deflection_m": outside_max,
         "max_deflection_m": _per_class(kinds, max_defl),
         "human_mode_fraction": float(log.human_mode.mean()) if log.human_mode.size else 0.0,
         "impedance_switches": switches,

@@ -10,6 +10,7 @@ goal_m: [4.5, 2.0]
 swarm:
   num_followers: 3
   formation_angles_deg: [90.0, 180.0, 270.0]
+  spawn_radius_m: 0.4
 obstacles:
 - name: pole
   kind: cylinder

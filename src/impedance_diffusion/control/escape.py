@@ -1,0 +1,194 @@
+"""Followers out of local minima: a grid path around obstacles for a follower whose way to its slot is blocked.
+
+Beyond the paper. A follower's target is its formation slot moved by the drone--obstacle impedance, then kept
+clear of obstacles and of the leader by half-plane projections
+(:func:`~impedance_diffusion.control.obstacle_impedance.keep_clear`,
+:func:`~impedance_diffusion.control.formation.enforce_separation`). When the slot lies behind an obstacle (a
+trolley's corner, a gate post, the leader parked at the goal), the projections bring the target back next to
+the follower and it stands still: a local minimum of the potential.
+
+:class:`FollowerEscape` watches for that: a follower whose final target lies more than ``blocked_m`` from its
+wanted target for ``blocked_steps`` control steps is *escaping*. Its wanted target is then replaced by a point
+``carrot_m`` along the shortest 8-connected grid path (cells of ``cell_m``) from the follower to the wanted
+target, around every obstacle footprint grown by ``hard_margin_m`` (impassable) and, at a cost of
+``band_cost`` per cell, through the band out to ``inflate_m`` (so a follower held in that band finds its way
+out of it, and the path keeps the clearance wherever there is room), and around the leader; the safety
+projections still have the last word. The carrot is short (about the clearance), as those projections keep
+the target on the follower's side of each obstacle's tangent line, which a long step around a small obstacle
+would cross. Escaping ends when the follower is within ``release_m`` of its wanted
+target, after ``max_escape_s``, or when no path exists (the slot is unreachable: the follower holds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from impedance_diffusion.validation import check_fields, check_int, check_non_negative, check_positive
+from impedance_diffusion.world.obstacle_field import ObstacleField
+from impedance_diffusion.world.scenario import Arena
+
+
+@dataclass(frozen=True)
+class EscapeConfig:
+    """Settings of :class:`FollowerEscape`.
+
+    Attributes:
+        enabled: False turns the escape off (the followers then only see the projections).
+        cell_m: grid cell size.
+        inflate_m: cells closer than this to an obstacle cost ``band_cost`` (a little over the targets' safety
+            clearance).
+        hard_margin_m: cells closer than this to an obstacle are impassable.
+        band_cost: cost of a cell in the band, relative to 1 for a free cell.
+        leader_radius_m: the leader blocks a disc of this radius around its position.
+        blocked_m: a final target this far from the wanted one counts as blocked.
+        blocked_steps: consecutive blocked steps before the follower starts escaping.
+        carrot_m: the escaping follower's target lies this far along its grid path.
+        release_m: escaping ends within this distance of the wanted target.
+        replan_steps: the grid path is recomputed every this many steps while escaping.
+        max_escape_s: escaping ends after this long (it starts again if still blocked).
+    """
+
+    enabled: bool = True
+    cell_m: float = 0.05
+    inflate_m: float = 0.19
+    hard_margin_m: float = 0.08
+    band_cost: float = 20.0
+    leader_radius_m: float = 0.25
+    blocked_m: float = 0.10
+    blocked_steps: int = 8
+    carrot_m: float = 0.15
+    release_m: float = 0.20
+    replan_steps: int = 4
+    max_escape_s: float = 8.0
+
+    def __post_init__(self) -> None:
+        positive = ("cell_m", "blocked_m", "carrot_m", "release_m", "max_escape_s", "band_cost")
+        check_fields(self, check_positive, positive)
+        check_fields(self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m"))
+        check_fields(self, check_int, ("blocked_steps", "replan_steps"), 1, 10_000)
+
+
+class FollowerEscape:
+    """Per-follower blocked counters and escape paths (see the module docstring).
+
+    Args:
+        num_followers: F.
+        field_: obstacle geometry.
+        arena: the floor the grid covers.
+        config: settings.
+        dt_s: control period.
+    """
+
+    def __init__(
+        self, num_followers: int, field_: ObstacleField, arena: Arena, config: EscapeConfig, dt_s: float
+    ) -> None:
+        self.config = config
+        self.field = field_
+        self.dt_s = float(dt_s)
+        c = config.cell_m
+        self.shape = (max(1, int(np.ceil(arena.height_m / c))), max(1, int(np.ceil(arena.width_m / c))))
+        rows, cols = np.indices(self.shape)
+        self._cells_xy = np.stack([(cols.ravel() + 0.5) * c, (rows.ravel() + 0.5) * c], axis=1)  # (H*W, 2)
+        self._static_costs: np.ndarray | None = None
+        self.blocked_count = np.zeros(num_followers, int)
+        self.escaping = np.zeros(num_followers, bool)
+        self._since = np.zeros(num_followers, int)
+        self._carrot = np.zeros((num_followers, 2))
+        self.escapes_started = 0
+
+    def reset(self) -> None:
+        self.blocked_count[:] = 0
+        self.escaping[:] = False
+        self._since[:] = 0
+        self.escapes_started = 0
+
+    def _occupancy(self, centres: np.ndarray, leader_xy: np.ndarray) -> np.ndarray:
+        """(H, W) cell costs: 1 free, ``band_cost`` near obstacles, inf inside them and at the leader."""
+        cfg = self.config
+        if self.field.num_obstacles == 0:
+            costs = np.ones(self.shape)
+        elif not self.field.is_dynamic and self._static_costs is not None:
+            costs = self._static_costs.copy()
+        else:
+            dist = self.field.query(self._cells_xy, centres)[0].min(axis=1).reshape(self.shape)
+            costs = np.where(dist < cfg.inflate_m, cfg.band_cost, 1.0)
+            costs[dist < cfg.hard_margin_m] = np.inf
+            if not self.field.is_dynamic:
+                self._static_costs = costs.copy()
+        near_leader = np.hypot(*(self._cells_xy - leader_xy[None, :2]).T) < cfg.leader_radius_m
+        costs[near_leader.reshape(self.shape)] = np.inf
+        return costs
+
+    def _cell(self, xy: np.ndarray) -> tuple[int, int]:
+        c = self.config.cell_m
+        col = int(np.clip(xy[0] // c, 0, self.shape[1] - 1))
+        row = int(np.clip(xy[1] // c, 0, self.shape[0] - 1))
+        return row, col
+
+    def _path_point(self, grid: np.ndarray, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
+        """The point ``carrot_m`` along the grid path from ``start_xy`` to ``goal_xy`` (None: no path)."""
+        from skimage.graph import MCP_Geometric
+
+        costs = grid.copy()
+        start, goal = self._cell(start_xy), self._cell(goal_xy)
+        costs[start] = 1.0  # the follower stands where it is; the goal may lie in a blocked cell
+        if not np.isfinite(costs[goal]):
+            return None
+        mcp = MCP_Geometric(costs, fully_connected=True)
+        cumulative, _ = mcp.find_costs([goal], [start])
+        if not np.isfinite(cumulative[start]):
+            return None
+        path = np.asarray(mcp.traceback(start), float)[::-1]  # (P, 2) rows/cols from the follower
+        xy = (path[:, ::-1] + 0.5) * self.config.cell_m
+        steps = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        k = int(np.searchsorted(steps, self.config.carrot_m))
+        return goal_xy.copy() if k >= len(xy) else xy[k]
+
+    def update(
+        self,
+        wanted_xy_m: np.ndarray,
+        final_xy_m: np.ndarray,
+        followers_xy_m: np.ndarray,
+        centres: np.ndarray,
+        leader_xy_m: np.ndarray,
+    ) -> np.ndarray | None:
+        """Record one step; return (F, 2) replacement wanted targets, or None when nobody escapes.
+
+        Args:
+            wanted_xy_m: (F, 2) targets before the safety projections.
+            final_xy_m: (F, 2) targets after them.
+            followers_xy_m: (F, 2) measured follower positions.
+            centres: (O, 2) obstacle centres now.
+            leader_xy_m: (2,) measured leader position.
+        """
+        cfg = self.config
+        if not cfg.enabled:
+            return None
+        wanted = np.asarray(wanted_xy_m, float)[:, :2]
+        x = np.asarray(followers_xy_m, float)[:, :2]
+        blocked_now = np.hypot(*(np.asarray(final_xy_m, float)[:, :2] - wanted).T) > cfg.blocked_m
+        self.blocked_count = np.where(blocked_now, self.blocked_count + 1, 0)
+        release = np.hypot(*(x - wanted).T) < cfg.release_m
+        expired = self._since * self.dt_s >= cfg.max_escape_s
+        self.escaping &= ~(release | expired)
+        start = ~self.escaping & (self.blocked_count >= cfg.blocked_steps) & ~release
+        self.escapes_started += int(start.sum())
+        self._since = np.where(start, 0, self._since)
+        self.escaping |= start
+        if not self.escaping.any():
+            return None
+        replan = self.escaping & ((self._since % cfg.replan_steps == 0) | start)
+        if replan.any():
+            grid = self._occupancy(np.asarray(centres, float), np.asarray(leader_xy_m, float))
+            for j in np.flatnonzero(replan):
+                point = self._path_point(grid, x[j], wanted[j])
+                if point is None:
+                    self.escaping[j] = False
+                else:
+                    self._carrot[j] = point
+        self._since = np.where(self.escaping, self._since + 1, 0)
+        out = wanted.copy()
+        out[self.escaping] = self._carrot[self.escaping]
+        return out
