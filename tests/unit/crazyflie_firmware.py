@@ -24,7 +24,16 @@ from impedance_diffusion.backends.crazyflie.kinematics import IdealDrone
 
 # CRTP ports (cflib.crtp.crtpstack.CRTPPort)
 PARAM, COMMANDER, MEM, LOGGING, LOCALIZATION, GENERIC, HL, SUPERVISOR, PLATFORM, LINKCTRL = (
-    2, 3, 4, 5, 6, 7, 8, 9, 13, 15,
+    2,
+    3,
+    4,
+    5,
+    6,
+    7,
+    8,
+    9,
+    13,
+    15,
 )
 FLOAT, UINT8 = 0x07, 0x08  # log TOC float, param TOC uint8_t
 

@@ -313,6 +313,9 @@ def parse_swarm_file(data: Any, source: str) -> SwarmFile:
         for i, d in enumerate(raw)
     ]
     names = [d.name for d in drones]
+    for i, name in enumerate(names):
+        if names.index(name) != i:
+            raise field_error(source, f"drones[{i}].name", name, "duplicate drone name")
     leader = root.get("leader", names[0])
     if leader not in names:
         raise field_error(source, "leader", leader, f"must be one of the drones' names {names}")
