@@ -160,7 +160,8 @@ def temp_files(*roots: Path) -> list[Path]:
 
 
 def assert_one_line_error(err: str, path: Path) -> None:
-    lines = [line for line in err.splitlines() if line.startswith("impdiff: error:")]
+    # a progress bar left open can share the error's line: the error is what follows the prefix
+    lines = [line.split("impdiff: error:", 1)[1] for line in err.splitlines() if "impdiff: error:" in line]
     assert len(lines) == 1, err
     assert str(path) in lines[0], err
     assert "Traceback" not in err
@@ -467,3 +468,19 @@ def test_output_folder_parents_are_created(tmp_path, capsys):
     out = tmp_path / "a" / "b" / "c"
     assert main(["plan", "--scenario", str(E1), "--planner", "astar", "--out", str(out)]) == 0
     assert (out / "plan.json").is_file() and temp_files(tmp_path) == []
+
+
+def test_full_disk_while_writing_a_data_shard_is_one_line(tmp_path, capsys, monkeypatch):
+    real = Path.write_bytes
+
+    def no_space_for_arrays(self, data):
+        if self.suffix == ".npy":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self))
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", no_space_for_arrays)
+    out = tmp_path / "data"
+    assert main(FOLDER_VERBS["data generate"](str(out))) == 2
+    err = capsys.readouterr().err
+    assert_one_line_error(err, out)
+    assert os.strerror(errno.ENOSPC) in err and not (out / "val" / "manifest.json").exists()
