@@ -188,6 +188,20 @@ def _check_point(name: str, point: Any, arena: Arena) -> tuple[float, float]:
     return x, y
 
 
+def check_mission_points(
+    arena: Arena, start_m: Any, goal_m: Any
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Start and goal as ``(x_m, y_m)`` floats, checked: finite, inside ``arena``, not the same point.
+
+    Raises:
+        InputError: one line naming the bad point.
+    """
+    start, goal = _check_point("start", start_m, arena), _check_point("goal", goal_m, arena)
+    if math.dist(start, goal) < 1e-6:
+        raise InputError(f"goal = {goal[0]:g},{goal[1]:g} m: start and goal are the same point")
+    return start, goal
+
+
 def _mission_arena(arena: Arena | None, camera: Camera, ground_truth: Scenario | None) -> Arena:
     if arena is not None:
         if not isinstance(arena, Arena):
@@ -264,10 +278,7 @@ def run_mission(
             a ground truth, or no arena known.
     """
     arena = _mission_arena(arena, camera, ground_truth)
-    start = _check_point("start", start_m, arena)
-    goal = _check_point("goal", goal_m, arena)
-    if math.dist(start, goal) < 1e-6:
-        raise InputError(f"goal = {goal[0]:g},{goal[1]:g} m: start and goal are the same point")
+    start, goal = check_mission_points(arena, start_m, goal_m)
     if config.semantics == "table":
         if reader is not None or retriever is not None:
             raise ConfigError(

@@ -1,4 +1,4 @@
-"""`impdiff demo`: the main job end to end on the embedded defaults (perceive, retrieve, plan, fly)."""
+"""`impdiff demo`: `impdiff run` on the shipped 1920x1080 ceiling image of E6 (perceive, retrieve, plan, fly)."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ def test_demo_flies_e6_with_perceived_parameters(tmp_path, monkeypatch):
         "top_view.png",
         "time_series.png",
         "flight.gif",
+        "mission.json",
     ):
         assert (out / name).is_file(), name
     perception = json.loads((out / "perception.json").read_text())
@@ -34,6 +35,9 @@ def test_demo_flies_e6_with_perceived_parameters(tmp_path, monkeypatch):
     }
     plan = json.loads((out / "plan.json").read_text())
     assert plan["planner"] == "diffusion" and plan["goal_error_m"] < 1e-9 and plan["collision_ratio"] <= 0.1
+    mission = json.loads((out / "mission.json").read_text())
+    assert mission["camera"] == "PinholeCeilingCamera" and mission["image_size_px"] == [1920, 1080]
+    assert mission["ground_truth"] == "scenario" and mission["scenario"] == "E6_A"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["success"] and metrics["collisions"] == 0
     assert all(gap > 0.0 for gap in metrics["min_clearance_m"].values())  # body-to-surface gaps

@@ -157,7 +157,8 @@ def run_image_mission(
 ):
     """Parse the mission options, run :func:`~impedance_diffusion.pipeline.run_mission`, report; the exit code."""
     from impedance_diffusion.flight.loop import FlightConfig
-    from impedance_diffusion.pipeline import MissionConfig, run_mission
+    from impedance_diffusion.pipeline import MissionConfig, check_mission_points, run_mission
+    from impedance_diffusion.world.rectify import check_camera_covers
     from impedance_diffusion.world.scenario import Arena
     from impedance_diffusion.world.scenario_io import load_scenario
 
@@ -173,6 +174,8 @@ def run_image_mission(
         raise ConfigError(f"--altitude-m = {args.altitude_m:g}: must be in (0, 10]")
     arena = Arena(arena_m[0], arena_m[1], args.altitude_m)
     start, goal = _end_m(args, "start", camera), _end_m(args, "goal", camera)
+    check_mission_points(arena, start, goal)  # the cheap checks before any model is loaded
+    check_camera_covers(camera, arena_m)
     swarm, swarm_file = _swarm(args, ground_truth)
     backend = _backend(args, swarm_file)
     checkpoint, sampler = diffusion_settings(args)

@@ -83,6 +83,55 @@ def _describe_missing(points_m: np.ndarray) -> str:
     return f"x {lo[0]:.2f}..{hi[0]:.2f} m, y {lo[1]:.2f}..{hi[1]:.2f} m"
 
 
+def _coverage(camera: Camera, out: OrthoTopCamera, k: int, arena_m: tuple[float, float]):
+    """Sub-sample points of the top view: metres (N, 2), on-arena mask, source pixels, seen mask, missed share."""
+    size_px = out.width_px
+    width_m, height_m = arena_m
+    offsets = (np.arange(k) + 0.5) / k - 0.5
+    v, u = np.mgrid[0:size_px, 0:size_px]
+    sub_u = (u[:, :, None, None] + offsets[None, None, None, :]).repeat(k, axis=2)
+    sub_v = (v[:, :, None, None] + offsets[None, None, :, None]).repeat(k, axis=3)
+    points_px = np.stack([sub_u.ravel(), sub_v.ravel()], axis=1)  # (S * S * k * k, 2), pixel-major
+    points_m = out.pixels_to_metres(points_px)
+    on_arena = (
+        (points_m[:, 0] >= 0)
+        & (points_m[:, 0] <= width_m)
+        & (points_m[:, 1] >= 0)
+        & (points_m[:, 1] <= height_m)
+    )
+    with np.errstate(invalid="ignore"):
+        source_px = camera.metres_to_pixels(points_m)
+    seen = on_arena & inside_image(source_px, camera.width_px, camera.height_px)
+    missing_fraction = float((on_arena & ~seen).sum()) / max(int(on_arena.sum()), 1)
+    return points_m, on_arena, source_px, seen, missing_fraction
+
+
+def _check_missing(points_m, on_arena, seen, missing_fraction, max_missing_fraction, arena_m) -> None:
+    if missing_fraction > max_missing_fraction:
+        raise InputError(
+            f"the camera's view misses {100 * missing_fraction:.1f}% of the {arena_m[0]:g} x {arena_m[1]:g} m "
+            f"arena ({_describe_missing(points_m[on_arena & ~seen])}); check --camera and --arena"
+        )
+
+
+def check_camera_covers(
+    camera: Camera,
+    arena_m: tuple[float, float],
+    max_missing_fraction: float = DEFAULT_MAX_MISSING_FRACTION,
+    size_px: int = 64,
+) -> float:
+    """The share of the arena ``camera`` misses, checked on a ``size_px`` top view (no image needed).
+
+    Raises:
+        InputError: the camera misses more than ``max_missing_fraction`` of the arena (how much and where).
+    """
+    width_m, height_m = (float(v) for v in arena_m)
+    out = topview_camera((width_m, height_m), size_px)
+    points_m, on_arena, _, seen, missing = _coverage(camera, out, 1, (width_m, height_m))
+    _check_missing(points_m, on_arena, seen, missing, max_missing_fraction, (width_m, height_m))
+    return missing
+
+
 def rectify_to_topview(
     image: np.ndarray,
     camera: Camera,
@@ -119,28 +168,8 @@ def rectify_to_topview(
     width_m, height_m = (float(v) for v in arena_m)
     out = topview_camera((width_m, height_m), int(size_px))
     k = _supersample(camera, out)
-    offsets = (np.arange(k) + 0.5) / k - 0.5
-    v, u = np.mgrid[0:size_px, 0:size_px]
-    sub_u = (u[:, :, None, None] + offsets[None, None, None, :]).repeat(k, axis=2)
-    sub_v = (v[:, :, None, None] + offsets[None, None, :, None]).repeat(k, axis=3)
-    points_px = np.stack([sub_u.ravel(), sub_v.ravel()], axis=1)  # (S * S * k * k, 2), pixel-major
-    points_m = out.pixels_to_metres(points_px)
-    on_arena = (
-        (points_m[:, 0] >= 0)
-        & (points_m[:, 0] <= width_m)
-        & (points_m[:, 1] >= 0)
-        & (points_m[:, 1] <= height_m)
-    )
-    with np.errstate(invalid="ignore"):
-        source_px = camera.metres_to_pixels(points_m)
-    seen = on_arena & inside_image(source_px, camera.width_px, camera.height_px)
-    missing = on_arena & ~seen
-    missing_fraction = float(missing.sum()) / max(int(on_arena.sum()), 1)
-    if missing_fraction > max_missing_fraction:
-        raise InputError(
-            f"the camera's view misses {100 * missing_fraction:.1f}% of the {width_m:g} x {height_m:g} m arena "
-            f"({_describe_missing(points_m[missing])}); check --camera and --arena"
-        )
+    points_m, on_arena, source_px, seen, missing_fraction = _coverage(camera, out, k, (width_m, height_m))
+    _check_missing(points_m, on_arena, seen, missing_fraction, max_missing_fraction, (width_m, height_m))
     from scipy.ndimage import map_coordinates
 
     coords = np.stack([source_px[seen, 1], source_px[seen, 0]])
