@@ -23,7 +23,7 @@ from scipy.optimize import linear_sum_assignment
 
 from impedance_diffusion.errors import ConfigError, InputError, short_repr
 from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters
-from impedance_diffusion.semantics.world import PerceivedObstacle, PerceivedWorld
+from impedance_diffusion.semantics.world import PerceivedObstacle, PerceivedWorld, perceive_world
 from impedance_diffusion.world.scenario import MAX_MOTION_SPEED_M_S, Arena, Motion
 
 
@@ -79,9 +79,10 @@ class Track:
         tc = t - t.mean()
         return (tc[:, None] * (p - p.mean(axis=0))).sum(axis=0) / float((tc**2).sum())
 
-    def predict_m(self, t_s: float, window: int) -> np.ndarray:
-        """(2,) position extrapolated to ``t_s`` at the fitted velocity."""
-        return np.asarray(self.points_m[-1], float) + self.velocity_m_s(window) * (t_s - self.times_s[-1])
+    def predict_m(self, t_s: float, window: int, max_horizon_s: float = 1.0) -> np.ndarray:
+        """(2,) position extrapolated to ``t_s`` at the fitted velocity (at most ``max_horizon_s`` ahead)."""
+        horizon = min(max(t_s - self.times_s[-1], 0.0), max_horizon_s)
+        return np.asarray(self.points_m[-1], float) + self.velocity_m_s(window) * horizon
 
 
 class PerceivedWorldTracker:
@@ -98,6 +99,11 @@ class PerceivedWorldTracker:
         self.tracks: list[Track] = []
         self._last_t: float | None = None
         self._next_id = 1
+
+    @property
+    def last_time_s(self) -> float | None:
+        """Time of the last frame fed to :meth:`update` (None before the first)."""
+        return self._last_t
 
     def velocities_m_s(self) -> dict[str, np.ndarray]:
         """Track name -> (2,) estimated velocity, m/s."""
@@ -180,3 +186,67 @@ class PerceivedWorldTracker:
             return None
         end = np.clip(start + direction * reach, 0.0, size)
         return Motion(((float(end[0]), float(end[1])),), speed, loop=False)
+
+
+class PerceivedPoseStream:
+    """A pose stream of a perceived world's obstacles, updated from camera frames as time goes on.
+
+    Call it with a time to get the (O, 2) centres of ``world.obstacles`` then (the ``perceived_positions``
+    argument of ``flight.loop.fly``). Every ``frame_period_s`` it perceives a new frame (``frames(t_s)`` gives
+    the camera's image at ``t_s``) and feeds it to ``tracker``; an obstacle whose name is a track follows the
+    track (its last position, extrapolated at the track's velocity up to the asked time); the others stay where
+    ``world`` has them.
+
+    Args:
+        world: the perceived world the controller flies, already passed through ``tracker`` (track names).
+        frames: ``t_s -> (H, W, 3) uint8`` image of ``camera`` at that time.
+        camera, reader, retriever, arena: as for :func:`~impedance_diffusion.semantics.world.perceive_world`.
+        tracker: the tracker that named ``world``'s obstacles.
+        frame_period_s: time between perceived frames, s.
+        config: perception settings of the frames.
+    """
+
+    def __init__(
+        self,
+        world: PerceivedWorld,
+        frames,
+        camera,
+        reader,
+        retriever,
+        arena: Arena,
+        tracker: PerceivedWorldTracker,
+        frame_period_s: float = 0.25,
+        config=None,
+    ) -> None:
+        if not (math.isfinite(frame_period_s) and frame_period_s > 0):
+            raise ConfigError(
+                f"PerceivedPoseStream: field 'frame_period_s' = {short_repr(frame_period_s)}: must be > 0"
+            )
+        self.world, self.frames, self.camera = world, frames, camera
+        self.reader, self.retriever, self.arena = reader, retriever, arena
+        self.tracker, self.frame_period_s, self.config = tracker, float(frame_period_s), config
+        self.base_m = np.array([[o.x_m, o.y_m] for o in world.obstacles], dtype=float).reshape(-1, 2)
+        self._last_frame_t = tracker.last_time_s
+        self.frames_perceived = 0
+
+    def __call__(self, t_s: float) -> np.ndarray:
+        last = self._last_frame_t
+        if last is None or t_s >= last + self.frame_period_s:
+            frame_t = (
+                float(t_s)
+                if last is None
+                else last + self.frame_period_s * math.floor((t_s - last) / self.frame_period_s)
+            )
+            seen = perceive_world(
+                self.frames(frame_t), self.camera, self.reader, self.retriever, self.arena, self.config
+            )
+            self.tracker.update(seen, frame_t)
+            self._last_frame_t = frame_t
+            self.frames_perceived += 1
+        out = self.base_m.copy()
+        tracks = {tr.name: tr for tr in self.tracker.tracks}
+        for i, obstacle in enumerate(self.world.obstacles):
+            track = tracks.get(obstacle.name)
+            if track is not None:
+                out[i] = track.predict_m(float(t_s), self.tracker.config.window)
+        return out

@@ -112,9 +112,12 @@ class PerceptionConfig:
         reader_image_px: side of the square top view of the arena given to the reader, pixels.
         supersample: each reader pixel averages ``supersample^2`` samples of the camera image.
         match_distance_m: a detection whose centre misses every component is matched to the nearest one
-            within this distance.
+            within this distance (or within its class's default bounding radius, if larger).
         duplicate_distance_m: two detections of the same class in one component closer than this are one
             obstacle (the more confident one is kept).
+        min_size_fraction: a detected obstacle whose fitted footprint has a bounding radius below this fraction
+            of its class's default is only partly segmented (an object hardly darker than the floor): it gets
+            the class's default size, centred on the detection.
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -122,6 +125,7 @@ class PerceptionConfig:
     supersample: int = 4
     match_distance_m: float = 0.15
     duplicate_distance_m: float = 0.20
+    min_size_fraction: float = 0.6
 
     def __post_init__(self) -> None:
         if not isinstance(self.segmentation, SegmentationConfig):
@@ -135,7 +139,7 @@ class PerceptionConfig:
                 raise ConfigError(
                     f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be an integer in [{low}, {high}]"
                 )
-        for name in ("match_distance_m", "duplicate_distance_m"):
+        for name in ("match_distance_m", "duplicate_distance_m", "min_size_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
                 raise ConfigError(
@@ -326,6 +330,21 @@ def _make_obstacle(name: str, kind: str, component: Component) -> Obstacle:
     )
 
 
+def _class_radius_m(class_name: str) -> float:
+    """Bounding radius of a class's default size (0 for classes that are no scenario kind)."""
+    if class_name not in DEFAULT_SIZES_M:
+        return 0.0
+    return Obstacle("default", class_name, 0.0, 0.0, **DEFAULT_SIZES_M[class_name]).bounding_radius_m()
+
+
+def _at_least_class_size(obstacle: Obstacle, obj: DetectedObject, fraction: float) -> Obstacle:
+    """``obstacle``, or its class's default size at the detection's centre when the fit is far smaller."""
+    if obstacle.bounding_radius_m() >= fraction * _class_radius_m(obstacle.kind):
+        return obstacle
+    sizes = {k: max(getattr(obstacle, k), v) for k, v in DEFAULT_SIZES_M[obstacle.kind].items()}
+    return replace(obstacle, x_m=float(obj.x_m), y_m=float(obj.y_m), **sizes)
+
+
 def _component_distance_m(component: Component, point_m: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(component.points_m - point_m, axis=1)))
 
@@ -381,7 +400,7 @@ def perceive_world(
         point = np.array([obj.x_m, obj.y_m])
         dist = [_component_distance_m(c, point) for c in components]
         k = int(np.argmin(dist))
-        if dist[k] > config.match_distance_m:
+        if dist[k] > max(config.match_distance_m, _class_radius_m(res.class_name)):
             dropped.append(i)
             continue
         owners.setdefault(k, []).append(i)
@@ -404,6 +423,8 @@ def perceive_world(
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
+        if obj is not None and kind in OBSTACLE_KINDS and kind != UNKNOWN_CLASS:
+            obstacle = _at_least_class_size(obstacle, obj, config.min_size_fraction)
         items.append(
             PerceivedObstacle(
                 obstacle,

@@ -1,0 +1,235 @@
+"""The perceived world: footprints from the image, unknown obstacles, paper scenarios, tracking, scenario output."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from impedance_diffusion.errors import ConfigError, InputError
+from impedance_diffusion.perception.base import DetectedObject, SceneDescription
+from impedance_diffusion.perception.embedded import EmbeddedReader
+from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.semantics.footprints import SegmentationConfig, footprint_iou, segment_obstacles
+from impedance_diffusion.semantics.tracker import PerceivedWorldTracker, TrackerConfig
+from impedance_diffusion.semantics.world import (
+    ClassNameResolver,
+    PerceptionConfig,
+    default_mission_points,
+    perceive_world,
+)
+from impedance_diffusion.world.augment import AugmentConfig
+from impedance_diffusion.world.camera import OrthoTopCamera, PinholeCeilingCamera
+from impedance_diffusion.world.geometry import union_signed_distance_m
+from impedance_diffusion.world.render import render_topview
+from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario
+from impedance_diffusion.world.scenario_io import parse_scenario, scenario_to_dict
+
+PAPER = sorted((Path(__file__).resolve().parents[2] / "scenarios" / "paper").glob("e*.yaml"))
+TABLE = default_parameter_table()
+RESOLVER = ClassNameResolver(TABLE)
+ARENA = Arena(3.5, 3.5, 1.0)
+
+
+@pytest.fixture(scope="module")
+def reader() -> EmbeddedReader:
+    return EmbeddedReader.from_pretrained()
+
+
+class FixedReader:
+    """A reader that reports fixed objects, placed in the reader's top view by their metres."""
+
+    name = "fixed"
+
+    def __init__(self, objects: list[tuple[str, float, float]], arena: Arena = ARENA, size_px: int = 128):
+        self.objects, self.camera = objects, OrthoTopCamera(arena.width_m, arena.height_m, size_px, size_px)
+
+    def read(self, image: np.ndarray) -> SceneDescription:
+        objs = []
+        for name, x, y in self.objects:
+            u, v = self.camera.metres_to_pixels(np.array([[x, y]]))[0]
+            objs.append(DetectedObject(name, float(u), float(v), confidence=0.8, class_name=name))
+        return SceneDescription(objects=tuple(objs), free_text="", reader=self.name)
+
+
+def _scene(*obstacles: Obstacle) -> Scenario:
+    return Scenario("t", ARENA, tuple(obstacles), (0.4, 1.75), (3.1, 1.75))
+
+
+def _iou(a: Obstacle, b: Obstacle) -> float:
+    g = np.mgrid[0:3.5:0.005, 0:3.5:0.005].reshape(2, -1).T
+    return footprint_iou(
+        lambda p: union_signed_distance_m(a.footprint(), p),
+        lambda p: union_signed_distance_m(b.footprint(), p),
+        g,
+        0.005**2,
+    )
+
+
+def test_large_dark_box_of_no_known_class_is_an_unknown_obstacle_covering_it(reader):
+    box = Obstacle("crate", "unknown", 2.3, 2.4, yaw_rad=0.5, length_m=1.1, width_m=0.8, height_m=0.8)
+    pole = Obstacle("pole", "cylinder", 1.2, 1.2, radius_m=0.12, height_m=2.0)
+    scenario = _scene(box, pole)
+    camera = PinholeCeilingCamera(width_px=960, height_px=540)
+    world = perceive_world(render_topview(scenario, camera), camera, reader, RESOLVER, ARENA)
+    unknown = [i for i in world.items if i.obstacle.kind == "unknown"]
+    assert len(unknown) == 1
+    assert _iou(unknown[0].obstacle, box) > 0.7
+    assert unknown[0].params == TABLE.conservative
+    assert world.parameters.for_obstacle(unknown[0].obstacle.name, "chair") == TABLE.conservative
+    assert unknown[0].confidence == 0.0 and not unknown[0].height_known
+    poles = [i for i in world.items if i.obstacle.kind == "cylinder"]
+    assert len(poles) == 1 and math.hypot(poles[0].obstacle.x_m - 1.2, poles[0].obstacle.y_m - 1.2) < 0.02
+
+
+def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_floor_is_dropped():
+    pole = Obstacle("pole", "cylinder", 1.0, 1.0, radius_m=0.1)
+    seat = Obstacle("seat", "chair", 2.5, 2.5, yaw_rad=0.3, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(pole, seat), camera)
+    world = perceive_world(
+        image, camera, FixedReader([("cylinder", 1.0, 1.0), ("human", 2.0, 0.5)]), RESOLVER, ARENA
+    )
+    kinds = sorted(i.obstacle.kind for i in world.items)
+    assert kinds == ["cylinder", "unknown"]
+    assert world.dropped == (1,)
+    chair = next(i.obstacle for i in world.items if i.obstacle.kind == "unknown")
+    assert _iou(chair, seat) > 0.8
+    assert world.parameters.for_obstacle("cylinder_1", "unknown") == TABLE.for_class("cylinder")
+
+
+@pytest.mark.parametrize("path", PAPER, ids=lambda p: p.stem)
+def test_paper_scenario_perceived_within_10_cm_and_30_percent_radius(path, reader):
+    scenario = parse_scenario(__import__("yaml").safe_load(path.read_text()), str(path))
+    camera = PinholeCeilingCamera(width_px=960, height_px=540)
+    world = perceive_world(render_topview(scenario, camera), camera, reader, RESOLVER, scenario.arena)
+    assert len(world.items) == len(scenario.obstacles)
+    for o in scenario.obstacles:
+        d = [math.hypot(p.x_m - o.x_m, p.y_m - o.y_m) for p in world.obstacles]
+        best = world.obstacles[int(np.argmin(d))]
+        assert min(d) < 0.10, o.name
+        assert best.bounding_radius_m() == pytest.approx(o.bounding_radius_m(), rel=0.30), o.name
+        assert best.kind == o.kind, o.name
+
+
+def test_segmentation_is_robust_to_photometric_changes():
+    pole = Obstacle("pole", "cylinder", 1.0, 2.0, radius_m=0.1)
+    cart = Obstacle(
+        "cart", "trolley", 2.3, 1.4, yaw_rad=1.0, length_m=0.8, width_m=0.5, color_rgb=(90, 120, 150)
+    )
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    augment = AugmentConfig(shadow_prob=1.0, floor_texture_prob=1.0, brightness=0.2, noise_std_max=6.0)
+    for seed in range(3):
+        image = render_topview(_scene(pole, cart), camera, rng=np.random.default_rng(seed), augment=augment)
+        seg = segment_obstacles(image, camera, ARENA)
+        assert len(seg.components) == 2, seed
+        areas = sorted(c.area_m2 for c in seg.components)
+        assert areas[0] == pytest.approx(math.pi * 0.01, rel=0.35)
+        assert areas[1] == pytest.approx(0.4, rel=0.25)
+
+
+def test_to_scenario_validates_and_round_trips():
+    pole = Obstacle("pole", "cylinder", 1.75, 1.75, radius_m=0.1)
+    edge = Obstacle("edge", "unknown", 3.3, 0.5, length_m=0.5, width_m=0.3)  # crosses the arena's edge
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    world = perceive_world(
+        render_topview(_scene(pole, edge), camera),
+        camera,
+        FixedReader([("cylinder", 1.75, 1.75)]),
+        RESOLVER,
+        ARENA,
+    )
+    start, goal = default_mission_points(world.obstacles, ARENA)
+    scenario = world.to_scenario(ARENA, start, goal)
+    back = parse_scenario(scenario_to_dict(scenario), "perceived")
+    assert [o.kind for o in back.obstacles] == [o.kind for o in world.obstacles]
+    assert world.to_dict()["obstacles"][0]["class"] in ("cylinder", "unknown")
+
+
+def test_tracker_estimates_a_walking_humans_velocity_from_a_rendered_sequence(reader):
+    walker = Obstacle(
+        "walker",
+        "human",
+        1.0,
+        1.2,
+        radius_m=0.25,
+        height_m=1.75,
+        motion=Motion(((3.0, 2.2),), 0.5, loop=False),
+    )
+    pole = Obstacle("pole", "cylinder", 2.5, 0.6, radius_m=0.1)
+    scenario = _scene(walker, pole)
+    camera = OrthoTopCamera(3.5, 3.5, 256, 256)
+    tracker = PerceivedWorldTracker(ARENA)
+    names = set()
+    for t in np.arange(0.0, 1.6, 0.2):
+        world = perceive_world(
+            render_topview(scenario, camera, t_s=float(t)), camera, reader, RESOLVER, ARENA
+        )
+        world = tracker.update(world, float(t))
+        names |= {o.name for o in world.obstacles if o.kind == "human"}
+    assert len(names) == 1
+    (name,) = names
+    true_v = 0.5 * np.array([2.0, 1.0]) / math.hypot(2.0, 1.0)
+    assert np.linalg.norm(tracker.velocities_m_s()[name] - true_v) < 0.1
+    human = next(o for o in world.obstacles if o.name == name)
+    assert human.motion is not None and human.motion.speed_m_s == pytest.approx(0.5, abs=0.1)
+    assert world.parameters.for_obstacle(name, "unknown") == TABLE.for_class("human")
+    static = next(o for o in world.obstacles if o.kind == "cylinder")
+    assert static.motion is None
+
+
+def test_tracker_gate_starts_a_new_track_for_a_jump():
+    tracker = PerceivedWorldTracker(ARENA, TrackerConfig(gate_m=0.3))
+    camera = OrthoTopCamera(3.5, 3.5, 200, 200)
+    names = []
+    for t, x in ((0.0, 1.0), (0.5, 2.5)):
+        scenario = _scene(Obstacle("p", "human", x, 1.75, radius_m=0.25))
+        world = perceive_world(
+            render_topview(scenario, camera), camera, FixedReader([("human", x, 1.75)]), RESOLVER, ARENA
+        )
+        names.append(tracker.update(world, t).obstacles[0].name)
+    assert names[0] != names[1]
+    with pytest.raises(InputError, match="t_s"):
+        tracker.update(world, 0.5)
+
+
+def test_configs_name_the_bad_field():
+    with pytest.raises(ConfigError, match="darker_ratio"):
+        SegmentationConfig(darker_ratio=1.5)
+    with pytest.raises(ConfigError, match="reader_image_px"):
+        PerceptionConfig(reader_image_px=3)
+    with pytest.raises(ConfigError, match="gate_m"):
+        TrackerConfig(gate_m=-1.0)
+
+
+def test_image_of_the_wrong_size_is_one_line():
+    camera = OrthoTopCamera(3.5, 3.5, 100, 100)
+    with pytest.raises(InputError, match="camera is 100x100"):
+        perceive_world(np.zeros((50, 60, 3), np.uint8), camera, FixedReader([]), RESOLVER, ARENA)
+
+
+def test_misplaced_detection_is_not_the_truth_but_the_image_component():
+    """The centre comes from the image component, not from where the reader points (within the match gate)."""
+    pole = Obstacle("pole", "cylinder", 1.5, 1.5, radius_m=0.15)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    world = perceive_world(
+        render_topview(_scene(pole), camera), camera, FixedReader([("cylinder", 1.58, 1.5)]), RESOLVER, ARENA
+    )
+    (o,) = world.obstacles
+    assert math.hypot(o.x_m - 1.5, o.y_m - 1.5) < 0.01 and o.radius_m == pytest.approx(0.15, rel=0.05)
+    assert replace(o, name="x").kind == "cylinder"
+
+
+def test_a_pale_object_only_partly_segmented_gets_its_class_size_at_the_detection():
+    cart = Obstacle(
+        "cart", "trolley", 2.0, 1.5, yaw_rad=0.4, length_m=0.8, width_m=0.5, color_rgb=(185, 185, 190)
+    )
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(cart), camera)
+    world = perceive_world(image, camera, FixedReader([("trolley", 2.0, 1.5)]), RESOLVER, ARENA)
+    (o,) = world.obstacles
+    assert o.kind == "trolley" and math.hypot(o.x_m - 2.0, o.y_m - 1.5) < 0.1
+    assert o.bounding_radius_m() >= cart.bounding_radius_m() - 1e-9
