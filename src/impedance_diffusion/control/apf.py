@@ -317,7 +317,9 @@ class LeaderCommand:
     ) -> np.ndarray:
         """Limit ``desired_m_s`` (2,), advance the setpoint and return it (2,).
 
-        ``max_speed_m_s`` lowers the speed limit for this step. ``yielding``: the command is a yield to a
+        ``max_speed_m_s`` lowers the speed limit for this step, and in ``"reference"`` mode the reference's
+        lead over the measured leader to ``max_speed_m_s * setpoint_lead_s`` (the tracking lag at that speed),
+        so the drone itself slows down, not only its reference. ``yielding``: the command is a yield to a
         person (``control.people``): it is taken as it is, without the acceleration limit, and the setpoint is
         pulled back to the measured leader (``x + v * setpoint_lead_s``), so the drone cannot go on towards a
         reference that ran ahead into the person's path.
@@ -339,7 +341,10 @@ class LeaderCommand:
         r = self.reference_m + self.velocity_m_s * self.dt_s
         gap = r - x
         dist = float(np.hypot(gap[0], gap[1]))
-        if dist > cfg.max_reference_lead_m:
-            r = x + gap * (cfg.max_reference_lead_m / dist)
+        lead = cfg.max_reference_lead_m
+        if max_speed_m_s is not None:  # a drone tracking a reference this far ahead flies about this fast
+            lead = min(lead, max_speed_m_s * cfg.setpoint_lead_s)
+        if dist > lead:
+            r = x + gap * (lead / dist)
         self.reference_m = r
         return r.copy()
