@@ -333,6 +333,7 @@ class SwarmController:
                 pair_separation_m=pair_sep,
                 leader_mode=cfg.formation.leader_clearance,
                 slide_cap_m=cfg.formation.escape_slide_m,
+                repulsion_gain=cfg.formation.pair_repulsion_gain,
             )
             xy = keep_clear(
                 xy,
@@ -517,7 +518,7 @@ class SwarmController:
             xy = self._people_filter(
                 xy, pos, np.asarray(state.vel_m_s, float), walkers, caps[1:], dist[2:], normal[2:]
             )
-            xy = keep_clear(xy, pos[1:, :2], f_dist, f_normal, cfg.obstacle_impedance.min_clearance_m)
+            xy = self._safe_targets(xy, pos, sp_xy, f_dist, f_normal, centres, pair_sep)  # drones, obstacles
         targets[:, :2] = xy
         targets[:, 2] = self.altitude_m
         return ControlOutput(

@@ -45,6 +45,7 @@ class FormationConfig:
         min_slot_spacing_m: the formation radius grows, where the class's separation distance is too small
             for the follower count, until neighbouring slots (and each slot and the leader) are at least this
             far apart (:func:`min_formation_radius_m`; 0 = never grows).
+        pair_repulsion_gain: :func:`enforce_separation`'s ``repulsion_gain`` (inter-drone repulsion).
         escape_slide_m: a follower whose way to its slot the leader blocks slides around the leader by at
             most this much per step (:func:`enforce_separation`'s ``slide_cap_m``; 0 = off).
         leader_clearance: how :func:`enforce_separation` keeps follower targets off the leader:
@@ -64,6 +65,7 @@ class FormationConfig:
     leader_clearance: str = "relative"
     escape_slide_m: float = 0.30
     min_slot_spacing_m: float = 0.20
+    pair_repulsion_gain: float = 1.5
 
     def __post_init__(self) -> None:
         non_negative = (
@@ -73,6 +75,7 @@ class FormationConfig:
             "min_separation_m",
             "escape_slide_m",
             "min_slot_spacing_m",
+            "pair_repulsion_gain",
         )
         check_fields(self, check_non_negative, non_negative)
         check_fields(self, check_int, ("substeps",), 1, 1000)
@@ -221,6 +224,7 @@ def enforce_separation(
     pair_separation_m: np.ndarray | None = None,
     leader_mode: str = "capsule",
     slide_cap_m: float = 0.0,
+    repulsion_gain: float = 0.0,
 ) -> np.ndarray:
     """Keep follower targets away from the leader and from each other.
 
@@ -251,6 +255,9 @@ def enforce_separation(
         pair_separation_m: optional (F, F) separation per follower pair (default ``min_separation_m``), e.g.
             smaller for neighbours whose formation slots are closer than that.
         leader_mode: ``"relative"`` or ``"capsule"`` (see above).
+        repulsion_gain: inter-drone repulsion: two followers now closer than their separation get targets
+            pushed apart by ``repulsion_gain`` times the shortfall on top of it (0 = off), so drones that
+            overshot their targets towards each other are driven apart again.
         slide_cap_m: a target that the leader constraint moves (the leader stands in the follower's way) is
             also moved along the constraint line, towards the side where it lay, by the depth removed, at most
             this much: the follower goes around the leader instead of waiting behind it (0 = off).
@@ -276,6 +283,9 @@ def enforce_separation(
         raise ValueError(f"leader_mode must be one of {LEADER_CLEARANCE_MODES}, got {leader_mode!r}")
     need = min_separation_m if pair_separation_m is None else np.asarray(pair_separation_m, float)
     n_pair = _unit(x[:, None, :] - x[None, :, :])  # (F, F, 2) from drone j towards drone i
+    if repulsion_gain > 0.0 and x.shape[0] > 1:
+        now = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+        need = need + repulsion_gain * np.maximum(need - now, 0.0)
     off_diag = ~np.eye(x.shape[0], dtype=bool)
     tangent = np.stack([-n_lead[:, 1], n_lead[:, 0]], axis=1)
     side = np.where(((out - anchor) * tangent).sum(axis=1) < 0.0, -1.0, 1.0)
