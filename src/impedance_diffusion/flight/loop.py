@@ -13,7 +13,9 @@ x, y, z, vx, vy, vz, every obstacle's x, y), ``metrics.json``, ``top_view.png``,
 
 Failure reasons: ``"timeout"`` (the leader did not reach the goal in ``max_time_s``), ``"follower_stalled"``
 (a follower stood still away from its slot), ``"formation_timeout"`` (followers still on their way when the
-settle time or the time limit ran out), ``"collision"``, ``"geofence"``, ``"stale_poses"``.
+settle time or the time limit ran out), ``"collision"``, and the safety stops ``"geofence"``,
+``"geofence_ceiling"``, ``"geofence_floor"``, ``"non_finite"``, ``"stale_poses"``
+(:data:`~impedance_diffusion.backends.base.SAFETY_STOP_REASONS`).
 """
 
 from __future__ import annotations
@@ -412,7 +414,12 @@ def fly(
                 setpoints = out.setpoints_m
             else:
                 setpoints = reading.pos_m
-            sent = safety.filter(setpoints, status)
+            try:
+                sent = safety.filter(setpoints, status)
+            except SafetyStopError as stop:  # a non-finite setpoint: nothing is sent
+                logger.warning("safety stop: %s", stop)
+                failure = stop.reason
+                break
             backend.send_setpoints(sent)
             truth = truth_source.true_poses() if truth_source is not None else reading
             recorder.add(
