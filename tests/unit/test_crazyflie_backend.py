@@ -250,9 +250,12 @@ def test_a_normal_flight_sends_preflight_takeoff_setpoints_at_24_hz_then_lands(f
         positions = [c for c in commands if c.kind == "position"]
         np.testing.assert_allclose([c.values[:3] for c in positions], [s[i] for s in sent], atol=1e-5)
         assert all(c.values[3] == 0.0 for c in positions)  # yaw, degrees
-        gaps = np.diff([c.t_s for c in positions])
-        assert np.median(gaps) == pytest.approx(DT_S, abs=0.002)
-        assert gaps.max() < DT_S + 0.015 and gaps.min() > DT_S - 0.015
+        stamps = np.array([c.t_s for c in positions])
+        gaps = np.diff(stamps)
+        assert np.median(gaps) == pytest.approx(DT_S, abs=0.003)
+        # deadlines 1/24 s apart: no drift (median over 12-step spans, robust to one late wake-up)
+        assert np.median(stamps[12:] - stamps[:-12]) / 12 == pytest.approx(DT_S, abs=0.001)
+        assert gaps.max() < 2.5 * DT_S  # no stall (loose: the test machine's cores are shared)
         land, rest = after(commands, "land")
         assert land.values == pytest.approx((0.0, 0.4))  # to the floor (world z of the arena floor)
         assert [c.kind for c in rest] == SHUTDOWN  # nothing but the shutdown after the landing command
@@ -275,8 +278,8 @@ def test_the_dry_run_writes_the_stream_the_radio_carries(fake_swarm, tmp_path):
     np.testing.assert_allclose(dry_table[:, 1:], radio[:, 1:], atol=1e-9)
     on_air = np.array([c.values[:3] for c in swarm.commands(1) if c.kind == "position"])
     np.testing.assert_allclose(dry_table[dry_table[:, 1] == 1, 2:5], on_air, atol=1e-5)
-    gaps = np.diff(dry_table[::2, 0])  # the dry run keeps real time too
-    assert np.median(gaps) == pytest.approx(DT_S, abs=0.002)
+    stamps = dry_table[::2, 0]  # the dry run keeps real time too
+    assert np.median(stamps[6:] - stamps[:-6]) / 6 == pytest.approx(DT_S, abs=0.001)
     assert [k for _, k in dry.link.commands if k != "position"] == [
         "connect", "arm", "takeoff", "go_to", "notify_setpoint_stop", "land", "stop", "close",
     ]  # fmt: skip

@@ -10,6 +10,7 @@ Lifecycle, as the flight loop drives it:
 * ``send_setpoints``: one low-level position setpoint per drone (world frame), recorded in ``setpoints.csv``;
 * ``read_poses``: the latest poses in the arena frame, stamped with the *oldest* drone's measurement time, so
   that one silent drone makes the reading stale for the safety layer;
+* ``now_s``: seconds since the end of the last ``reset`` (the flight's time 0, as in the simulator);
 * ``advance(duration_s)``: sleeps until the next deadline (deadlines advance by exactly ``duration_s``: no
   drift; a step more than one period late restarts the schedule and counts in :attr:`overruns`);
 * ``land``: ``send_notify_setpoint_stop``, high-level land to the floor, wait ``land_duration_s``, high-level
@@ -99,6 +100,7 @@ class CrazyflieBackend:
             self.link = RadioSwarm(swarm, self.clock, factory, mocap, wake=self.signals.wake)
         self._state = "new"  # new -> connected -> flying -> landed (-> flying ...); closed
         self._deadline_s: float | None = None
+        self._origin_s = 0.0  # clock time at the end of the last reset(): time 0 of the flight
         self._lock = threading.RLock()
 
     # --- context manager --------------------------------------------------------------------------------
@@ -169,12 +171,14 @@ class CrazyflieBackend:
             self.link.notify_setpoint_stop()
         gaps = np.linalg.norm(target - self._world_positions(), axis=1)
         for i in np.flatnonzero(gaps > cfg.preflight.position_tolerance_m):
-            logger.warning("drone %d flies %.2f m to its start position %s", i, gaps[i], np.round(arena[i], 2))
+            logger.warning(
+                "drone %d flies %.2f m to its start position %s", i, gaps[i], np.round(arena[i], 2)
+            )
         distance = float(gaps.max())
         duration = max(distance / cfg.move_speed_m_s, MIN_MOVE_DURATION_S)
         self.link.go_to(target, cfg.yaw_rad, duration)
         self._wait(duration + SETTLE_S)
-        self._deadline_s = self.clock.now_s()
+        self._origin_s = self._deadline_s = self.clock.now_s()
 
     def send_setpoints(self, positions_m: np.ndarray) -> None:
         self._check_started()
@@ -186,7 +190,7 @@ class CrazyflieBackend:
             )
         world = self.swarm.frame.to_world(arena)
         self.link.send_positions(world, self.swarm.yaw_rad)
-        self.setpoints.add(self.clock.now_s(), world, self.swarm.yaw_rad)
+        self.setpoints.add(self.now_s(), world, self.swarm.yaw_rad)
 
     def read_poses(self) -> SwarmState:
         self._check_started()
@@ -196,13 +200,16 @@ class CrazyflieBackend:
             missing = int(np.flatnonzero(~np.isfinite(t) | ~np.isfinite(pos).all(axis=1))[0])
             raise BackendError(f"no pose from drone {missing} ({self.swarm.drones[missing].uri}) yet")
         frame = self.swarm.frame
-        return SwarmState(pos_m=frame.to_arena(pos), vel_m_s=frame.vector_to_arena(vel), t_s=float(t.min()))
+        return SwarmState(
+            pos_m=frame.to_arena(pos), vel_m_s=frame.vector_to_arena(vel), t_s=float(t.min()) - self._origin_s
+        )
 
     def read_obstacle_positions(self) -> None:
         return None
 
     def now_s(self) -> float:
-        return self.clock.now_s()
+        """Seconds since the end of the last :meth:`reset` (negative before it)."""
+        return self.clock.now_s() - self._origin_s
 
     def advance(self, duration_s: float) -> None:
         self._check_started()
