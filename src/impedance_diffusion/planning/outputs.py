@@ -1,4 +1,9 @@
-"""What `impdiff plan` writes: ``path.csv``, ``overlay.png`` and ``plan.json`` (all atomically)."""
+"""What `impdiff plan` writes: ``path.csv``, ``overlay.png`` and ``plan.json`` (all atomically).
+
+``overlay.png`` is the planner's input image (upscaled), its probability heat map if any, and the path, with
+axes in metres beside it when the plan has metric waypoints (the pixel-to-metre map is fitted to the plan's
+own waypoint pairs), in pixels otherwise.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from impedance_diffusion.atomic_io import write_bytes_atomic, write_json_atomic, write_text_atomic
 from impedance_diffusion.planning.base import Plan
@@ -22,8 +27,73 @@ def path_csv(plan: Plan, altitude_m: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def overlay_image(image: np.ndarray, plan: Plan, scale: int | None = None) -> Image.Image:
-    """The image (upscaled so the result is at least 512 px), the probability heat map if any, and the path."""
+#: Margins of the overlay's axes in pixels: left, top, right, bottom.
+AXIS_MARGINS_PX = (64, 12, 16, 48)
+
+
+def _pixel_to_metre_map(plan: Plan) -> tuple[float, float, float, float] | None:
+    """``(ax, bx, ay, by)`` with ``x = ax u + bx`` and ``y = ay v + by`` fitted to the plan's waypoints, or None
+    (no metric path, or waypoints that do not span both axes)."""
+    if plan.path_m is None or len(plan.path_px) < 2:
+        return None
+    px, m = np.asarray(plan.path_px, float), np.asarray(plan.path_m, float)
+    if not np.isfinite(m).all() or np.ptp(px[:, 0]) < 1.0 or np.ptp(px[:, 1]) < 1.0:
+        return None
+    ax, bx = np.polyfit(px[:, 0], m[:, 0], 1)
+    ay, by = np.polyfit(px[:, 1], m[:, 1], 1)
+    return float(ax), float(bx), float(ay), float(by)
+
+
+def _nice_step(span: float, ticks: int = 6) -> float:
+    raw = abs(span) / ticks
+    magnitude = 10 ** np.floor(np.log10(raw)) if raw > 0 else 1.0
+    return float(min((s * magnitude for s in (1, 2, 2.5, 5, 10) if s * magnitude >= raw), default=magnitude))
+
+
+def _draw_axes(picture: Image.Image, width_px: int, height_px: int, scale: int, plan: Plan) -> Image.Image:
+    """``picture`` on a white canvas with tick marks and labels below and left of it."""
+    left, top, right, bottom = AXIS_MARGINS_PX
+    w, h = picture.size
+    canvas = Image.new("RGB", (left + w + right, top + h + bottom), (255, 255, 255))
+    canvas.paste(picture, (left, top))
+    draw = ImageDraw.Draw(canvas)
+    font = ImageFont.load_default(size=13)
+    mapping = _pixel_to_metre_map(plan)
+    if mapping is None:
+        ax, bx, ay, by, unit = 1.0, 0.0, 1.0, 0.0, "px"
+    else:
+        ax, bx, ay, by = mapping
+        unit = "m"
+    draw.rectangle([left - 1, top - 1, left + w, top + h], outline=(0, 0, 0))
+    for axis, (a, b, n_px) in enumerate(((ax, bx, width_px), (ay, by, height_px))):
+        lo, hi = sorted((b + a * -0.5, b + a * (n_px - 0.5)))  # values at the image's outer pixel edges
+        step = _nice_step(hi - lo)
+        for k in range(int(np.ceil(lo / step - 1e-6)), int(np.floor(hi / step + 1e-6)) + 1):
+            value = k * step + 0.0
+            pixel = ((value - b) / a + 0.5) * scale  # picture coordinate of this value
+            text = f"{value:g}"
+            if axis == 0:
+                x = left + pixel
+                draw.line([x, top + h, x, top + h + 5], fill=(0, 0, 0))
+                draw.text((x, top + h + 7), text, fill=(0, 0, 0), font=font, anchor="mt")
+            else:
+                y = top + pixel
+                draw.line([left - 6, y, left - 1, y], fill=(0, 0, 0))
+                draw.text((left - 8, y), text, fill=(0, 0, 0), font=font, anchor="rm")
+    draw.text(
+        (left + w / 2, top + h + 27),
+        f"x ({unit})" if unit == "m" else "u (px)",
+        fill=(0, 0, 0),
+        font=font,
+        anchor="mt",
+    )
+    draw.text((4, top + h / 2), "y (m)" if unit == "m" else "v (px)", fill=(0, 0, 0), font=font, anchor="lm")
+    return canvas
+
+
+def overlay_image(image: np.ndarray, plan: Plan, scale: int | None = None, axes: bool = True) -> Image.Image:
+    """The image (upscaled so the picture is at least 512 px), the probability heat map if any, and the path;
+    with ``axes``, tick marks and labels in metres (pixels without a metric path) around it."""
     h, w = image.shape[:2]
     scale = scale or max(1, int(np.ceil(512 / max(h, w))))
     base = np.asarray(image, dtype=float)
@@ -41,7 +111,7 @@ def overlay_image(image: np.ndarray, plan: Plan, scale: int | None = None) -> Im
     for (x, y), colour in ((pts[0], (0, 190, 0)), (pts[-1], (230, 0, 200))):
         r = max(4, scale // 2)
         draw.ellipse([x - r, y - r, x + r, y + r], fill=colour, outline=(0, 0, 0))
-    return picture
+    return _draw_axes(picture, w, h, scale, plan) if axes else picture
 
 
 def write_plan_outputs(
