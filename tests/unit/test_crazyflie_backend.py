@@ -19,10 +19,9 @@ import pytest
 
 pytest.importorskip("cflib", reason="the Crazyflie backend's tests need cflib (the test extra)")
 
-from impedance_diffusion.backends.base import safe_flight  # noqa: E402
+from impedance_diffusion.backends.base import FlightSignalInterrupt, safe_flight  # noqa: E402
 from impedance_diffusion.backends.crazyflie import (  # noqa: E402
     CrazyflieBackend,
-    FlightInterruptedError,
     LinkLostError,
     PreflightError,
     VirtualClock,
@@ -323,7 +322,7 @@ def test_sigterm_during_a_flight_lands_and_restores_the_handler(fake_swarm):
                 backend.send_setpoints(START)
                 backend.advance(DT_S)
 
-    with pytest.raises(FlightInterruptedError, match="SIGTERM"):
+    with pytest.raises(FlightSignalInterrupt, match="SIGTERM"):
         flight()
     assert signal.getsignal(signal.SIGTERM) is previous
     for i in range(2):

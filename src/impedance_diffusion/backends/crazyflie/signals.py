@@ -1,11 +1,14 @@
-"""Signals while the swarm flies: SIGINT, SIGTERM and SIGHUP land the swarm instead of killing the process.
+"""Signals while the swarm is in the air: SIGINT, SIGTERM and SIGHUP land it instead of killing the process.
 
-A handler only records the signal and wakes the backend's sleep; the backend raises at its next safe point
-(the start of ``send_setpoints``, ``read_poses`` or ``advance``, within one control period), never inside cflib
-while it holds its send lock. SIGINT raises ``KeyboardInterrupt`` as Ctrl-C always did; SIGTERM and SIGHUP
-raise :class:`FlightInterruptedError`. Either reaches :func:`~impedance_diffusion.backends.base.safe_flight`,
-which lands. Signals that arrive while landing are logged and ignored. The previous handlers are restored
-after the landing.
+:func:`~impedance_diffusion.backends.base.safe_flight` already turns SIGTERM/SIGHUP into a landing for every
+backend by raising where the flight is. On the radio that could happen inside cflib while it holds its send
+lock, and the landing would then never be sent. So while the swarm is in the air the Crazyflie backend
+replaces those handlers (and SIGINT's): a handler only records the signal and wakes the backend's sleep, and
+the backend raises at its next safe point (the start of ``send_setpoints``, ``read_poses`` or ``advance``,
+within one control period). SIGINT raises ``KeyboardInterrupt`` as Ctrl-C does; SIGTERM and SIGHUP raise
+:class:`~impedance_diffusion.backends.base.FlightSignalInterrupt` (a ``KeyboardInterrupt``), as
+``safe_flight`` does. Either reaches ``safe_flight``, which lands. Signals that arrive while landing are logged
+and ignored. The previous handlers are restored after the landing.
 """
 
 from __future__ import annotations
@@ -15,19 +18,11 @@ import signal
 import threading
 from typing import Any
 
-from impedance_diffusion.errors import BackendError
+from impedance_diffusion.backends.base import FlightSignalInterrupt
 
 logger = logging.getLogger(__name__)
 
 HANDLED_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
-
-
-class FlightInterruptedError(BackendError):
-    """SIGTERM or SIGHUP arrived during a flight; the swarm was landed."""
-
-    def __init__(self, signal_name: str) -> None:
-        super().__init__(f"{signal_name} received during the flight: the swarm was landed")
-        self.signal_name = signal_name
 
 
 class FlightSignals:
@@ -44,11 +39,13 @@ class FlightSignals:
         return bool(self._previous)
 
     def install(self) -> None:
-        """Take over the signals (main thread only; elsewhere they keep their handlers, with a warning)."""
+        """Take over the signals for a new flight (main thread only; elsewhere they keep their handlers)."""
         if self._previous:
             return
+        self.pending, self.landing = None, False
+        self.wake.clear()
         if threading.current_thread() is not threading.main_thread():
-            logger.warning("not on the main thread: SIGTERM/SIGHUP will not land the swarm")
+            logger.warning("not on the main thread: signals will not land the swarm")
             return
         for name in HANDLED_SIGNALS:
             number = getattr(signal, name, None)
@@ -71,10 +68,9 @@ class FlightSignals:
         self.wake.set()
 
     def check(self) -> None:
-        """Raise the recorded signal once (KeyboardInterrupt for SIGINT, else FlightInterruptedError)."""
+        """Raise the recorded signal (KeyboardInterrupt for SIGINT, else FlightSignalInterrupt)."""
         if self.pending is None or self.landing:
             return
-        name = self.pending
-        if name == "SIGINT":
+        if self.pending == "SIGINT":
             raise KeyboardInterrupt
-        raise FlightInterruptedError(name)
+        raise FlightSignalInterrupt(self.pending)
