@@ -473,3 +473,22 @@ def test_a_closed_backend_refuses_and_setpoints_need_a_takeoff():
     backend.close()
     with pytest.raises(BackendError, match="closed"):
         backend.reset(START)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        (["--dry-run"], "--swarm and --dry-run need --backend crazyflie"),
+        (["--backend", "crazyflie"], "--backend crazyflie needs --swarm"),
+        (
+            ["--backend", "crazyflie", "--swarm", str(EXAMPLE), "--followers", "1"],
+            "3 drones, the scenario flies 2",
+        ),
+    ],
+)
+def test_fly_options_are_checked_before_anything_flies(tmp_path, capsys, options, message):
+    from impedance_diffusion.cli.main import main
+
+    scenario = Path(__file__).resolve().parents[2] / "scenarios/paper/e1_a.yaml"
+    code = main(["fly", str(scenario), "--planner", "astar", "--out", str(tmp_path / "out"), *options])
+    assert code == 2 and message in capsys.readouterr().err
