@@ -77,6 +77,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="exit 0 even when runs failed or collided (default: exit 1 then; the summary is written either way)",
     )
     campaign.add_argument(
+        "--human-speed",
+        default=None,
+        metavar="V1,V2,...",
+        help="human-speed sweep: fly every scenario with walking humans once per speed (m/s, absolute), every "
+        "walking human at that speed; scenarios without one are left out",
+    )
+    campaign.add_argument(
         "--allow-outside-index",
         action="store_true",
         help="accept index entries outside the index's folder",
@@ -148,12 +155,31 @@ def cmd_fly(args: argparse.Namespace) -> int:
     return 0 if result.flight.success else 1
 
 
+def parse_human_speeds(text: str | None) -> tuple[float, ...] | None:
+    """``"0.35,0.7"`` -> ``(0.35, 0.7)`` m/s; None stays None; anything else is a one-line ConfigError."""
+    if text is None:
+        return None
+    from impedance_diffusion.evaluation.campaign import MAX_HUMAN_SPEED_M_S
+
+    speeds = []
+    for part in text.split(","):
+        try:
+            value = float(part)
+        except ValueError:
+            raise ConfigError(f"--human-speed: {part.strip()[:20]!r} is not a number (m/s)") from None
+        if not 0.0 < value <= MAX_HUMAN_SPEED_M_S:
+            raise ConfigError(f"--human-speed: {value:g} m/s must be > 0 and <= {MAX_HUMAN_SPEED_M_S:g}")
+        speeds.append(value)
+    return tuple(speeds)
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     from impedance_diffusion.evaluation.campaign import CampaignConfig, run_campaign
 
     source = Path(args.scenarios)
     if source.is_dir():
         source = source / "index.yaml"
+    human_speeds = parse_human_speeds(args.human_speed)
     prepare_output_dir(args.out, "--out folder")  # before the planner is loaded
     summary = run_campaign(
         source,
@@ -161,7 +187,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         make_cli_planner(args),
         args.out,
         seed=args.seed,
-        config=CampaignConfig(write_flights=args.write_flights),
+        config=CampaignConfig(write_flights=args.write_flights, human_speeds_m_s=human_speeds),
         allow_outside_index=args.allow_outside_index,
     )
     brief = {k: summary[k] for k in ("runs", "successes", "success_rate", "collisions") if k in summary}

@@ -60,14 +60,62 @@ PAPER_RESULTS = {
 }
 
 
+#: Fastest walking speed a human-speed sweep accepts (the scenario format's limit on motion speeds).
+MAX_HUMAN_SPEED_M_S = 5.0
+#: Per-flight event counters summed into the summary (0 where a flight's metrics do not report them).
+COUNTERS = ("yields", "replans")
+
+
 @dataclass(frozen=True)
 class CampaignEntry:
-    """One scenario of a campaign: its file, its scenario type (E1..E8, or "" when unknown) and the
-    scenario."""
+    """One scenario of a campaign: its file, its scenario type (E1..E8, or "" when unknown), the scenario
+    and, in a human-speed sweep, the speed its walking humans were set to (m/s)."""
 
     path: Path
     type: str
     scenario: Scenario
+    human_speed_m_s: float | None = None
+
+
+def walking_humans(scenario: Scenario) -> list[str]:
+    """Names of the scenario's humans that move."""
+    return [o.name for o in scenario.obstacles if o.kind == "human" and o.motion is not None]
+
+
+def with_human_speed(scenario: Scenario, speed_m_s: float) -> Scenario:
+    """The scenario with every walking human at ``speed_m_s`` (absolute, m/s).
+
+    The walker's ``speed_m_s`` becomes ``speed_m_s``; per-leg speeds, where given, are scaled by the same
+    factor, so their ratios (a slower leg stays slower) are kept. Standing humans and other classes are
+    unchanged; the name gets ``@<speed>m_s``.
+    """
+    check_range("with_human_speed", "speed_m_s", speed_m_s, 0.0, MAX_HUMAN_SPEED_M_S, low_open=True)
+    obstacles = []
+    for o in scenario.obstacles:
+        if o.kind == "human" and o.motion is not None:
+            factor = speed_m_s / o.motion.speed_m_s
+            legs = o.motion.leg_speeds_m_s
+            if legs is not None:
+                legs = tuple(min(v * factor, MAX_HUMAN_SPEED_M_S) for v in legs)
+            motion = replace(o.motion, speed_m_s=float(speed_m_s), leg_speeds_m_s=legs)
+            o = replace(o, motion=motion)
+        obstacles.append(o)
+    return replace(scenario, obstacles=tuple(obstacles), name=f"{scenario.name}@{speed_m_s:g}m_s")
+
+
+def human_speed_entries(entries: Sequence[CampaignEntry], speeds_m_s: Sequence[float]) -> list[CampaignEntry]:
+    """Each entry with walking humans once per speed (:func:`with_human_speed`); entries without any are
+    left out (logged), as the sweep does not change them."""
+    out: list[CampaignEntry] = []
+    for entry in entries:
+        if not walking_humans(entry.scenario):
+            logger.info("human-speed sweep: %s has no walking human, left out", entry.scenario.name)
+            continue
+        for v in speeds_m_s:
+            out.append(replace(entry, scenario=with_human_speed(entry.scenario, v), human_speed_m_s=float(v)))
+    if not out:
+        raise ConfigError("campaign --human-speed: none of the scenarios has a walking human")
+    return out
 
 
 @dataclass(frozen=True)
@@ -82,6 +130,9 @@ class CampaignConfig:
         write_flights: ``"none"``, ``"first"`` (the first run of each scenario) or ``"all"``: per-run folders
             ``flights/<scenario>/run<k>`` with the outputs of :func:`~impedance_diffusion.flight.fly`.
         plan_per_run: call the planner for every run instead of once per scenario (stochastic planners).
+        human_speeds_m_s: a human-speed sweep: every scenario with walking humans is flown once per speed
+            with every walking human at that speed (:func:`with_human_speed`); scenarios without one are left
+            out. None: the scenarios as they are.
     """
 
     flight: FlightConfig = field(default_factory=lambda: FlightConfig(max_time_s=40.0))
@@ -89,8 +140,16 @@ class CampaignConfig:
     start_jitter_m: float = 0.03
     write_flights: str = "first"
     plan_per_run: bool = False
+    human_speeds_m_s: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.human_speeds_m_s is not None:
+            speeds = tuple(self.human_speeds_m_s)
+            if not speeds:
+                raise field_error("CampaignConfig", "human_speeds_m_s", speeds, "expected at least one speed")
+            for v in speeds:
+                check_range("CampaignConfig", "human_speeds_m_s", v, 0.0, MAX_HUMAN_SPEED_M_S, low_open=True)
+            object.__setattr__(self, "human_speeds_m_s", tuple(float(v) for v in speeds))
         if not isinstance(self.flight, FlightConfig):
             raise field_error("CampaignConfig", "flight", self.flight, "must be a FlightConfig")
         for name in ("pose_noise_m", "start_jitter_m"):
@@ -142,9 +201,12 @@ def _run_record(
             "type": entry.type,
             "run": run,
             "seed": [seed, index, run],
+            "human_speed_m_s": entry.human_speed_m_s,
             "success": False,
             "failure_reason": error,
             "collisions": 0,
+            "yields": 0,
+            "replans": 0,
         }
     keep = (
         "success",
@@ -159,6 +221,12 @@ def _run_record(
         "formation_error_rms_m",
         "max_deflection_m",
         "goal_error_m",
+        "leader_time_to_goal_s",
+        "drone_contacts",
+        "obstacle_contacts",
+        "formation_error_open_rms_m",
+        "formation_error_max_outside_deflection_m",
+        "failed_drones",
     )
     out = {
         "scenario": entry.scenario.name,
@@ -166,9 +234,23 @@ def _run_record(
         "type": entry.type,
         "run": run,
         "seed": [seed, index, run],
+        "human_speed_m_s": entry.human_speed_m_s,
     }
     out.update({k: metrics.get(k) for k in keep})
+    for counter in COUNTERS:  # 0 while the flights do not count them
+        out[counter] = int(metrics.get(counter) or 0)
     return out
+
+
+def _stats(values: list[float]) -> dict[str, float] | None:
+    if not values:
+        return None
+    return {
+        "mean": float(np.mean(values)),
+        "min": float(np.min(values)),
+        "max": float(np.max(values)),
+        "runs": len(values),
+    }
 
 
 def _class_stats(records: list[dict], key: str) -> dict[str, dict[str, float]]:
@@ -192,9 +274,15 @@ def summarise(records: list[dict]) -> dict[str, object]:
     for r in records:
         by_type.setdefault(r["type"] or r["scenario"], []).append(bool(r["success"]))
     failures: dict[str, int] = {}
+    drone_reasons: dict[str, int] = {}
+    by_speed: dict[float, list[bool]] = {}
     for r in records:
         if not r["success"]:
             failures[str(r["failure_reason"])] = failures.get(str(r["failure_reason"]), 0) + 1
+        for d in r.get("failed_drones") or []:
+            drone_reasons[str(d["reason"])] = drone_reasons.get(str(d["reason"]), 0) + 1
+        if r.get("human_speed_m_s") is not None:
+            by_speed.setdefault(float(r["human_speed_m_s"]), []).append(bool(r["success"]))
     return {
         "runs": n,
         "successes": successes,
@@ -207,8 +295,22 @@ def summarise(records: list[dict]) -> dict[str, object]:
         "follower_speed_near_m_s": _class_stats(records, "follower_speed_near_m_s"),
         "follower_min_clearance_m": _class_stats(records, "follower_min_clearance_m"),
         "max_deflection_m": _class_stats(records, "max_deflection_m"),
+        "leader_speed_near_m_s": _class_stats(records, "leader_speed_near_m_s"),
+        "drone_contacts": int(sum(r.get("drone_contacts") or 0 for r in records)),
+        "formation_error_rms_m": _stats(_present(records, "formation_error_rms_m")),
+        "formation_error_open_rms_m": _stats(_present(records, "formation_error_open_rms_m")),
+        "formation_error_max_outside_deflection_m": _stats(
+            _present(records, "formation_error_max_outside_deflection_m")
+        ),
+        "failed_drone_reasons": drone_reasons,
+        **{counter: int(sum(r.get(counter) or 0 for r in records)) for counter in COUNTERS},
+        "success_rate_by_human_speed": {f"{v:g}": sum(ok) / len(ok) for v, ok in sorted(by_speed.items())},
         "per_run": records,
     }
+
+
+def _present(records: list[dict], key: str) -> list[float]:
+    return [float(r[key]) for r in records if r.get(key) is not None]
 
 
 def flight_folder_names(entries: Sequence[CampaignEntry]) -> list[str]:
@@ -274,6 +376,8 @@ def run_campaign(
         parameters = default_parameter_table()
     out = prepare_output_dir(out_dir, "campaign output folder")
     entries = load_campaign_entries(source, allow_outside_index)
+    if config.human_speeds_m_s is not None:
+        entries = human_speed_entries(entries, config.human_speeds_m_s)
     folders = flight_folder_names(entries)
     flight_cfg = replace(
         config.flight,
@@ -335,6 +439,10 @@ def _fmt(value: float | None, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
+def _stats_text(stats: dict | None) -> str:
+    return "-" if not stats else f"{stats['mean']:.3f} ({stats['max']:.3f})"
+
+
 def campaign_report(summary: dict) -> str:
     """Markdown report of a campaign summary, beside the paper's execution results."""
     speeds = summary["follower_speed_near_m_s"]
@@ -357,6 +465,17 @@ def campaign_report(summary: dict) -> str:
         + " |",
         f"| follower speed near humans (m/s) | 0.6-1.0 | {_fmt(soft)} |",
         f"| mean time to goal (s) | - | {_fmt(summary['mean_time_to_goal_s'])} |",
+        f"| drone-drone contacts | - | {summary.get('drone_contacts', 0)} |",
+        "| formation error in open space, RMS mean (max) (m) | - | "
+        + _stats_text(summary.get("formation_error_open_rms_m"))
+        + " |",
+        "| formation error outside deflection radii, largest mean (max) (m) | - | "
+        + _stats_text(summary.get("formation_error_max_outside_deflection_m"))
+        + " |",
+        f"| yields / re-plans | - | {summary.get('yields', 0)} / {summary.get('replans', 0)} |",
+        "",
+        "Success is the whole swarm's: the leader at the goal and every follower in its formation slot, "
+        "no contact.",
         "",
         "## Per obstacle class (followers)",
         "",
@@ -370,6 +489,15 @@ def campaign_report(summary: dict) -> str:
         lines.append(f"| {cls} | {s_txt} | {c_txt} | {(c or s or {}).get('runs', 0)} |")
     lines += ["", "## Success by scenario type", "", "| type | success rate |", "|---|---|"]
     lines += [f"| {t} | {r:.0%} |" for t, r in summary["success_rate_by_type"].items()]
+    if summary.get("success_rate_by_human_speed"):
+        lines += [
+            "",
+            "## Success by walking speed of the humans",
+            "",
+            "| speed (m/s) | success rate |",
+            "|---|---|",
+        ]
+        lines += [f"| {v} | {r:.0%} |" for v, r in summary["success_rate_by_human_speed"].items()]
     if summary["failure_reasons"]:
         lines += ["", "Failures: " + ", ".join(f"{k}: {v}" for k, v in summary["failure_reasons"].items())]
     lines += [
