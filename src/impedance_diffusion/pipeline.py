@@ -7,13 +7,15 @@ its impedance parameters (the VLM-RAG step); the global planner plans on the rec
 size (diffusion) or on the obstacle geometry (the A* policy); the swarm flies the plan on a backend (the
 embedded simulator by default).
 
-The world the swarm flies in:
+The worlds of a mission:
 
-- with ``ground_truth`` (a scenario: ``impdiff fly SCENARIO``, the demo), the simulator keeps the true scenario
-  for physics and the perceived classes are associated to its tracked obstacles (``ground_truth: "scenario"``);
-- with an image only, the perceived world (:func:`~impedance_diffusion.semantics.world.perceive_world`: every
-  obstacle's class, footprint and parameters) is what the controller flies and, in simulation, also the
-  simulated world (``ground_truth: "perceived"`` in ``mission.json``).
+- with ``semantics="perceive"`` (the default) the controller and the A* policy get the perceived world
+  (:func:`~impedance_diffusion.semantics.world.perceive_world`: every obstacle's class, footprint and
+  parameters); with a ``ground_truth`` scenario (``impdiff fly SCENARIO``, the demo, ``run --ground-truth``) the
+  simulator keeps the true scenario for physics, contacts and metrics (``ground_truth: "scenario"`` in
+  ``mission.json``), from an image alone the perceived world is also the simulated one (``"perceived"``);
+- with ``semantics="table"`` the tracked obstacles of the ground truth (e.g. motion-capture names) are what the
+  controller and the planner know, each with its true class's parameters.
 
 The arena (floor extent ``[0, W] x [0, H]`` metres) is given explicitly, or taken from ``ground_truth``, or from
 an orthographic camera's coverage. Every collaborator is typed by its protocol and may be injected; whatever is
@@ -46,7 +48,7 @@ from impedance_diffusion.planning.scenario_planning import (
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.validation import check_choice, check_int
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
-from impedance_diffusion.world.rectify import RectifiedView, rectify_to_topview
+from impedance_diffusion.world.rectify import RectifiedView, check_camera_covers, rectify_to_topview
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario import Arena, Scenario, SwarmSettings
 
@@ -56,6 +58,7 @@ if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
     from impedance_diffusion.retrieval.retriever import Retriever
     from impedance_diffusion.semantics.perceive import Perception
+    from impedance_diffusion.semantics.world import PerceivedWorld
 
 logger = logging.getLogger(__name__)
 
@@ -216,6 +219,37 @@ def _mission_arena(arena: Arena | None, camera: Camera, ground_truth: Scenario |
     )
 
 
+def _perceive_world(
+    image: np.ndarray,
+    camera: Camera,
+    arena: Arena,
+    config: MissionConfig,
+    reader: SceneReader | None,
+    retriever: Retriever | None,
+) -> PerceivedWorld:
+    """The perceived world of ``image`` (every obstacle's class, footprint and parameters)."""
+    from impedance_diffusion.retrieval.retriever import Retriever
+    from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
+
+    if reader is None:
+        from impedance_diffusion.perception.readers import make_reader
+
+        reader = make_reader(config.reader)
+    perceived = perceive_world(
+        image,
+        camera,
+        reader,
+        retriever or Retriever(),
+        arena,
+        PerceptionConfig(reader_image_px=config.perception_image_px),
+    )
+    logger.info(
+        "perceived: %s",
+        ", ".join(f"{o.name} at ({o.x_m:.2f}, {o.y_m:.2f})" for o in perceived.obstacles) or "no obstacles",
+    )
+    return perceived
+
+
 def _plan_on_view(planner: Planner, view: RectifiedView, start_m, goal_m) -> Plan:
     """Plan on the rectified top view; the pixel path goes back to metres through the view's camera.
 
@@ -265,8 +299,9 @@ def run_mission(
         retriever: parameter retriever for ``semantics="perceive"``; the packaged database when None.
         backend: what flies the drones; the embedded simulator when None.
         swarm: the swarm's composition; None: the ground truth's, else the default (a leader, two followers).
-        ground_truth: the true scenario, when there is one (the simulator's physics and the tracked
-            obstacles); None: the perceived world is the world flown (and simulated).
+        ground_truth: the true scenario, when there is one (the simulator's physics; with
+            ``semantics="table"`` also the controller's obstacles); None: the perceived world is also the
+            simulated one.
         out_dir: output folder (``scene.png``, ``perception.json``, the plan files, the flight files,
             ``mission.json``); nothing is written when None.
         rng: generator for the start jitter and the simulator's noise.
@@ -289,65 +324,51 @@ def run_mission(
                 "mission: field 'semantics' = 'table' needs a ground-truth scenario (tracked names)"
             )
     arena_m = (arena.width_m, arena.height_m)
-    # the perception view first: a camera that misses the arena fails before any model is loaded
-    perception_view = rectify_to_topview(image, camera, arena_m, config.perception_image_px)
+    # a camera that misses the arena fails before any model is loaded
+    missed_fraction = check_camera_covers(camera, arena_m)
     planner = (
         planner if planner is not None else make_planner(config.planner, config.checkpoint, config.sampler)
     )
     if swarm is None:
         swarm = ground_truth.swarm if ground_truth is not None else SwarmSettings()
-    perception_dict = None
+    truth_world = None
     if ground_truth is not None:
-        world = replace(ground_truth, arena=arena, start_m=start, goal_m=goal, swarm=swarm)
-        if config.semantics == "perceive":
-            if reader is None:
-                from impedance_diffusion.perception.readers import make_reader
-
-                reader = make_reader(config.reader)
-            # the controller flies the tracked obstacles; the perceived classes are associated to them
-            perception = _perceive_view(
-                perception_view.image, perception_view.camera, world, reader, retriever
-            )
-            parameters = perception.parameters
-            perception_dict = perception.to_dict()
-            logger.info(
-                "perceived: %s",
-                ", ".join(f"{a.obstacle_name}={a.class_name}" for a in perception.assignments),
-            )
-        else:
-            parameters = default_parameter_table()
-        truth = "scenario"
+        truth_world = replace(ground_truth, arena=arena, start_m=start, goal_m=goal, swarm=swarm)
+    perception_dict = None
+    controller_obstacles = None
+    if config.semantics == "table":
+        # the tracked world (e.g. motion-capture names) is what the controller and the planner know
+        world = plan_world = truth_world
+        parameters = default_parameter_table()
     else:
-        from impedance_diffusion.retrieval.retriever import Retriever
-        from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
-
-        if reader is None:
-            from impedance_diffusion.perception.readers import make_reader
-
-            reader = make_reader(config.reader)
-        perceived = perceive_world(
-            image,
-            camera,
-            reader,
-            retriever or Retriever(),
-            arena,
-            PerceptionConfig(reader_image_px=config.perception_image_px),
-        )
-        world = perceived.to_scenario(arena, start, goal, swarm)
+        perceived = _perceive_world(image, camera, arena, config, reader, retriever)
+        plan_world = perceived.to_scenario(arena, start, goal, swarm)
         parameters = perceived.parameters
         perception_dict = perceived.to_dict()
-        logger.info("perceived: %s", ", ".join(f"{o.name}" for o in perceived.obstacles) or "no obstacles")
-        truth = "perceived"
+        if truth_world is not None:  # the simulator keeps the truth, the controller flies what was perceived
+            world, controller_obstacles = truth_world, plan_world.obstacles
+        else:
+            world = plan_world
+    truth = "scenario" if truth_world is not None else "perceived"
     view: RectifiedView | None = None
     if isinstance(planner, GeometryPlanner):
-        plan = plan_on_scenario(planner, world)
+        plan = plan_on_scenario(planner, plan_world)
     else:
         view = rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
         plan = _plan_on_view(planner, view, start, goal)
     if out_dir is not None:
         plan_view = view or rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
         _write_mission_inputs(Path(out_dir), image, camera, arena_m, world, plan, plan_view, perception_dict)
-    result = fly(world, plan.path_m, parameters, config.flight, out_dir, rng, backend)
+    result = fly(
+        world,
+        plan.path_m,
+        parameters,
+        config.flight,
+        out_dir,
+        rng,
+        backend,
+        perceived_obstacles=controller_obstacles,
+    )
     if out_dir is not None:
         write_json_atomic(
             Path(out_dir) / "mission.json",
@@ -359,7 +380,7 @@ def run_mission(
                 "arena_m": list(arena_m),
                 "start_m": list(start),
                 "goal_m": list(goal),
-                "camera_missed_fraction": perception_view.missing_fraction,
+                "camera_missed_fraction": missed_fraction,
                 "planner": plan.planner,
                 "semantics": config.semantics,
                 "perception": perception_dict,

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 
+from impedance_diffusion.assets import demo_scenario
 from impedance_diffusion.cli.main import main
+from impedance_diffusion.world.scenario_io import load_scenario
 
 
-def test_demo_flies_e6_with_perceived_parameters(tmp_path, monkeypatch):
+def test_demo_flies_e6_with_the_perceived_world(tmp_path, monkeypatch):
     monkeypatch.setenv("IMPDIFF_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out)]) == 0
@@ -25,14 +28,13 @@ def test_demo_flies_e6_with_perceived_parameters(tmp_path, monkeypatch):
         "mission.json",
     ):
         assert (out / name).is_file(), name
-    perception = json.loads((out / "perception.json").read_text())
-    assert {o["name"]: o["class"] for o in perception["obstacles"]} == {
-        "pole_1": "cylinder",
-        "pole_2": "cylinder",
-        "person": "human",
-        "pole_3": "cylinder",
-        "pole_4": "cylinder",
-    }
+    perceived = json.loads((out / "perception.json").read_text())["obstacles"]
+    truth = load_scenario(demo_scenario())
+    assert len(perceived) == len(truth.obstacles) == 5
+    for obstacle in truth.obstacles:  # pole_1..4 cylinders, the person human: each seen where it stands
+        match = min(perceived, key=lambda o: math.hypot(o["x_m"] - obstacle.x_m, o["y_m"] - obstacle.y_m))
+        assert match["class"] == obstacle.kind, obstacle.name
+        assert math.hypot(match["x_m"] - obstacle.x_m, match["y_m"] - obstacle.y_m) < 0.08, obstacle.name
     plan = json.loads((out / "plan.json").read_text())
     assert plan["planner"] == "diffusion" and plan["goal_error_m"] < 1e-9 and plan["collision_ratio"] <= 0.1
     mission = json.loads((out / "mission.json").read_text())
