@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
 
-from impedance_diffusion.cli import demo, fly, plan, rag, run, train, world
+from impedance_diffusion.cli import demo, export, fly, plan, rag, run, train, world
 from impedance_diffusion.cli import eval as evaluation
 from impedance_diffusion.cli.common import RESULT_STREAM, CliParser
 from impedance_diffusion.errors import ImpedanceDiffusionError, short_repr
@@ -44,6 +44,7 @@ VERB_MODULES: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     evaluation.register,
     run.register,
     fly.register,
+    export.register,
     rag.register,
     demo.register,
 )

@@ -1,0 +1,141 @@
+"""`impdiff export`: a planned path as a timed CSV or as Crazyflie polynomial pieces, for other flight stacks."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from impedance_diffusion.atomic_io import prepare_output_file, write_text_atomic
+from impedance_diffusion.cli.common import add_json_flag, emit_result
+from impedance_diffusion.errors import InputError
+from impedance_diffusion.planning.export import (
+    CRAZYFLIE_MAX_PIECES,
+    EXPORT_FORMATS,
+    YAW_MODES,
+    ExportConfig,
+    fit_polynomial_pieces,
+    max_fit_error_m,
+    parse_path_csv,
+    poly_csv,
+    sample_times_s,
+    timed_csv,
+    timed_path,
+)
+
+logger = logging.getLogger(__name__)
+DEFAULT_OUT = {"timed-csv": "path_timed.csv", "crazyflie-poly": "path_poly.csv"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Register `export`."""
+    defaults = ExportConfig()
+    export = sub.add_parser(
+        "export", help="export a planned path as a timed CSV or as Crazyflie polynomial pieces"
+    )
+    export.add_argument(
+        "path", help="path.csv of `impdiff plan` (or its plan.json, or the folder: its path.csv is read)"
+    )
+    export.add_argument(
+        "--format",
+        choices=EXPORT_FORMATS,
+        default="timed-csv",
+        help="timed-csv: t_s,x_m,y_m,z_m,yaw_rad rows; crazyflie-poly: 7th-order pieces for upload_trajectory",
+    )
+    export.add_argument(
+        "--out", help="output CSV (default: path_timed.csv or path_poly.csv next to the input)"
+    )
+    export.add_argument(
+        "--cruise-speed-m-s", type=float, default=defaults.cruise_speed_m_s, help="cruise speed (m/s)"
+    )
+    export.add_argument(
+        "--max-accel-m-s2", type=float, default=defaults.max_accel_m_s2, help="acceleration limit (m/s^2)"
+    )
+    export.add_argument(
+        "--corner-radius-m", type=float, default=defaults.corner_radius_m, help="corner rounding (m)"
+    )
+    export.add_argument("--yaw", choices=YAW_MODES, default=defaults.yaw, help="yaw along the path, or fixed")
+    export.add_argument("--yaw-rad", type=float, default=defaults.fixed_yaw_rad, help="yaw of --yaw fixed")
+    export.add_argument(
+        "--sample-period-s", type=float, default=defaults.sample_period_s, help="timed-csv row spacing (s)"
+    )
+    export.add_argument(
+        "--piece-duration-s",
+        type=float,
+        default=defaults.piece_duration_s,
+        help="longest polynomial piece (s)",
+    )
+    export.add_argument(
+        "--altitude-m", type=float, default=1.0, help="altitude of a path.csv without a z_m column"
+    )
+    add_json_flag(export)
+    export.set_defaults(handler=cmd_export)
+
+
+def input_csv(path: str) -> Path:
+    """The path.csv named by ``path``: the file itself, the path.csv beside a plan.json, or in a folder."""
+    given = Path(path)
+    if given.is_dir():
+        return given / "path.csv"
+    if given.suffix.lower() == ".json":
+        return given.with_name("path.csv")
+    return given
+
+
+def read_text(path: Path) -> str:
+    """The file's text; one-line :class:`InputError` when it is missing, unreadable or not UTF-8."""
+    try:
+        return path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or type(exc).__name__})") from None
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    config = ExportConfig(
+        cruise_speed_m_s=args.cruise_speed_m_s,
+        max_accel_m_s2=args.max_accel_m_s2,
+        corner_radius_m=args.corner_radius_m,
+        yaw=args.yaw,
+        fixed_yaw_rad=args.yaw_rad,
+        sample_period_s=args.sample_period_s,
+        piece_duration_s=args.piece_duration_s,
+    )
+    source = input_csv(args.path)
+    out = Path(args.out) if args.out else source.parent / DEFAULT_OUT[args.format]
+    if out.resolve() == source.resolve():
+        raise InputError(f"{out}: the output would overwrite the input path")
+    prepare_output_file(out, "export file")
+    path_m = parse_path_csv(read_text(source), str(source), args.altitude_m)
+    timed = timed_path(path_m, config)
+    result: dict[str, object] = {
+        "input": str(source),
+        "out": str(out),
+        "format": args.format,
+        "duration_s": round(timed.duration_s, 4),
+        "length_m": round(timed.profile.length_m, 4),
+    }
+    if args.format == "timed-csv":
+        write_text_atomic(out, timed_csv(timed, config.sample_period_s))
+        result["num_rows"] = len(sample_times_s(timed.duration_s, config.sample_period_s))
+        text = f"wrote {out}: {result['num_rows']} rows over {timed.duration_s:.2f} s"
+    else:
+        pieces = fit_polynomial_pieces(timed, config)
+        write_text_atomic(out, poly_csv(pieces))
+        error = max_fit_error_m(timed, pieces)
+        result.update(num_pieces=pieces.num_pieces, max_fit_error_m=round(error, 6))
+        if pieces.num_pieces > CRAZYFLIE_MAX_PIECES:
+            logger.warning(
+                "%d pieces: a Crazyflie's trajectory memory holds %d (raise --piece-duration-s or split the path)",
+                pieces.num_pieces,
+                CRAZYFLIE_MAX_PIECES,
+            )
+        text = (
+            f"wrote {out}: {pieces.num_pieces} pieces over {timed.duration_s:.2f} s "
+            f"(max {error * 1000:.1f} mm from the timed path)"
+        )
+    emit_result(args, result, text)
+    return 0
