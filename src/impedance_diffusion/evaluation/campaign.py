@@ -87,7 +87,7 @@ def with_human_speed(scenario: Scenario, speed_m_s: float) -> Scenario:
 
     The walker's ``speed_m_s`` becomes ``speed_m_s``; per-leg speeds, where given, are scaled by the same
     factor, so their ratios (a slower leg stays slower) are kept. Standing humans and other classes are
-    unchanged; the name gets ``@<speed>m_s``.
+    unchanged; the name gets ``_human<speed>m_s``.
     """
     check_range("with_human_speed", "speed_m_s", speed_m_s, 0.0, MAX_HUMAN_SPEED_M_S, low_open=True)
     obstacles = []
@@ -100,7 +100,7 @@ def with_human_speed(scenario: Scenario, speed_m_s: float) -> Scenario:
             motion = replace(o.motion, speed_m_s=float(speed_m_s), leg_speeds_m_s=legs)
             o = replace(o, motion=motion)
         obstacles.append(o)
-    return replace(scenario, obstacles=tuple(obstacles), name=f"{scenario.name}@{speed_m_s:g}m_s")
+    return replace(scenario, obstacles=tuple(obstacles), name=f"{scenario.name}_human{speed_m_s:g}m_s")
 
 
 def human_speed_entries(entries: Sequence[CampaignEntry], speeds_m_s: Sequence[float]) -> list[CampaignEntry]:
