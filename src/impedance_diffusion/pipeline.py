@@ -46,6 +46,7 @@ from impedance_diffusion.planning.scenario_planning import (
     scenario_camera,
 )
 from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.sim.simulator import SimulatedBackend
 from impedance_diffusion.validation import check_choice, check_int
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
 from impedance_diffusion.world.rectify import RectifiedView, check_camera_covers, rectify_to_topview
@@ -124,7 +125,8 @@ class MissionResult:
         perception: the perception as JSON, or None with ``semantics="table"``.
         flight: the flight's outcome, metrics and log.
         world: the scenario the swarm flew (the ground truth, or the perceived world).
-        ground_truth: ``"scenario"`` (the simulator had the true scenario) or ``"perceived"``.
+        ground_truth: ``"scenario"`` (the simulator had the true scenario), ``"perceived"`` (the perceived world
+            was also the simulated one) or ``"real"`` (a hardware backend flew the real arena).
         view: the planner's rectified top view (None when the planner planned on geometry alone).
     """
 
@@ -350,6 +352,8 @@ def run_mission(
         else:
             world = plan_world
     truth = "scenario" if truth_world is not None else "perceived"
+    if truth_world is None and backend is not None and not isinstance(backend, SimulatedBackend):
+        truth = "real"  # drones in the arena: the world itself; the controller flew the perceived one
     view: RectifiedView | None = None
     if isinstance(planner, GeometryPlanner):
         plan = plan_on_scenario(planner, plan_world)
