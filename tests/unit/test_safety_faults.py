@@ -266,19 +266,27 @@ def test_defaults_and_a_mission_above_the_ceiling_is_refused():
 
 
 class SignalledRecorder(CallRecorder):
-    """Records calls; at the first ``advance`` a timer thread sends ``signum`` to this process."""
+    """Records calls; at the first ``advance`` a timer thread sends ``signum`` to this process.
 
-    def __init__(self, backend, signum: int, delay_s: float = 0.1, step_sleep_s: float = 0.01) -> None:
+    Every ``advance`` takes ``step_sleep_s`` of wall time, like real drones; the ``wait_at``-th one waits (up
+    to 5 s) for the signal, so the flight is always still going when it arrives.
+    """
+
+    def __init__(self, backend, signum: int, delay_s: float = 0.05, step_sleep_s: float = 0.005) -> None:
         super().__init__(backend)
         self.signum, self.delay_s, self.step_sleep_s = signum, delay_s, step_sleep_s
         self.timer: threading.Timer | None = None
+        self.wait_at, self.num_advances = 6, 0
 
     def advance(self, duration_s: float) -> None:
         self.calls.append("advance")
+        self.num_advances += 1
         if self.timer is None:
             self.timer = threading.Timer(self.delay_s, os.kill, (os.getpid(), self.signum))
             self.timer.start()
-        time.sleep(self.step_sleep_s)  # a flight that takes wall time, like real drones
+        deadline = time.monotonic() + (5.0 if self.num_advances == self.wait_at else self.step_sleep_s)
+        while time.monotonic() < deadline:
+            time.sleep(0.002)  # the signal's handler raises here (or at the next step)
         self.backend.advance(duration_s)
 
 
