@@ -11,7 +11,7 @@ import pytest
 from impedance_diffusion.cli.main import main
 from impedance_diffusion.control.apf import APFConfig
 from impedance_diffusion.errors import ConfigError, InputError
-from impedance_diffusion.planning.export import (
+from impedance_diffusion.flight.export import (
     CRAZYFLIE_MAX_PIECES,
     ExportConfig,
     fit_polynomial_pieces,

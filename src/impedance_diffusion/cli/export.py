@@ -9,7 +9,7 @@ from pathlib import Path
 from impedance_diffusion.atomic_io import prepare_output_file, write_text_atomic
 from impedance_diffusion.cli.common import add_json_flag, emit_result
 from impedance_diffusion.errors import InputError
-from impedance_diffusion.planning.export import (
+from impedance_diffusion.flight.export import (
     CRAZYFLIE_MAX_PIECES,
     EXPORT_FORMATS,
     YAW_MODES,
