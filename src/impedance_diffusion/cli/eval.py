@@ -21,8 +21,9 @@ from impedance_diffusion.cli.common import (
     make_retriever,
     make_scene_reader,
 )
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.evaluation.interrupts import Interrupted
+from impedance_diffusion.planning.benchmarks import require_benchmarks_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,9 +39,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     planner.add_argument("--split", default="test", help="split of --data")
     planner.add_argument("--n", type=int, default=None, help="first N samples of the split (default: all)")
     planner.add_argument("--scenarios", help="scenario folder (e.g. scenarios/paper): prints Table III")
-    planner.add_argument("--movingai", help="benchmarks folder holding movingai/ (64x64 crops)")
-    planner.add_argument("--crops-per-map", type=int, default=10, help="MovingAI crops per map")
+    planner.add_argument(
+        "--movingai",
+        help="benchmarks folder holding movingai/, or any folder of .map files (crops of --crop-px cells)",
+    )
+    planner.add_argument(
+        "--pairs-per-map",
+        "--crops-per-map",
+        dest="pairs_per_map",
+        type=int,
+        default=10,
+        help="MovingAI cases per map: .scen rows when the map has a .scen, random pairs otherwise",
+    )
+    planner.add_argument("--cell-m", type=float, default=0.1, help="MovingAI grid cell side, metres")
+    planner.add_argument(
+        "--crop-px", type=int, default=None, help="MovingAI crop side in cells (default: the data set's, 64)"
+    )
     planner.add_argument("--batch-size", type=int, default=16, help="diffusion queries per batch")
+    planner.add_argument(
+        "--no-occupancy",
+        action="store_true",
+        help="do not give the diffusion planner the cases' occupancy (validity from its probability only)",
+    )
+    planner.add_argument(
+        "--images-out",
+        default=None,
+        help="write each case's image as IMAGES_OUT/<image id>.png (to re-plan a case with impdiff plan)",
+    )
     _add_out_file(planner)
     add_json_flag(planner)
     add_diffusion_arguments(planner)
@@ -106,16 +131,32 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
     elif args.scenarios:
         cases = cases_from_scenarios(args.scenarios)
     else:
-        cases = cases_from_movingai(args.movingai, args.crops_per_map)
+        seed = 0 if args.sampler_seed is None else args.sampler_seed  # --seed also draws the pairs
+        cases = cases_from_movingai(
+            require_benchmarks_dir(args.movingai), args.pairs_per_map, seed, args.cell_m, crop_px=args.crop_px
+        )
+    if not cases:
+        raise InputError("eval planner: no evaluation cases in the given folder")
+    if args.images_out:
+        _write_case_images(args.images_out, cases)
     planner = load_diffusion_planner(args) if args.planner == "diffusion" else None
     with _keep_partial(args):
-        result = evaluate_planner(args.planner, cases, planner, batch_size=args.batch_size)
+        result = evaluate_planner(
+            args.planner, cases, planner, batch_size=args.batch_size, use_occupancy=not args.no_occupancy
+        )
     if planner is not None:
         result["sampler"] = {
             "scheduler": planner.sampler.scheduler,
             "num_steps": planner.sampler.num_steps,
             "num_candidates": planner.sampler.num_candidates,
+            "seed": planner.sampler.seed,
             "checkpoint": args.checkpoint,
+        }
+        result["validity"] = {
+            "min_probability": planner.validity.min_probability,
+            "max_candidates": planner.validity.max_candidates,
+            "fallback": planner.validity.fallback,
+            "occupancy": not args.no_occupancy,
         }
     text = json.dumps(result["aggregate"], indent=2)
     if args.scenarios:
@@ -123,6 +164,16 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         text = f"{result['table_iii']}\n{text}"
     _report(args, result, text)
     return 0
+
+
+def _write_case_images(folder: str, cases) -> None:
+    """Each distinct case image as ``<folder>/<image id>.png`` (ids made file-safe)."""
+    from impedance_diffusion.atomic_io import prepare_output_dir, safe_name
+    from impedance_diffusion.cli.common import save_png
+
+    out = prepare_output_dir(folder, "--images-out folder")
+    for case in cases:
+        save_png(str(out / f"{safe_name(case.image_id or case.name, 'case')}.png"), case.image)
 
 
 def cmd_eval_rag(args: argparse.Namespace) -> int:

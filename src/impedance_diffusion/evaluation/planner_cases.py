@@ -17,9 +17,11 @@ from impedance_diffusion.data.sample import TopviewSampleConfig
 from impedance_diffusion.data.shards import ShardReader
 from impedance_diffusion.errors import InputError
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
-from impedance_diffusion.planning.benchmarks import list_movingai_pairs, read_movingai_map
+from impedance_diffusion.planning.benchmarks import list_movingai_maps, read_movingai_map, read_movingai_scen
+from impedance_diffusion.planning.metrics import DEFAULT_SPACING_M
 from impedance_diffusion.planning.scenario_planning import reference_plan, scenario_camera, start_goal_px
-from impedance_diffusion.validation import check_int, check_optional
+from impedance_diffusion.planning.seeding import stable_seed
+from impedance_diffusion.validation import check_int, check_optional, check_positive
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
@@ -33,17 +35,22 @@ class PlannerCase:
     """One planning query with its ground truth.
 
     Attributes:
-        name: identifier (sample index, scenario file, map and crop).
-        group: aggregation group (``E1``..``E8``, ``arena``, ``floorplan``, ``movingai/<map>``).
+        name: unique identifier of the case (``test/12``, a scenario file's stem, ``maze512-1-0/scen/37``).
+        group: aggregation group (``E1``..``E8``, ``arena``, ``floorplan``, ``movingai/<map folder>``).
         image: (H, W, 3) uint8.
         start_px, goal_px: ``(u, v)`` pixels.
-        occupancy: (H, W) bool, inflated, for A*.
+        occupancy: (H, W) bool, inflated: A*'s grid and the planner's occupancy estimate.
         pixels_to_metres: (N, 2) pixels -> (N, 2) metres.
         goal_m: goal in metres (for data-set samples: the goal pixel's centre, the query the planner got).
         clearance_fn: signed distance to obstacles (metres).
         reference_path_m: (N, 2) A* path in metres.
         inflate_m: obstacle inflation of the collision ratio (0.10 m: drone radius plus margin; 0 for grid
             maps, whose cells are the obstacles).
+        obstacles: (H, W) bool, the obstacles themselves (not inflated), for the through-wall test; None: use
+            ``occupancy``.
+        image_id: where the image comes from (split and sample index, scenario file, map and crop origin).
+        spacing_m: arc-length spacing of the collision-ratio samples, metres (a tenth of a cell on grid maps,
+            so that a wall one cell thick is not stepped over).
     """
 
     name: str
@@ -57,6 +64,9 @@ class PlannerCase:
     clearance_fn: ClearanceFn
     reference_path_m: np.ndarray
     inflate_m: float = 0.10
+    obstacles: np.ndarray | None = None
+    image_id: str = ""
+    spacing_m: float = DEFAULT_SPACING_M
 
 
 def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = None) -> list[PlannerCase]:
@@ -84,6 +94,8 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
                 goal_m=tuple(camera.pixels_to_metres(np.asarray(item["goal_px"], dtype=float)[None])[0]),
                 clearance_fn=scenario.clearance_fn(),
                 reference_path_m=np.asarray(item["paths_m"], dtype=float),
+                obstacles=occupancy_grid(scenario, camera, 0.0),
+                image_id=f"{split}/{i}",
             )
         )
     return cases
@@ -117,6 +129,8 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
                 goal_m=scenario.goal_m,
                 clearance_fn=scenario.clearance_fn(),
                 reference_path_m=reference_plan(scenario, labels.resolution_px, labels.inflate_m).path_m,
+                obstacles=occupancy_grid(scenario, camera, 0.0),
+                image_id=str(path),
             )
         )
     return cases
@@ -149,58 +163,146 @@ def render_grid(blocked: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
 
+def _grid_case(
+    blocked: np.ndarray,
+    start_rc: tuple[int, int],
+    goal_rc: tuple[int, int],
+    name: str,
+    group: str,
+    image_id: str,
+    cell_m: float,
+    seed: int,
+) -> PlannerCase | None:
+    """A case on a grid crop (one cell per pixel, ``cell_m`` metres), or None when the goal is unreachable."""
+    path = astar_grid(blocked, start_rc, goal_rc)
+    if path is None:
+        return None
+    h, w = blocked.shape
+    camera = OrthoTopCamera(w * cell_m, h * cell_m, w, h)
+    start_px, goal_px = cells_rc_to_px(np.array([start_rc, goal_rc]))
+    return PlannerCase(
+        name=name,
+        group=group,
+        image=render_grid(blocked, np.random.default_rng(stable_seed(seed, name))),
+        start_px=(float(start_px[0]), float(start_px[1])),
+        goal_px=(float(goal_px[0]), float(goal_px[1])),
+        occupancy=blocked,
+        pixels_to_metres=camera.pixels_to_metres,
+        goal_m=tuple(map(float, camera.pixels_to_metres(goal_px[None])[0])),
+        clearance_fn=_grid_clearance_fn(blocked, camera),
+        reference_path_m=camera.pixels_to_metres(cells_rc_to_px(path.cells_rc)),
+        inflate_m=0.0,
+        obstacles=blocked,
+        image_id=image_id,
+        spacing_m=min(DEFAULT_SPACING_M, cell_m / 10.0),
+    )
+
+
+def _crop_around(grid_hw: tuple[int, int], a_rc, b_rc, size: int) -> tuple[int, int, int, int] | None:
+    """``(r0, c0, h, w)`` of a crop of at most ``size`` cells a side holding both cells, centred on them."""
+    h, w = min(size, grid_hw[0]), min(size, grid_hw[1])
+    if abs(a_rc[0] - b_rc[0]) >= h or abs(a_rc[1] - b_rc[1]) >= w:
+        return None
+    r0 = int(np.clip((a_rc[0] + b_rc[0]) // 2 - h // 2, 0, grid_hw[0] - h))
+    c0 = int(np.clip((a_rc[1] + b_rc[1]) // 2 - w // 2, 0, grid_hw[1] - w))
+    return r0, c0, h, w
+
+
+def _scen_cases(grid, stem, group, scen_path, pairs, size, cell_m, seed, min_cells):
+    """Cases from a map's ``.scen`` rows: rows whose start and goal fit one crop and connect inside it."""
+    rows = read_movingai_scen(scen_path)
+    rng = np.random.default_rng(stable_seed(seed, stem, "scen"))
+    cases = []
+    for index in rng.permutation(len(rows)):
+        if len(cases) >= pairs:
+            break
+        row = rows[int(index)]
+        a, b = row.start_rc, row.goal_rc
+        if max(abs(a[0] - b[0]), abs(a[1] - b[1])) < min_cells:
+            continue
+        crop = _crop_around(grid.shape, a, b, size)
+        if crop is None:
+            continue
+        r0, c0, h, w = crop
+        blocked = np.array(grid[r0 : r0 + h, c0 : c0 + w], dtype=bool)
+        a_c, b_c = (a[0] - r0, a[1] - c0), (b[0] - r0, b[1] - c0)
+        if blocked[a_c] or blocked[b_c]:
+            continue
+        name = f"{stem}/scen{int(index)}"
+        case = _grid_case(blocked, a_c, b_c, name, group, f"{stem}.map@{r0},{c0}+{h}x{w}", cell_m, seed)
+        if case is not None:
+            cases.append(case)
+    return cases
+
+
+def _random_cases(grid, stem, group, pairs, size, cell_m, seed, min_cells):
+    """Cases from random crops with random start/goal pairs in one free region (maps without ``.scen``)."""
+    rng = np.random.default_rng(stable_seed(seed, stem, "random"))
+    h, w = min(size, grid.shape[0]), min(size, grid.shape[1])
+    min_cells = min(min_cells, max(h, w) // 2)
+    cases, tries = [], 0
+    while len(cases) < pairs and tries < 200 * pairs:
+        tries += 1
+        r0 = int(rng.integers(0, grid.shape[0] - h + 1))
+        c0 = int(rng.integers(0, grid.shape[1] - w + 1))
+        blocked = np.array(grid[r0 : r0 + h, c0 : c0 + w], dtype=bool)
+        labels, count = label(~blocked)
+        if count == 0:
+            continue
+        sizes = np.bincount(labels.ravel())[1:]
+        cells = np.argwhere(labels == 1 + int(np.argmax(sizes)))
+        if len(cells) < min(200, blocked.size // 4):
+            continue
+        a, b = cells[rng.integers(len(cells))], cells[rng.integers(len(cells))]
+        if np.abs(a - b).max() < min_cells:
+            continue
+        name = f"{stem}/crop{len(cases)}"
+        image_id = f"{stem}.map@{r0},{c0}+{h}x{w}"
+        case = _grid_case(
+            blocked, tuple(map(int, a)), tuple(map(int, b)), name, group, image_id, cell_m, seed
+        )
+        if case is not None:
+            cases.append(case)
+    return cases
+
+
 def cases_from_movingai(
     benchmarks_dir: str | Path,
-    crops_per_map: int = 10,
+    pairs_per_map: int = 10,
     seed: int = 0,
     cell_m: float = 0.1,
     min_cells: int = 24,
     crop_px: int | None = None,
 ) -> list[PlannerCase]:
-    """Square crops of the MovingAI maps with random start/goal pairs in one free region (never trained on).
+    """Crops of MovingAI maps (never trained on), one start/goal pair per case.
 
-    ``crop_px`` is the crop side in cells (one cell per pixel); None = the data set's image size.
+    A map with a ``.map.scen`` beside it gives its scenario rows (drawn in an order seeded by ``seed`` and
+    the map), each in a crop centred on its start and goal, kept when both fit one crop and connect inside
+    it; a map without one gives random crops with random pairs in their largest free region. Maps smaller
+    than the crop are used whole. Every draw is seeded by ``(seed, map)``, so ``seed`` changes the pairs and
+    a map's cases do not depend on the other maps.
+
+    Args:
+        benchmarks_dir: the benchmarks folder (its ``movingai/``) or any folder of ``.map`` files.
+        pairs_per_map: cases per map (fewer when the map has fewer usable pairs).
+        seed: seed of the pair and crop draws and of the rendering noise.
+        cell_m: side of one grid cell, metres.
+        min_cells: start and goal at least this many cells apart (Chebyshev; halved on small maps).
+        crop_px: crop side in cells (one cell per pixel); None = the data set's image size (64).
+
+    Raises:
+        InputError: no ``.map`` file under the folder.
     """
-    size = TopviewSampleConfig().resolution_px if crop_px is None else crop_px
-    rng = np.random.default_rng(seed)
-    cases = []
-    for map_path, _ in list_movingai_pairs(Path(benchmarks_dir) / "movingai"):
+    check_int("cases_from_movingai", "pairs_per_map", pairs_per_map, 1)
+    check_int("cases_from_movingai", "seed", seed, 0)
+    check_positive("cases_from_movingai", "cell_m", cell_m, error=InputError)
+    size = TopviewSampleConfig().resolution_px if crop_px is None else check_int("", "crop_px", crop_px, 8)
+    cases: list[PlannerCase] = []
+    for map_path, scen_path in list_movingai_maps(benchmarks_dir):
         grid = read_movingai_map(map_path).occupied
-        made, tries = 0, 0
-        while made < crops_per_map and tries < 200 * crops_per_map:
-            tries += 1
-            r0 = int(rng.integers(0, grid.shape[0] - size))
-            c0 = int(rng.integers(0, grid.shape[1] - size))
-            blocked = grid[r0 : r0 + size, c0 : c0 + size].astype(bool)
-            labels, count = label(~blocked)
-            if count == 0:
-                continue
-            sizes = np.bincount(labels.ravel())[1:]
-            cells = np.argwhere(labels == 1 + int(np.argmax(sizes)))
-            if len(cells) < 200:
-                continue
-            a, b = cells[rng.integers(len(cells))], cells[rng.integers(len(cells))]
-            if np.abs(a - b).max() < min_cells:
-                continue
-            path = astar_grid(blocked, tuple(a), tuple(b))
-            if path is None:
-                continue
-            camera = OrthoTopCamera(size * cell_m, size * cell_m, size, size)
-            start_px, goal_px = cells_rc_to_px(np.array([a, b]))
-            cases.append(
-                PlannerCase(
-                    name=f"{map_path.stem}@{r0},{c0}",
-                    group=f"movingai/{map_path.parent.name}",
-                    image=render_grid(blocked, rng),
-                    start_px=tuple(start_px),
-                    goal_px=tuple(goal_px),
-                    occupancy=blocked,
-                    pixels_to_metres=camera.pixels_to_metres,
-                    goal_m=tuple(camera.pixels_to_metres(goal_px[None])[0]),
-                    clearance_fn=_grid_clearance_fn(blocked, camera),
-                    reference_path_m=camera.pixels_to_metres(cells_rc_to_px(path.cells_rc)),
-                    inflate_m=0.0,
-                )
-            )
-            made += 1
+        stem, group = map_path.stem, f"movingai/{map_path.parent.name}"
+        if scen_path is not None:
+            cases += _scen_cases(grid, stem, group, scen_path, pairs_per_map, size, cell_m, seed, min_cells)
+        else:
+            cases += _random_cases(grid, stem, group, pairs_per_map, size, cell_m, seed, min_cells)
     return cases

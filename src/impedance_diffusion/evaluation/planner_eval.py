@@ -1,5 +1,12 @@
 """Planner evaluation: per-case metrics, aggregates, and the paper's Table III layout.
 
+Each per-case row names the case (unique ``name``), its image (``image_id``), its start and goal pixels and
+every metric, so the case can be planned again alone (the diffusion planner seeds each query from its image,
+start and goal, so a case plans the same alone and in any batch). Trust metrics beside the paper's:
+``invalid_share`` (plans the planner marked invalid), ``collision_free_share_valid`` (valid plans with no
+sample within the inflation radius), ``through_wall_share_valid`` (valid plans crossing an obstacle where the
+way round in free space is longer) and the AUROC of the confidence for "this plan collides".
+
 Ctrl-C or SIGTERM during :func:`evaluate_planner` stops the planning; the cases planned so far are scored and
 raised as :class:`~impedance_diffusion.evaluation.interrupts.Interrupted` (``partial`` marked interrupted).
 """
@@ -19,7 +26,8 @@ from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_in
 from impedance_diffusion.evaluation.planner_cases import PlannerCase
 from impedance_diffusion.planning.astar import AStarPlanner
 from impedance_diffusion.planning.base import Plan
-from impedance_diffusion.planning.metrics import compute_path_metrics
+from impedance_diffusion.planning.metrics import auroc, compute_path_metrics, through_wall
+from impedance_diffusion.planning.validity import path_collides
 
 #: The paper's Table III, Diffusion Planner 1 (path m, collision ratio, goal error m, total turning rad).
 PAPER_P1: dict[str, tuple[str, float, float, float, float]] = {
@@ -44,6 +52,7 @@ def _plans(
     batch_size: int,
     progress: bool,
     plans: list[Plan | None],
+    use_occupancy: bool = True,
 ) -> list[Plan | None]:
     """Plan every case, appending to ``plans`` as it goes (what is there survives an interrupt)."""
     bar = tqdm(total=len(cases), desc=f"eval {planner_name}", disable=not progress, unit="case")
@@ -65,7 +74,10 @@ def _plans(
             chunk = cases[i : i + batch_size]
             plans.extend(
                 diffusion_planner.plan_batch(
-                    [c.image for c in chunk], [c.start_px for c in chunk], [c.goal_px for c in chunk]
+                    [c.image for c in chunk],
+                    [c.start_px for c in chunk],
+                    [c.goal_px for c in chunk],
+                    [c.occupancy if use_occupancy else None for c in chunk],
                 )
             )
             bar.update(len(chunk))
@@ -81,8 +93,18 @@ def evaluate_planner(
     diffusion_planner=None,
     batch_size: int = 16,
     progress: bool = True,
+    use_occupancy: bool = True,
 ) -> dict:
     """Evaluate on ``cases``; returns ``{"aggregate": {...}, "groups": {...}, "per_sample": [...]}``.
+
+    Args:
+        planner_name: ``astar`` or ``diffusion``.
+        cases: the cases.
+        diffusion_planner: the loaded diffusion planner (``diffusion`` only).
+        batch_size: diffusion queries per batch (results do not depend on it).
+        progress: show a progress bar.
+        use_occupancy: give the diffusion planner each case's occupancy estimate for its validity check
+            (False: only the probability test).
 
     Raises:
         InputError: no cases, or an unknown planner.
@@ -93,7 +115,7 @@ def evaluate_planner(
     plans: list[Plan | None] = []
     try:
         with sigterm_as_interrupt():
-            _plans(planner_name, cases, diffusion_planner, batch_size, progress, plans)
+            _plans(planner_name, cases, diffusion_planner, batch_size, progress, plans, use_occupancy)
     except KeyboardInterrupt as exc:
         partial = _score(planner_name, cases[: len(plans)], plans)
         partial.update(interrupted=True, num_cases_requested=len(cases))
@@ -103,23 +125,58 @@ def evaluate_planner(
     return result
 
 
+def _case_row(case: PlannerCase, plan: Plan | None) -> dict:
+    """One per-case row: identity, query pixels, validity and every metric."""
+    row: dict = {
+        "name": case.name,
+        "image_id": case.image_id or case.name,
+        "group": case.group,
+        "start_px": [float(case.start_px[0]), float(case.start_px[1])],
+        "goal_px": [float(case.goal_px[0]), float(case.goal_px[1])],
+        "generated": False,
+        "valid": False,
+        "failure_reason": "no plan",
+    }
+    if plan is None or len(plan.path_px) < 2:
+        return row
+    ends_ok = (
+        math.dist(plan.path_px[0], case.start_px) <= GENERATION_TOLERANCE_PX
+        and math.dist(plan.path_px[-1], case.goal_px) <= GENERATION_TOLERANCE_PX
+    )
+    path_px = np.asarray(plan.path_px, dtype=float)
+    path_m = case.pixels_to_metres(path_px)
+    metrics = compute_path_metrics(
+        path_m,
+        case.goal_m,
+        case.clearance_fn,
+        case.reference_path_m,
+        inflate_m=case.inflate_m,
+        spacing_m=case.spacing_m,
+    ).to_dict()
+    obstacles = case.obstacles if case.obstacles is not None else case.occupancy
+    row.update(
+        metrics,
+        generated=bool(ends_ok),
+        valid=bool(plan.valid),
+        failure_reason=plan.failure_reason,
+        planner=plan.planner,
+        fallback=plan.info.get("fallback"),
+        inference_ms=plan.inference_ms,
+        confidence=plan.confidence,
+        min_probability=plan.info.get("min_probability"),
+        num_candidates_tried=plan.info.get("num_candidates_tried"),
+        collision_free=metrics["collision_ratio"] == 0.0,
+        crosses_occupancy=path_collides(path_px, case.occupancy),
+        through_wall=through_wall(path_px, obstacles),
+    )
+    return row
+
+
 def _score(planner_name: str, cases: Sequence[PlannerCase], plans: Sequence[Plan | None]) -> dict:
-    per_sample = []
-    for case, plan in zip(cases, plans, strict=True):
-        row: dict = {"name": case.name, "group": case.group, "generated": False}
-        if plan is not None and len(plan.path_px) >= 2:
-            ends_ok = (
-                math.dist(plan.path_px[0], case.start_px) <= GENERATION_TOLERANCE_PX
-                and math.dist(plan.path_px[-1], case.goal_px) <= GENERATION_TOLERANCE_PX
-            )
-            path_m = case.pixels_to_metres(np.asarray(plan.path_px, dtype=float))
-            metrics = compute_path_metrics(
-                path_m, case.goal_m, case.clearance_fn, case.reference_path_m, inflate_m=case.inflate_m
-            ).to_dict()
-            row.update(
-                metrics, generated=bool(ends_ok), inference_ms=plan.inference_ms, confidence=plan.confidence
-            )
-        per_sample.append(row)
+    per_sample = [_case_row(case, plan) for case, plan in zip(cases, plans, strict=True)]
+    names = [r["name"] for r in per_sample]
+    if len(set(names)) != len(names):
+        raise InputError("evaluation cases must have unique names")
     groups = defaultdict(list)
     for row in per_sample:
         groups[row["group"]].append(row)
@@ -132,19 +189,43 @@ def _score(planner_name: str, cases: Sequence[PlannerCase], plans: Sequence[Plan
     }
 
 
+def _share(rows: Sequence[dict], key: str) -> float | None:
+    return float(np.mean([bool(r[key]) for r in rows])) if rows else None
+
+
+def _mean(rows: Sequence[dict], key: str) -> float | None:
+    values = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(values)) if values else None
+
+
 def aggregate(rows: Sequence[dict]) -> dict:
-    """Means of the metrics over generated plans, generation rate, and inference time percentiles."""
+    """Means of the metrics over generated plans, generation rate, inference time percentiles, and the trust
+    metrics: invalid share, collision-free and through-wall shares (of valid plans and of all), AUROC."""
     generated = [r for r in rows if r["generated"]]
+    valid = [r for r in generated if r["valid"]]
     out: dict = {"num_cases": len(rows), "generation_rate": len(generated) / len(rows) if rows else 0.0}
     for key in METRIC_KEYS:
-        values = [r[key] for r in generated if r.get(key) is not None]
-        out[key] = float(np.mean(values)) if values else None
+        out[key] = _mean(generated, key)
     times = [r["inference_ms"] for r in rows if "inference_ms" in r]
     out["inference_ms_median"] = float(np.median(times)) if times else None
     out["inference_ms_p95"] = float(np.percentile(times, 95)) if times else None
     collisions = [r["collision_ratio"] for r in generated]
     out["collision_ratio_median"] = float(np.median(collisions)) if collisions else None
     out["collision_free_rate"] = float(np.mean([c == 0.0 for c in collisions])) if collisions else None
+    out["invalid_share"] = 1.0 - len(valid) / len(rows) if rows else None
+    out["num_valid"] = len(valid)
+    out["num_fallback"] = sum(1 for r in generated if r.get("fallback") and r["valid"])
+    out["collision_ratio_valid"] = _mean(valid, "collision_ratio")
+    out["length_ratio_astar_valid"] = _mean(valid, "length_ratio_astar")
+    out["collision_free_share_valid"] = _share(valid, "collision_free")
+    out["through_wall_share_valid"] = _share(valid, "through_wall")
+    out["through_wall_share"] = _share(generated, "through_wall")
+    collides = np.array([not r["collision_free"] for r in generated], dtype=bool)
+    for key in ("confidence", "min_probability"):
+        scores = [r.get(key) for r in generated]
+        ok = all(v is not None for v in scores) and len(scores) > 0
+        # a low score should flag a colliding plan: rank by the negated score
+        out[f"{key}_auroc_collides"] = auroc(-np.asarray(scores, dtype=float), collides) if ok else None
     return out
 
 

@@ -25,6 +25,9 @@ class Plan:
         confidence: in [0, 1]; 1 for exact planners, the learned planner's own score otherwise.
         probability: optional (H, W) float map in [0, 1] the path was extracted from (learned planners).
         info: extra planner-specific values (``num_steps``, ``num_candidates`` ...), JSON-serialisable.
+        valid: False when the planner could not stand behind the path (a learned planner that found no way, or
+            a path crossing the occupancy estimate it was given); such a plan must not be flown.
+        failure_reason: one line saying why the plan is invalid; None when valid.
     """
 
     path_px: np.ndarray
@@ -34,6 +37,8 @@ class Plan:
     confidence: float = 1.0
     probability: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    valid: bool = True
+    failure_reason: str | None = None
 
 
 @runtime_checkable

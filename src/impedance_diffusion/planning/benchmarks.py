@@ -311,3 +311,27 @@ def list_movingai_pairs(movingai_dir: str | os.PathLike[str]) -> list[tuple[Path
         else:
             logger.warning("scenario file %s has no map %s beside it; skipped", scen, mp.name)
     return pairs
+
+
+def list_movingai_maps(folder: str | os.PathLike[str]) -> list[tuple[Path, Path | None]]:
+    """Every ``*.map`` under ``folder`` (recursively, sorted) with its ``*.map.scen`` beside it, or None.
+
+    ``folder`` may be the benchmarks folder (when it has a ``movingai/`` subfolder only that is searched) or
+    any folder of maps (``movingai_small/``, a folder of your own).
+
+    Raises:
+        InputError: ``folder`` is not a folder, or holds no ``.map`` file.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise InputError(f"MovingAI folder not found: {root}")
+    if (root / "movingai").is_dir():
+        root = root / "movingai"
+    maps = sorted(p for p in root.rglob("*.map") if p.is_file())
+    if not maps:
+        raise InputError(f"no MovingAI .map files under {root}")
+    out: list[tuple[Path, Path | None]] = []
+    for mp in maps:
+        scen = mp.with_name(mp.name + ".scen")
+        out.append((mp, scen if scen.is_file() else None))
+    return out

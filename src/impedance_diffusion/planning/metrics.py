@@ -206,3 +206,84 @@ def compute_path_metrics(
         min_clearance_m=float(np.min(clearance)),
         length_ratio_astar=None if reference_path_m is None else length_ratio(path_m, reference_path_m),
     )
+
+
+#: Sample spacing of :func:`through_wall` along the path, in cells.
+THROUGH_WALL_SPACING_PX = 0.1
+#: A crossing counts as through a wall when the way round in free space is longer than the crossing by more
+#: than this many cells (grazing a corner or running along an obstacle's edge is not).
+THROUGH_WALL_TOLERANCE_PX = 2.0
+
+
+def through_wall(
+    path_px: np.ndarray, obstacles: np.ndarray, tolerance_px: float = THROUGH_WALL_TOLERANCE_PX
+) -> bool:
+    """True when the path crosses an obstacle that free space would have had to go round.
+
+    The path, sampled every :data:`THROUGH_WALL_SPACING_PX` cells, is cut into runs of samples in blocked
+    cells (or off the grid). For each run that starts and ends in free cells (a run touching the path's own
+    start or goal is not a crossing), the shortest free-space way between the free cell before and the free
+    cell after it (8-connected A*, no corner cutting) is compared with the run's length along the path: if it
+    is longer by more than ``tolerance_px`` cells, or does not exist, the path went through the wall.
+
+    Args:
+        path_px: (N, 2) path ``(u, v)`` in pixels of the grid.
+        obstacles: (H, W) bool, True = blocked (the obstacles themselves, not inflated).
+        tolerance_px: slack in cells, >= 0.
+
+    Returns:
+        Whether any crossing is a through-wall one.
+    """
+    from impedance_diffusion.planning.astar import astar_grid
+
+    occ = np.asarray(obstacles, dtype=bool)
+    tol = _non_negative(tolerance_px, "tolerance_px")
+    pts = resample_by_spacing(as_polyline(path_px, "path_px"), THROUGH_WALL_SPACING_PX)
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    rc = np.rint(pts[:, ::-1]).astype(np.int64)
+    inside = (rc[:, 0] >= 0) & (rc[:, 0] < occ.shape[0]) & (rc[:, 1] >= 0) & (rc[:, 1] < occ.shape[1])
+    blocked = ~inside
+    blocked[inside] = occ[rc[inside, 0], rc[inside, 1]]
+    if not blocked.any():
+        return False
+    edges = np.diff(blocked.astype(np.int8))
+    enters = np.flatnonzero(edges == 1)  # sample i free, i + 1 blocked
+    leaves = np.flatnonzero(edges == -1) + 1  # sample j - 1 blocked, j free
+    for i in enters:
+        later = leaves[leaves > i]
+        if len(later) == 0:
+            continue  # the run reaches the goal
+        j = int(later[0])
+        a, b = tuple(map(int, rc[i])), tuple(map(int, rc[j]))
+        way = astar_grid(occ, a, b)
+        if way is None or way.cost > (arc[j] - arc[i]) + tol:
+            return True
+    return False
+
+
+def auroc(scores: np.ndarray, positives: np.ndarray) -> float | None:
+    """Area under the ROC curve of ``scores`` ranking ``positives`` first (ties count half).
+
+    Args:
+        scores: (N,) floats; higher should mean positive.
+        positives: (N,) bool labels.
+
+    Returns:
+        In [0, 1], or None when one class is empty.
+    """
+    s = np.asarray(scores, dtype=np.float64)
+    y = np.asarray(positives, dtype=bool)
+    n_pos, n_neg = int(y.sum()), int((~y).sum())
+    if n_pos == 0 or n_neg == 0:
+        return None
+    order = np.argsort(s, kind="mergesort")
+    ranks = np.empty(len(s), dtype=np.float64)
+    sorted_s = s[order]
+    i = 0
+    while i < len(s):  # average ranks over ties
+        j = i
+        while j + 1 < len(s) and sorted_s[j + 1] == sorted_s[i]:
+            j += 1
+        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
+        i = j + 1
+    return float((ranks[y].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))

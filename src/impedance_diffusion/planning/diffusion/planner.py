@@ -10,6 +10,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -26,7 +27,14 @@ from impedance_diffusion.planning.diffusion.extract import (
 )
 from impedance_diffusion.planning.diffusion.masks import TRAJECTORY_CHANNEL, endpoint_blobs
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel, sampler_defaults
-from impedance_diffusion.planning.diffusion.sampler import make_scheduler, sample_masks, scheduler_name
+from impedance_diffusion.planning.diffusion.sampler import (
+    candidate_generators,
+    make_scheduler,
+    sample_masks,
+    scheduler_name,
+)
+from impedance_diffusion.planning.seeding import stable_seed
+from impedance_diffusion.planning.validity import PlanValidity, ValidityConfig, judge, route_min_probability
 
 logger = logging.getLogger(__name__)
 
@@ -88,9 +96,16 @@ class DiffusionPlanner:
         extraction: probability map -> path settings.
         pixels_to_metres: optional callable mapping (N, 2) input-image pixels ``(u, v)`` to (N, 2) metres
             ``(x, y)``; when given, ``Plan.path_m`` is filled.
+        validity: how candidates are judged, the candidate budget and the fallback (defaults when None).
+
+    Seeding: every query is keyed by a stable digest of its image, start and goal
+    (:func:`~impedance_diffusion.planning.diffusion.sampler.stable_seed`), and candidate ``j`` draws its noise
+    from a generator seeded by ``(sampler.seed, key, j)``: a query plans the same alone, in a batch, at any
+    batch position, and from ``impdiff plan`` on the same image and pixels.
     """
 
     name = "diffusion"
+    accepts_occupancy = True
 
     def __init__(
         self,
@@ -98,11 +113,13 @@ class DiffusionPlanner:
         sampler: SamplerConfig | None = None,
         extraction: ExtractionConfig | None = None,
         pixels_to_metres: PixelsToMetres | None = None,
+        validity: ValidityConfig | None = None,
     ) -> None:
         self.model = model.eval()
         self.sampler = sampler or SamplerConfig()
         self.extraction = extraction or ExtractionConfig()
         self.pixels_to_metres = pixels_to_metres
+        self.validity = validity or ValidityConfig()
         make_scheduler(model.config, self.sampler)  # fail now on steps > T
 
     @property
@@ -127,23 +144,40 @@ class DiffusionPlanner:
         model = TopViewDiffusionModel.from_pretrained(path, device=device)
         return cls(model, sampler or sampler_defaults(path), extraction, pixels_to_metres)
 
-    def plan(self, image: np.ndarray, start_px: tuple[float, float], goal_px: tuple[float, float]) -> Plan:
+    def plan(
+        self,
+        image: np.ndarray,
+        start_px: tuple[float, float],
+        goal_px: tuple[float, float],
+        *,
+        occupancy: np.ndarray | None = None,
+    ) -> Plan:
         """Plan on one image; see :meth:`plan_batch` (``plan(x, s, g) == plan_batch([x], [s], [g])[0]``)."""
-        return self.plan_batch([image], [start_px], [goal_px])[0]
+        return self.plan_batch([image], [start_px], [goal_px], occupancies=[occupancy])[0]
 
     def plan_batch(
         self,
         images: Sequence[np.ndarray],
         starts: Sequence[tuple[float, float]],
         goals: Sequence[tuple[float, float]],
+        occupancies: Sequence[np.ndarray | None] | None = None,
     ) -> list[Plan]:
         """Plan several queries, batching queries x candidates through the network.
+
+        Each candidate is judged (:func:`~impedance_diffusion.planning.validity.judge`): the minimum path
+        probability along its route and, where the query has an occupancy estimate, an exact segment-cell
+        collision check. The best-scoring valid candidate is kept; while a query has none, further rounds of
+        ``num_candidates`` are sampled up to ``validity.max_candidates``. With none valid the plan carries
+        ``valid=False`` and a ``failure_reason`` (or, with ``validity.fallback="astar"`` and an occupancy, is
+        A* on that occupancy, labelled ``planner="astar"``, ``info["fallback"]="astar"``).
 
         Args:
             images: Q images (H, W, 3) uint8 of any size (greyscale, RGBA, 16-bit and float in [0, 1]
                 are converted).
             starts: Q start points ``(u, v)`` in input-image pixels.
             goals: Q goal points ``(u, v)`` in input-image pixels.
+            occupancies: optional Q occupancy estimates, each None or (H, W) bool at the input image's
+                resolution (True = blocked, inflated by the clearance the path needs).
 
         Returns:
             Q plans; ``path_px`` in input pixels, ``probability`` the (H, W) map at the input resolution,
@@ -156,6 +190,9 @@ class DiffusionPlanner:
             raise InputError(f"got {len(images)} images, {len(starts)} starts and {len(goals)} goals")
         if len(images) == 0:
             return []
+        occupancies = [None] * len(images) if occupancies is None else list(occupancies)
+        if len(occupancies) != len(images):
+            raise InputError(f"got {len(images)} images and {len(occupancies)} occupancy grids")
         t0 = time.perf_counter()
         cfg = self.model.config
         size = cfg.sample_size
@@ -182,30 +219,44 @@ class DiffusionPlanner:
             * 2.0
             - 1.0
         )
-        masks = self._sample(img_t, ends_t)  # (Q, K, 3, S, S)
+        occ = [_check_occupancy(o, wh) for o, wh in zip(occupancies, sizes_wh, strict=True)]
+        keys = [stable_seed(im, s, g) for im, s, g in zip(rgb, s_in, g_in, strict=True)]
+        q = len(rgb)
+        cands: list[list[ExtractedPath]] = [[] for _ in range(q)]
+        probs: list[list[np.ndarray]] = [[] for _ in range(q)]
+        verdicts: list[list[PlanValidity]] = [[] for _ in range(q)]
+        budget = max(self.validity.max_candidates, self.sampler.num_candidates)
+        pending, first = list(range(q)), 0
+        while pending:
+            count = min(self.sampler.num_candidates, budget - first)
+            masks = self._sample(img_t[pending], ends_t[pending], [keys[i] for i in pending], first, count)
+            for row, i in enumerate(pending):
+                for m in masks[row]:
+                    p = probability_from_x0(m[TRAJECTORY_CHANNEL].numpy(), self.extraction.eps)
+                    c = extract_path(p, s_model[i], g_model[i], self.extraction)
+                    path_in = _scale_uv(c.path_px, (size, size), sizes_wh[i])
+                    path_in[0], path_in[-1] = s_in[i], g_in[i]
+                    cands[i].append(c)
+                    probs[i].append(p)
+                    verdicts[i].append(
+                        judge(path_in, route_min_probability(p, c.route_px), occ[i], self.validity)
+                    )
+            first += count
+            pending = [i for i in pending if not any(v.valid for v in verdicts[i]) and first < budget]
         elapsed_ms = (time.perf_counter() - t0) * 1000.0
 
         plans = []
-        for i in range(len(rgb)):
-            t1 = time.perf_counter()
-            probs = [
-                probability_from_x0(m[TRAJECTORY_CHANNEL].numpy(), self.extraction.eps) for m in masks[i]
-            ]
-            cands: list[ExtractedPath] = [
-                extract_path(p, s_model[i], g_model[i], self.extraction) for p in probs
-            ]
-            best = select_best(cands)
-            plans.append(
-                self._to_plan(
-                    cands,
-                    best,
-                    probs[best],
-                    sizes_wh[i],
-                    s_in[i],
-                    g_in[i],
-                    elapsed_ms / len(rgb) + (time.perf_counter() - t1) * 1000.0,
-                )
+        for i in range(q):
+            valid = [j for j, v in enumerate(verdicts[i]) if v.valid]
+            pool = valid or list(range(len(cands[i])))
+            best = pool[select_best([cands[i][j] for j in pool])]
+            plan = self._to_plan(
+                cands[i], best, probs[i][best], sizes_wh[i], s_in[i], g_in[i], elapsed_ms / q
             )
+            plan = _with_validity(plan, verdicts[i], best, keys[i])
+            if not plan.valid and self.validity.fallback == "astar" and occ[i] is not None:
+                plan = _astar_fallback(plan, occ[i], s_in[i], g_in[i], self.pixels_to_metres)
+            plans.append(plan)
         return plans
 
     def _image_tensor(self, rgb: np.ndarray) -> torch.Tensor:
@@ -214,15 +265,24 @@ class DiffusionPlanner:
             rgb = np.asarray(Image.fromarray(rgb).resize((size, size), Image.Resampling.BILINEAR))
         return torch.from_numpy(rgb.astype(np.float32) / 127.5 - 1.0).permute(2, 0, 1)
 
-    def _sample(self, images: torch.Tensor, endpoints: torch.Tensor) -> torch.Tensor:
-        generator = torch.Generator().manual_seed(self.sampler.seed)
-        per_chunk = max(1, self.sampler.max_batch_size // self.sampler.num_candidates)
-        chunks = [
-            sample_masks(
-                self.model, images[i : i + per_chunk], endpoints[i : i + per_chunk], self.sampler, generator
+    def _sample(
+        self, images: torch.Tensor, endpoints: torch.Tensor, keys: Sequence[int], first: int, count: int
+    ) -> torch.Tensor:
+        """(Q, count, 3, S, S) masks: candidates ``first .. first + count - 1`` of each keyed query."""
+        sampler = replace(self.sampler, num_candidates=count)
+        per_chunk = max(1, self.sampler.max_batch_size // count)
+        chunks = []
+        for i in range(0, len(images), per_chunk):
+            generators = [
+                g
+                for key in keys[i : i + per_chunk]
+                for g in candidate_generators(sampler.seed, key, first, count)
+            ]
+            chunks.append(
+                sample_masks(
+                    self.model, images[i : i + per_chunk], endpoints[i : i + per_chunk], sampler, generators
+                )
             )
-            for i in range(0, len(images), per_chunk)
-        ]
         return torch.cat(chunks)
 
     def _to_plan(
@@ -265,3 +325,63 @@ class DiffusionPlanner:
             probability=np.clip(prob, 0.0, 1.0).astype(np.float32),
             info=info,
         )
+
+
+def _check_occupancy(occupancy: np.ndarray | None, size_wh: tuple[int, int]) -> np.ndarray | None:
+    """An occupancy estimate as (H, W) bool matching its image's size, or None."""
+    if occupancy is None:
+        return None
+    occ = np.asarray(occupancy)
+    if occ.shape != (size_wh[1], size_wh[0]):
+        raise InputError(
+            f"occupancy grid of shape {occ.shape} does not match the {size_wh[0]}x{size_wh[1]} image"
+        )
+    return occ.astype(bool)
+
+
+def _with_validity(plan: Plan, verdicts: list[PlanValidity], best: int, key: int) -> Plan:
+    """``plan`` with the chosen candidate's verdict in ``valid``/``failure_reason`` and the verdicts in ``info``."""
+    chosen = verdicts[best]
+    reason = None
+    if not chosen.valid:
+        reason = f"no valid candidate among {len(verdicts)}: {chosen.failure_reason}"
+    info = {
+        **plan.info,
+        "query_key": f"{key:016x}",
+        "num_candidates_tried": len(verdicts),
+        "candidate_valid": [v.valid for v in verdicts],
+        "min_probability": round(chosen.min_probability, 6),
+        "collides": chosen.collides,
+    }
+    return replace(plan, valid=chosen.valid, failure_reason=reason, info=info)
+
+
+def _astar_fallback(
+    plan: Plan, occupancy: np.ndarray, start: np.ndarray, goal: np.ndarray, to_m: PixelsToMetres | None
+) -> Plan:
+    """A* on the occupancy estimate in place of an invalid diffusion plan (labelled ``planner="astar"``)."""
+    from impedance_diffusion.planning.astar import AStarPlanner
+
+    try:
+        fallback = AStarPlanner().plan_on_grid(occupancy, tuple(start), tuple(goal), to_m)
+    except InputError as exc:
+        reason = f"{plan.failure_reason}; A* fallback: {exc}"
+        return replace(plan, failure_reason=reason, info={**plan.info, "fallback": "astar"})
+    path_px = np.array(fallback.path_px, dtype=np.float64)
+    path_px[0], path_px[-1] = start, goal
+    path_m = None if to_m is None else np.asarray(to_m(path_px), dtype=float)
+    info = {
+        **plan.info,
+        **fallback.info,
+        "fallback": "astar",
+        "diffusion_failure_reason": plan.failure_reason,
+    }
+    return replace(
+        fallback,
+        path_px=path_px,
+        path_m=path_m,
+        inference_ms=plan.inference_ms + fallback.inference_ms,
+        info=info,
+        valid=True,
+        failure_reason=None,
+    )

@@ -7,6 +7,7 @@ them to the network and to the known start/goal channels is :func:`sample_masks`
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler, SchedulerMixin
@@ -15,6 +16,7 @@ from impedance_diffusion.errors import field_error
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
 from impedance_diffusion.planning.diffusion.masks import GOAL_CHANNEL, START_CHANNEL
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
+from impedance_diffusion.planning.seeding import stable_seed
 
 logger = logging.getLogger(__name__)
 
@@ -80,7 +82,7 @@ def sample_masks(
     images: torch.Tensor,
     endpoints: torch.Tensor,
     sampler: SamplerConfig,
-    generator: torch.Generator,
+    generator: torch.Generator | Sequence[torch.Generator],
 ) -> torch.Tensor:
     """Denoise K candidate masks per query, inpainting the known start and goal channels.
 
@@ -100,7 +102,9 @@ def sample_masks(
         images: (Q, 3, S, S) RGB images in [-1, 1].
         endpoints: (Q, 2, S, S) clean start and goal blobs in [-1, 1].
         sampler: scheduler, steps, candidates K, DDIM eta, inpainting switch.
-        generator: CPU ``torch.Generator`` drawing all noise (same state, same output).
+        generator: one CPU ``torch.Generator`` drawing all noise (same state, same output), or Q*K of them,
+            one per candidate (query-major), each drawing only its candidate's noise: then a candidate's mask
+            does not depend on which other queries share the batch (see :func:`candidate_generators`).
 
     Returns:
         (Q, K, 3, S, S) final masks in [-1, 1], on the CPU; candidates of one query are contiguous.
@@ -121,7 +125,13 @@ def sample_masks(
     is_known[:, [START_CHANNEL, GOAL_CHANNEL]] = True
     cond = ends.to(device) if cfg.endpoint_condition else None
 
-    noise = torch.randn(q * k, 3, s, s, generator=generator)  # x_T, also the known channels' noise
+    if isinstance(generator, torch.Generator):
+        noise = torch.randn(q * k, 3, s, s, generator=generator)  # x_T, also the known channels' noise
+    else:
+        generator = list(generator)
+        if len(generator) != q * k:
+            raise ValueError(f"sample_masks: {len(generator)} generators for {q * k} candidates")
+        noise = torch.cat([torch.randn(1, 3, s, s, generator=g) for g in generator])
     x = noise.clone()
     if sampler.inpaint:
         x = torch.where(is_known, noise_to_level(train_sched, known, noise, timesteps[0]), x)
@@ -135,6 +145,18 @@ def sample_masks(
         if sampler.inpaint:
             x = torch.where(is_known, noise_to_level(train_sched, known, noise, t_prev), x)
     return x.clamp(-1.0, 1.0).reshape(q, k, 3, s, s)
+
+
+def candidate_generators(seed: int, query_key: int, first: int, count: int) -> list[torch.Generator]:
+    """CPU generators of candidates ``first .. first + count - 1`` of one query.
+
+    Candidate ``j`` of the query keyed ``query_key`` is seeded from ``(seed, query_key, j)`` alone, so a query
+    samples the same candidates alone, in any batch and at any batch position, and the extra candidates of
+    an adaptive round continue the sequence.
+    """
+    return [
+        torch.Generator().manual_seed(stable_seed(seed, query_key, j)) for j in range(first, first + count)
+    ]
 
 
 def scheduler_name(sampler: SamplerConfig) -> str:

@@ -1,0 +1,159 @@
+"""Plan validity: is a candidate path one the planner can stand behind?
+
+Two tests, both in the pixels of the image the planner was given:
+
+* the **minimum probability** along the candidate's route: a learned planner's route is extracted from its
+  own path-probability map, and extraction always joins start and goal; where the map has a gap (the model
+  found no way round a wall) the route crosses pixels the model itself rated off-path, so a low minimum
+  means "no way found";
+* an **exact segment-cell collision check** against an occupancy estimate (a scenario's inflated occupancy,
+  a benchmark grid, the perceived free space): every grid cell each path segment touches
+  (:func:`segment_cells`, a closed-set supercover traversal, not point sampling) must be free, so a wall one
+  cell thick is never jumped over.
+
+Pixel convention (``planning.base``): pixel ``(u, v)`` = (column, row) has its centre at integer coordinates;
+cell ``[row, col]`` covers ``u`` in ``[col - 0.5, col + 0.5]`` and ``v`` in ``[row - 0.5, row + 0.5]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from impedance_diffusion.errors import ImpedanceDiffusionError, InputError
+from impedance_diffusion.validation import check_choice, check_int, check_optional, check_range
+
+FALLBACKS = ("astar",)
+#: Chosen on the validation split (docs/benchmarks.md): the smallest minimum route probability of a valid plan.
+DEFAULT_MIN_PROBABILITY = 0.05
+
+
+class InvalidPlanError(ImpedanceDiffusionError):
+    """A plan marked invalid (``Plan.valid`` False) was about to be flown."""
+
+
+@dataclass(frozen=True)
+class ValidityConfig:
+    """How candidates are judged and how many may be sampled.
+
+    Attributes:
+        min_probability: a candidate whose route passes a pixel of probability below this is invalid
+            (0 disables the test); in [0, 1).
+        max_candidates: budget of candidates per query; when none of the first ``num_candidates`` is valid,
+            more are sampled (in rounds of ``num_candidates``) until one is valid or this many were tried.
+        fallback: ``"astar"``: when no candidate is valid and an occupancy estimate exists, the plan is A* on
+            it (labelled ``planner = "astar"``, ``info["fallback"] = "astar"``); None: the plan stays invalid.
+    """
+
+    min_probability: float = DEFAULT_MIN_PROBABILITY
+    max_candidates: int = 8
+    fallback: str | None = None
+
+    def __post_init__(self) -> None:
+        src = "ValidityConfig"
+        check_range(src, "min_probability", self.min_probability, 0.0, 1.0, high_open=True)
+        check_int(src, "max_candidates", self.max_candidates, 1, 256)
+        check_optional(check_choice, src, "fallback", self.fallback, FALLBACKS)
+
+
+@dataclass(frozen=True)
+class PlanValidity:
+    """Verdict on one candidate path.
+
+    Attributes:
+        valid: True when every test passed.
+        failure_reason: None when valid, else a one-line reason.
+        min_probability: smallest path probability along the route, in [0, 1] (1 for exact planners).
+        collides: True / False from the segment-cell check, None when no occupancy was given.
+    """
+
+    valid: bool
+    failure_reason: str | None
+    min_probability: float
+    collides: bool | None
+
+
+def segment_cells(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Every grid cell the closed segment ``p0``-``p1`` touches (supercover, corners and edges included).
+
+    Args:
+        p0: (2,) start ``(u, v)`` in pixels.
+        p1: (2,) end ``(u, v)`` in pixels.
+
+    Returns:
+        (M, 2) int64 cells ``(row, col)``, possibly outside any particular grid; M >= 1.
+    """
+    x0, y0 = float(p0[0]) + 0.5, float(p0[1]) + 0.5  # cell c spans [c, c + 1] in these coordinates
+    x1, y1 = float(p1[0]) + 0.5, float(p1[1]) + 0.5
+    if not np.all(np.isfinite([x0, y0, x1, y1])):
+        raise InputError("segment end points must be finite")
+    xmin, xmax = min(x0, x1), max(x0, x1)
+    cells = []
+    for col in range(int(np.ceil(xmin - 1.0)), int(np.floor(xmax)) + 1):
+        lo, hi = max(float(col), xmin), min(float(col + 1), xmax)
+        if x1 == x0:
+            ya, yb = y0, y1
+        else:
+            ya = y0 + (lo - x0) * (y1 - y0) / (x1 - x0)
+            yb = y0 + (hi - x0) * (y1 - y0) / (x1 - x0)
+        ylo, yhi = min(ya, yb), max(ya, yb)
+        for row in range(int(np.ceil(ylo - 1.0)), int(np.floor(yhi)) + 1):
+            cells.append((row, col))
+    return np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+
+
+def path_cells(path_px: np.ndarray) -> np.ndarray:
+    """(M, 2) unique cells ``(row, col)`` touched by an (N, 2) polyline in pixels (N >= 1)."""
+    pts = np.asarray(path_px, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        raise InputError("path has no points")
+    if len(pts) == 1:
+        pts = np.stack([pts[0], pts[0]])
+    return np.unique(
+        np.concatenate([segment_cells(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True)]), axis=0
+    )
+
+
+def path_collides(path_px: np.ndarray, occupied: np.ndarray) -> bool:
+    """True when the polyline touches a blocked cell of ``occupied`` (H, W) bool, or leaves the grid."""
+    occ = np.asarray(occupied, dtype=bool)
+    if occ.ndim != 2:
+        raise InputError(f"occupancy must be a 2-D grid, got shape {occ.shape}")
+    cells = path_cells(path_px)
+    inside = (
+        (cells[:, 0] >= 0) & (cells[:, 0] < occ.shape[0]) & (cells[:, 1] >= 0) & (cells[:, 1] < occ.shape[1])
+    )
+    if not inside.all():
+        return True
+    return bool(occ[cells[:, 0], cells[:, 1]].any())
+
+
+def route_min_probability(probability: np.ndarray, route_px: np.ndarray) -> float:
+    """Smallest value of an (H, W) probability map over an (M, 2) integer pixel route ``(u, v)``."""
+    route = np.asarray(route_px, dtype=np.int64).reshape(-1, 2)
+    return float(np.min(np.asarray(probability)[route[:, 1], route[:, 0]]))
+
+
+def judge(
+    path_px: np.ndarray, min_probability: float, occupancy: np.ndarray | None, config: ValidityConfig
+) -> PlanValidity:
+    """The verdict on one candidate.
+
+    Args:
+        path_px: (N, 2) candidate path in the occupancy grid's pixels.
+        min_probability: smallest probability along its route (1 for exact planners).
+        occupancy: (H, W) bool occupancy estimate, True = blocked, or None (only the probability test).
+        config: thresholds.
+    """
+    collides = None if occupancy is None else path_collides(path_px, occupancy)
+    if collides:
+        reason = "the path crosses an occupied cell of the occupancy estimate"
+    elif min_probability < config.min_probability:
+        reason = (
+            f"the planner found no way: probability along the route falls to {min_probability:.3g} "
+            f"(< {config.min_probability:g})"
+        )
+    else:
+        reason = None
+    return PlanValidity(reason is None, reason, float(min_probability), collides)
