@@ -114,7 +114,9 @@ class ControllerConfig:
     formation: FormationConfig = field(default_factory=FormationConfig)
     obstacle_impedance: ObstacleImpedanceConfig = field(
         default_factory=lambda: ObstacleImpedanceConfig(
-            horizon_s=DEFAULT_DEFLECTION_HORIZON_S, min_clearance_m=DEFAULT_MIN_CLEARANCE_M
+            horizon_s=DEFAULT_DEFLECTION_HORIZON_S,
+            min_clearance_m=DEFAULT_MIN_CLEARANCE_M,
+            cap_at_penetration=True,
         )
     )
     human_hysteresis: HysteresisConfig = field(default_factory=HysteresisConfig)

@@ -14,6 +14,12 @@ nearest footprint point, see :mod:`~impedance_diffusion.world.obstacle_field`):
 few millimetres (e.g. human, delta = 0.5 m: 7 mm). ``horizon_s`` replaces ``h``: ``u`` is then the distance
 the virtual mass travels from rest under ``F_n`` in ``horizon_s`` (a gain of ``(horizon_s / dt)^2``).
 
+``cap_at_penetration`` (beyond the paper; on in the swarm controller's default config) limits each pair's ``|u|`` to its penetration
+``delta``: a target is never pushed past the edge of the deflection region. At rest ``|u| = 0.5 k h^2 / m
+delta`` is well under ``delta`` for Table I, so the cap only cuts the spikes of the ``delta''`` difference when
+the target jumps (a leader yielding to a walker moves its setpoint by centimetres in one step, which the
+second difference turns into metres).
+
 ``unilateral`` (default True) clips ``F_n`` at 0: a virtual contact can push a follower away but never pull it
 towards the obstacle, which the damping term would otherwise do while the follower leaves the region. The
 paper is silent on the sign. Regions of several obstacles may overlap; their displacements add.
@@ -72,6 +78,8 @@ class ObstacleImpedanceConfig:
         escape_slide_m: a target blocked by an obstacle it is clear of is moved along the follower's tangent
             line by at most this much per step, so the follower goes around the obstacle instead of stalling
             at it (:func:`keep_clear`'s ``slide_cap_m``; 0 = off).
+        cap_at_penetration: limit each pair's displacement to its penetration ``delta`` (see the module
+            docstring).
     """
 
     horizon_s: float | None = None
@@ -80,12 +88,14 @@ class ObstacleImpedanceConfig:
     min_clearance_m: float = 0.0
     obstacle_lookahead_s: float = 0.45
     escape_slide_m: float = 0.30
+    cap_at_penetration: bool = False
 
     def __post_init__(self) -> None:
         check_choice("ObstacleImpedanceConfig", "evaluate_at", self.evaluate_at, EVALUATION_POINTS)
         if self.horizon_s is not None:
             check_fields(self, check_positive, ("horizon_s",))
         check_bool("ObstacleImpedanceConfig", "unilateral", self.unilateral)
+        check_bool("ObstacleImpedanceConfig", "cap_at_penetration", self.cap_at_penetration)
         check_fields(self, check_non_negative, ("min_clearance_m", "obstacle_lookahead_s", "escape_slide_m"))
 
 
@@ -200,6 +210,8 @@ class ObstacleImpedance:
         force = np.where(inside, force, 0.0)
         horizon = self.config.horizon_s if self.config.horizon_s is not None else dt_s
         magnitude = deflection_m(force, self.m, horizon)
+        if self.config.cap_at_penetration:
+            magnitude = np.clip(magnitude, -delta, delta)
         displacement = (magnitude[..., None] * normal).sum(axis=1)
         return DeflectionResult(displacement, np.abs(magnitude), force, inside)
 
