@@ -7,7 +7,8 @@ Every dynamic configuration of ``scenarios/paper/index.yaml`` (E7, E8 and their 
 person's walking speed set to each value, ``--runs`` seeded runs each (campaign settings: 0.5 mm pose noise,
 3 cm start jitter, ``default_rng([seed, scenario, run])``), on the plan of each planner (planned once per
 scenario on its time-0 image, which does not depend on the walking speed). Reports success and contacts per
-(planner, speed), and the follower and leader speeds near people.
+(planner, speed) (``successes``: the flight's own verdict; ``leader_reached``: the leader reached the goal, whatever
+the followers did), and the follower and leader speeds near people.
 """
 
 from __future__ import annotations
@@ -51,7 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--planners", nargs="+", default=["astar", "diffusion"])
     parser.add_argument("--out", default=None, help="write the per-run records and summary as JSON")
     parser.add_argument(
-        "--people", nargs="*", default=[], metavar="KEY=VALUE", help="PeopleConfig overrides, e.g. enabled=false"
+        "--people",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="PeopleConfig overrides, e.g. enabled=false",
     )
     args = parser.parse_args(argv)
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
@@ -92,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                             "scenario": e.scenario.name,
                             "run": k,
                             "success": m["success"],
+                            "leader_reached": m.get("leader_time_to_goal_s", m["time_to_goal_s"]) is not None,
                             "failure_reason": m["failure_reason"],
                             "collisions": m["collisions"],
                             "contact_classes": [c["obstacle_class"] for c in m["collision_events"]],
@@ -112,8 +118,11 @@ def main(argv: list[str] | None = None) -> int:
                 "speed_m_s": speed,
                 "runs": len(rows),
                 "successes": sum(r["success"] for r in rows),
+                "leader_reached": sum(r["leader_reached"] for r in rows),
                 "runs_with_contact": sum(r["collisions"] > 0 for r in rows),
-                "failures": sorted({f"{r['scenario']}:{r['failure_reason']}" for r in rows if not r["success"]}),
+                "failures": sorted(
+                    {f"{r['scenario']}:{r['failure_reason']}" for r in rows if not r["success"]}
+                ),
                 "time_to_goal_s": mean("time_to_goal_s"),
                 "follower_speed_near_human_m_s": mean("follower_speed_near_human_m_s"),
                 "leader_speed_near_human_m_s": mean("leader_speed_near_human_m_s"),

@@ -379,6 +379,13 @@ class SwarmController:
             return np.full(dist.shape[0], np.inf)
         return speed_cap_m_s(dist, self._speed_limit, self._speed_radius, self.config.people.braking_m_s2)
 
+    def _yield_cap(self, cap_m_s: float | None) -> float:
+        """Speed a yield may fly at: the class cap, raised to ``yield_speed_m_s``, within the APF limit."""
+        top = self.config.apf.max_speed_m_s
+        if cap_m_s is None or not np.isfinite(cap_m_s):
+            return top
+        return min(top, max(cap_m_s, self.config.people.yield_speed_m_s))
+
     def _back_direction(self) -> np.ndarray | None:
         """Unit (2,) vector back along the path at the current waypoint (None on a one-point path)."""
         wp, i = self.tracker.waypoints_m, self.tracker.index
@@ -411,11 +418,13 @@ class SwarmController:
                     people,
                     static_dist_m=dist[j][~self._walking],
                     static_normal=normal[j][~self._walking],
+                    max_speed_m_s=self._yield_cap(float(caps[j])),
                 )
                 self.yielding[1 + j] = yielded
                 out[j] = x + v * lead
         if np.isfinite(caps).any():
-            out = clamp_steps(out, pos[1:, :2], caps, lead)
+            yield_caps = np.array([self._yield_cap(float(c)) for c in caps])
+            out = clamp_steps(out, pos[1:, :2], np.where(self.yielding[1:], yield_caps, caps), lead)
         return out
 
     def _active(self, dist_apf: np.ndarray) -> tuple[int, str, float, float, np.ndarray]:
@@ -471,9 +480,12 @@ class SwarmController:
                 back_dir=self._back_direction(),
                 static_dist_m=dist[0][~self._walking],
                 static_normal=normal[0][~self._walking],
+                max_speed_m_s=self._yield_cap(swarm_cap),
             )
         self.yielding[0] = yielded
-        sp_xy = self.leader.update(leader[:2], desired, swarm_cap, yielding=yielded)
+        sp_xy = self.leader.update(
+            leader[:2], desired, self._yield_cap(swarm_cap) if yielded else swarm_cap, yielding=yielded
+        )
         goal_reached = bool(np.hypot(leader[0] - goal[0], leader[1] - goal[1]) <= cfg.apf.goal_tolerance_m)
         leader_sp = np.array([sp_xy[0], sp_xy[1], self.altitude_m])
 

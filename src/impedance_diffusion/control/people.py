@@ -57,6 +57,8 @@ class PeopleConfig:
         follower_lead_s: a follower's target is read as the velocity ``(target - position) / follower_lead_s``
             for the yield check (the steady lag of the drone's position tracking).
         braking_m_s2: deceleration assumed by the speed cap outside a class's influence radius.
+        yield_speed_m_s: a yield may move this fast even where a class's speed limit is lower (getting out of
+            a person's way is not slowed to the approach limit).
         static_clearance_m: a yield candidate must keep this surface distance from the other (static)
             obstacles over ``static_horizon_s`` (or not come closer, if already closer).
         static_horizon_s: look-ahead of that check (tangent-line approximation of each surface).
@@ -74,6 +76,7 @@ class PeopleConfig:
     max_repulsion_m_s: float = 1.5
     follower_lead_s: float = 0.45
     braking_m_s2: float = 1.5
+    yield_speed_m_s: float = 1.0
     static_clearance_m: float = 0.15
     static_horizon_s: float = 0.5
 
@@ -89,6 +92,7 @@ class PeopleConfig:
             "max_repulsion_m_s",
             "follower_lead_s",
             "braking_m_s2",
+            "yield_speed_m_s",
             "static_clearance_m",
             "static_horizon_s",
         )
@@ -220,13 +224,18 @@ def ttc_repulsion(
 
 
 def yield_candidates(
-    desired_m_s: np.ndarray, back_dir: np.ndarray | None, away_dirs: np.ndarray | None = None
+    desired_m_s: np.ndarray,
+    back_dir: np.ndarray | None,
+    away_dirs: np.ndarray | None = None,
+    side_dirs: np.ndarray | None = None,
 ) -> np.ndarray:
     """(K, 2) velocities tried when the desired one is unsafe, the desired velocity first.
 
     Slower versions of it (3/4, 1/2, 1/4), turns of +-30, +-60 and +-90 degrees at full and half speed,
     hovering, backing off along ``back_dir`` (a unit vector, e.g. back along the path) at 0.2-0.6 m/s, and
-    stepping aside along each of the (P, 2) unit ``away_dirs`` (away from each walker) at 0.3-0.9 m/s.
+    moving along each of the (P, 2) unit ``away_dirs`` (away from each walker) at 0.3-0.9 m/s, and stepping
+    out of each walker's lane along the (P, 2) unit ``side_dirs`` (perpendicular to its walk, on the drone's
+    side) at 0.3-1.2 m/s.
     """
     v = np.asarray(desired_m_s, float)[:2]
     out = [v * s for s in (1.0, 0.75, 0.5, 0.25)]
@@ -241,6 +250,9 @@ def yield_candidates(
     if away_dirs is not None:
         for d in np.asarray(away_dirs, float).reshape(-1, 2):
             out += [d * s for s in (0.3, 0.6, 0.9)]
+    if side_dirs is not None:
+        for d in np.asarray(side_dirs, float).reshape(-1, 2):
+            out += [d * s for s in (0.3, 0.6, 0.9, 1.2)]
     return np.array(out)
 
 
@@ -255,6 +267,7 @@ def choose_safe_velocity(
     candidates_m_s: np.ndarray | None = None,
     static_dist_m: np.ndarray | None = None,
     static_normal: np.ndarray | None = None,
+    max_speed_m_s: float | None = None,
 ) -> tuple[np.ndarray, bool]:
     """The yield decision for one drone: the desired (2,) velocity if safe, else the best safe candidate.
 
@@ -273,6 +286,8 @@ def choose_safe_velocity(
         static_dist_m, static_normal: (S,) surface distances and (S, 2) outward normals of the static
             obstacles at the drone: a yield candidate that would bring it within ``static_clearance_m`` of one
             of them in ``static_horizon_s`` is refused (the desired velocity is the planner's business).
+        max_speed_m_s: candidates other than the desired one are scaled down to this speed before the check
+            (the speed they will actually be flown at).
 
     Returns:
         ``(velocity, yielded)``: the chosen (2,) velocity and whether it differs from the desired one.
@@ -284,9 +299,17 @@ def choose_safe_velocity(
     if candidates_m_s is None:
         away = points[0][None, :] - np.asarray(person_xy_m, float).reshape(-1, 2)
         away /= np.maximum(np.hypot(away[:, 0], away[:, 1]), 1e-9)[:, None]
-        cands = yield_candidates(desired, back_dir, away)
+        walk = np.asarray(person_vel_m_s, float).reshape(-1, 2)
+        side = np.stack([-walk[:, 1], walk[:, 0]], axis=1)
+        side /= np.maximum(np.hypot(side[:, 0], side[:, 1]), 1e-9)[:, None]
+        side *= np.where((side * away).sum(axis=1) >= 0, 1.0, -1.0)[:, None]
+        cands = yield_candidates(desired, back_dir, away, side)
     else:
         cands = np.asarray(candidates_m_s, float)
+    if max_speed_m_s is not None:
+        speed = np.hypot(cands[1:, 0], cands[1:, 1])
+        cands = cands.copy()
+        cands[1:] *= np.minimum(1.0, max_speed_m_s / np.maximum(speed, 1e-9))[:, None]
     vel = np.broadcast_to(cands[:, None, :], (cands.shape[0], points.shape[0], 2))
     sep = predicted_separation_m(points, vel, person_xy_m, person_vel_m_s, person_radius_m, config.horizon_s)
     now = np.hypot(*(points[:, None, :] - np.asarray(person_xy_m, float)[None]).transpose(2, 0, 1))
