@@ -104,7 +104,7 @@ class FlightConfig:
     animation_fps: int = 12
     require_formation: bool = True
     slot_tolerance_m: float = 0.15
-    settle_time_s: float = 8.0
+    settle_time_s: float = 15.0
     stall_speed_m_s: float = 0.05
     stall_time_s: float = 1.5
 
