@@ -45,9 +45,15 @@ from impedance_diffusion.planning.scenario_planning import (
     planner_image_size_px,
     scenario_camera,
 )
+from impedance_diffusion.planning.validity import (
+    InvalidPlanError,
+    ValidityConfig,
+    occupancy_estimate,
+    plan_with_occupancy,
+)
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.sim.simulator import SimulatedBackend
-from impedance_diffusion.validation import check_choice, check_int
+from impedance_diffusion.validation import check_bool, check_choice, check_int
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
 from impedance_diffusion.world.rectify import RectifiedView, check_camera_covers, rectify_to_topview
 from impedance_diffusion.world.render import render_topview
@@ -84,6 +90,8 @@ class MissionConfig:
         checkpoint: diffusion checkpoint folder; None = the shipped one. Diffusion only.
         sampler: diffusion sampler settings; None = the checkpoint's defaults. Diffusion only.
         perception_image_px: side of the square top view given to the scene reader, pixels.
+        validity: the diffusion planner's validity settings (``fallback="astar"``); None = its defaults.
+        allow_invalid: fly a plan the planner marked invalid (by default such a mission stops before flying).
     """
 
     planner: str = "diffusion"
@@ -93,6 +101,8 @@ class MissionConfig:
     checkpoint: Path | None = None
     sampler: SamplerConfig | None = None
     perception_image_px: int = DEFAULT_PERCEPTION_IMAGE_PX
+    validity: ValidityConfig | None = None
+    allow_invalid: bool = False
 
     def __post_init__(self) -> None:
         src = "mission"
@@ -114,6 +124,9 @@ class MissionConfig:
                 src, "planner", self.planner, "checkpoint and sampler apply only to the diffusion planner"
             )
         check_int(src, "perception_image_px", self.perception_image_px, 8, 4096)
+        check_bool(src, "allow_invalid", self.allow_invalid)
+        if self.validity is not None and not isinstance(self.validity, ValidityConfig):
+            raise field_error(src, "validity", self.validity, "must be a ValidityConfig or None")
 
 
 @dataclass(frozen=True)
@@ -252,7 +265,9 @@ def _perceive_world(
     return perceived
 
 
-def _plan_on_view(planner: Planner, view: RectifiedView, start_m, goal_m) -> Plan:
+def _plan_on_view(
+    planner: Planner, view: RectifiedView, start_m, goal_m, world: Scenario | None = None
+) -> Plan:
     """Plan on the rectified top view; the pixel path goes back to metres through the view's camera.
 
     Returns:
@@ -262,7 +277,10 @@ def _plan_on_view(planner: Planner, view: RectifiedView, start_m, goal_m) -> Pla
         InputError: if the planner returned fewer than two waypoints.
     """
     start_px, goal_px = view.camera.metres_to_pixels(np.array([start_m, goal_m]))
-    plan = planner.plan(view.image, tuple(start_px), tuple(goal_px))
+    occupancy = None  # the planned world's free space (perceived or tracked), for the validity check
+    if world is not None and getattr(planner, "accepts_occupancy", False):
+        occupancy = occupancy_estimate(world, view.camera)
+    plan = plan_with_occupancy(planner, view.image, tuple(start_px), tuple(goal_px), occupancy)
     path_m = view.camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
     if len(path_m) < 2:
         raise InputError(f"planner {plan.planner!r} returned fewer than two waypoints")
@@ -331,6 +349,8 @@ def run_mission(
     planner = (
         planner if planner is not None else make_planner(config.planner, config.checkpoint, config.sampler)
     )
+    if config.validity is not None and hasattr(planner, "validity"):
+        planner.validity = config.validity
     if swarm is None:
         swarm = ground_truth.swarm if ground_truth is not None else SwarmSettings()
     truth_world = None
@@ -359,10 +379,12 @@ def run_mission(
         plan = plan_on_scenario(planner, plan_world)
     else:
         view = rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
-        plan = _plan_on_view(planner, view, start, goal)
+        plan = _plan_on_view(planner, view, start, goal, plan_world)
     if out_dir is not None:
         plan_view = view or rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
         _write_mission_inputs(Path(out_dir), image, camera, arena_m, world, plan, plan_view, perception_dict)
+    if not plan.valid and not config.allow_invalid:
+        raise InvalidPlanError(f"plan invalid, not flown: {plan.failure_reason} (--allow-invalid flies it)")
     result = fly(
         world,
         plan.path_m,

@@ -108,6 +108,9 @@ def add_planner_argument(parser: argparse.ArgumentParser) -> None:
 def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str = "--seed") -> None:
     """The diffusion planner's checkpoint and sampler overrides (read by :func:`diffusion_sampler`).
 
+    Also ``--fallback astar`` (read by :func:`diffusion_validity`) and, on the verbs that fly (those with
+    ``seed_option="--sampler-seed"``), ``--allow-invalid``.
+
     Args:
         parser: the verb's parser.
         seed_option: the sampler-seed option; ``--sampler-seed`` on verbs whose ``--seed`` seeds the flight.
@@ -138,6 +141,18 @@ def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str
         default=None,
         help="sampler seed (default: the checkpoint's)",
     )
+    group.add_argument(
+        "--fallback",
+        choices=("astar",),
+        default=None,
+        help="when no candidate is valid, A* on the occupancy estimate (labelled planner astar, fallback astar)",
+    )
+    if seed_option == "--sampler-seed":  # the verbs that fly
+        group.add_argument(
+            "--allow-invalid",
+            action="store_true",
+            help="fly a plan the planner marked invalid (valid: false)",
+        )
 
 
 def diffusion_sampler(args: argparse.Namespace):
@@ -169,6 +184,30 @@ def diffusion_sampler(args: argparse.Namespace):
         raise ConfigError(f"sampler settings: {exc}") from None
 
 
+def diffusion_validity(args: argparse.Namespace):
+    """The diffusion planner's validity settings: defaults with ``--fallback`` (None when not given)."""
+    from impedance_diffusion.planning.validity import ValidityConfig
+
+    fallback = getattr(args, "fallback", None)
+    return None if fallback is None else ValidityConfig(fallback=fallback)
+
+
+def mission_validity_options(args: argparse.Namespace) -> dict[str, Any]:
+    """``MissionConfig`` keyword arguments of ``--fallback`` and ``--allow-invalid``."""
+    return {
+        "validity": diffusion_validity(args),
+        "allow_invalid": bool(getattr(args, "allow_invalid", False)),
+    }
+
+
+def _with_validity(planner, args: argparse.Namespace):
+    """``planner`` with ``--fallback`` applied when it is a planner that judges validity."""
+    validity = diffusion_validity(args)
+    if validity is not None and hasattr(planner, "validity"):
+        planner.validity = validity
+    return planner
+
+
 def diffusion_settings(args: argparse.Namespace):
     """``(checkpoint folder, sampler settings)`` for ``--planner diffusion``, ``(None, None)`` otherwise."""
     from pathlib import Path
@@ -183,16 +222,17 @@ def make_cli_planner(args: argparse.Namespace):
     from impedance_diffusion.planning.scenario_planning import make_planner
 
     checkpoint, sampler = diffusion_settings(args)
-    return make_planner(args.planner, checkpoint, sampler)
+    return _with_validity(make_planner(args.planner, checkpoint, sampler), args)
 
 
 def load_diffusion_planner(args: argparse.Namespace, pixels_to_metres=None):
     """The diffusion planner from ``--checkpoint`` with the sampler overrides given on the command line."""
     from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 
-    return DiffusionPlanner.from_pretrained(
+    planner = DiffusionPlanner.from_pretrained(
         args.checkpoint, sampler=diffusion_sampler(args), pixels_to_metres=pixels_to_metres
     )
+    return _with_validity(planner, args)
 
 
 def seeded_rng(seed: int, option: str = "--seed") -> np.random.Generator:

@@ -15,6 +15,7 @@ from impedance_diffusion.cli.common import (
     diffusion_settings,
     emit_result,
     make_cli_planner,
+    mission_validity_options,
     seeded_rng,
 )
 from impedance_diffusion.errors import ConfigError
@@ -140,6 +141,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         flight=flight,
         checkpoint=checkpoint,
         sampler=sampler,
+        **mission_validity_options(args),
     )
     backend = _flight_backend(args, scenario)
     result = run_scenario_mission(scenario, config, out_dir=args.out, rng=rng, backend=backend)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_dir
@@ -18,7 +19,7 @@ from impedance_diffusion.cli.common import (
     parse_pixel,
     read_image,
 )
-from impedance_diffusion.errors import ConfigError
+from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.planning.metrics import compute_path_metrics
 from impedance_diffusion.planning.outputs import write_plan_outputs
 from impedance_diffusion.planning.scenario_planning import plan_on_scenario, planner_view, reference_plan
@@ -48,7 +49,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
         planner = make_cli_planner(args)
         plan = plan_on_scenario(planner, scenario)
         image, _ = planner_view(planner, scenario)
-        reference = reference_plan(scenario).path_m
+        try:
+            reference = reference_plan(scenario).path_m
+        except InputError:  # no A* path (a walled-off goal): no length ratio
+            reference = None
         metrics = compute_path_metrics(
             plan.path_m, scenario.goal_m, scenario.clearance_fn(), reference
         ).to_dict()
@@ -71,4 +75,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"wrote {Path(args.out) / 'path.csv'}, overlay.png, plan.json "
         f"({summary['num_waypoints']} waypoints, {plan.inference_ms:.0f} ms)",
     )
+    if not plan.valid:
+        print(f"impdiff: plan invalid: {plan.failure_reason}", file=sys.stderr)
+        return 1
     return 0

@@ -26,6 +26,7 @@ from impedance_diffusion.cli.common import (
     emit_result,
     make_retriever,
     make_scene_reader,
+    mission_validity_options,
     parse_camera_and_arena,
     parse_pixel,
     read_image,
@@ -185,6 +186,7 @@ def run_image_mission(
         flight=FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation),
         checkpoint=checkpoint,
         sampler=sampler,
+        **mission_validity_options(args),
     )
     reader = make_scene_reader(args) if hasattr(args, "model_id") else None
     retriever = make_retriever(args) if hasattr(args, "database") else None

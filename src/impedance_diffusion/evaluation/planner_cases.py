@@ -21,6 +21,7 @@ from impedance_diffusion.planning.benchmarks import list_movingai_maps, read_mov
 from impedance_diffusion.planning.metrics import DEFAULT_SPACING_M
 from impedance_diffusion.planning.scenario_planning import reference_plan, scenario_camera, start_goal_px
 from impedance_diffusion.planning.seeding import stable_seed
+from impedance_diffusion.planning.validity import occupancy_estimate
 from impedance_diffusion.validation import check_int, check_optional, check_positive
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
@@ -51,6 +52,8 @@ class PlannerCase:
         image_id: where the image comes from (split and sample index, scenario file, map and crop origin).
         spacing_m: arc-length spacing of the collision-ratio samples, metres (a tenth of a cell on grid maps,
             so that a wall one cell thick is not stepped over).
+        estimate: (H, W) bool occupancy estimate given to the planner's validity check; None: ``occupancy``
+            (scenes: :func:`~impedance_diffusion.planning.validity.occupancy_estimate`, conservative at 0.10 m).
     """
 
     name: str
@@ -67,6 +70,7 @@ class PlannerCase:
     obstacles: np.ndarray | None = None
     image_id: str = ""
     spacing_m: float = DEFAULT_SPACING_M
+    estimate: np.ndarray | None = None
 
 
 def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = None) -> list[PlannerCase]:
@@ -95,6 +99,7 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
                 clearance_fn=scenario.clearance_fn(),
                 reference_path_m=np.asarray(item["paths_m"], dtype=float),
                 obstacles=occupancy_grid(scenario, camera, 0.0),
+                estimate=occupancy_estimate(scenario, camera),
                 image_id=f"{split}/{i}",
             )
         )
@@ -130,6 +135,7 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
                 clearance_fn=scenario.clearance_fn(),
                 reference_path_m=reference_plan(scenario, labels.resolution_px, labels.inflate_m).path_m,
                 obstacles=occupancy_grid(scenario, camera, 0.0),
+                estimate=occupancy_estimate(scenario, camera),
                 image_id=str(path),
             )
         )

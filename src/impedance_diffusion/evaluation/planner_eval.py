@@ -77,7 +77,7 @@ def _plans(
                     [c.image for c in chunk],
                     [c.start_px for c in chunk],
                     [c.goal_px for c in chunk],
-                    [c.occupancy if use_occupancy else None for c in chunk],
+                    [_estimate(c) if use_occupancy else None for c in chunk],
                 )
             )
             bar.update(len(chunk))
@@ -85,6 +85,11 @@ def _plans(
         raise InputError(f"unknown planner {short_repr(planner_name)}: expected astar or diffusion")
     bar.close()
     return plans
+
+
+def _estimate(case: PlannerCase):
+    """The occupancy estimate the planner's validity check gets for ``case``."""
+    return case.estimate if case.estimate is not None else case.occupancy
 
 
 def evaluate_planner(

@@ -117,7 +117,8 @@ def overlay_image(image: np.ndarray, plan: Plan, scale: int | None = None, axes:
 def write_plan_outputs(
     out_dir: str | Path, plan: Plan, image: np.ndarray, altitude_m: float, metrics: dict[str, Any]
 ) -> dict[str, Any]:
-    """Write the three files; returns the ``plan.json`` content."""
+    """Write the three files; returns the ``plan.json`` content (``valid`` and ``failure_reason`` included: an
+    invalid plan is written too, so that it can be inspected)."""
     out = Path(out_dir)
     write_text_atomic(out / "path.csv", path_csv(plan, altitude_m))
     buffer = io.BytesIO()
@@ -125,6 +126,8 @@ def write_plan_outputs(
     write_bytes_atomic(out / "overlay.png", buffer.getvalue())
     summary = {
         "planner": plan.planner,
+        "valid": plan.valid,
+        "failure_reason": plan.failure_reason,
         "inference_ms": plan.inference_ms,
         "confidence": plan.confidence,
         "num_waypoints": len(plan.path_px),

@@ -100,7 +100,9 @@ def plan_on_scenario(planner: Planner, scenario: Scenario) -> Plan:
 
     A :class:`GeometryPlanner` (the A* policy) plans on the scenario's obstacle geometry; any other planner
     gets the top view rendered by :func:`planner_view` and its start and goal pixels, and its pixel path is
-    mapped to metres with that camera.
+    mapped to metres with that camera. A planner that judges its candidates against an occupancy estimate
+    (``accepts_occupancy``, the diffusion planner) also gets the scenario's, obstacles inflated by 0.10 m
+    (:func:`~impedance_diffusion.planning.validity.occupancy_estimate`).
 
     Returns:
         The planner's :class:`Plan` (metadata kept) with ``path_px`` in the camera's pixels and ``path_m``
@@ -108,9 +110,12 @@ def plan_on_scenario(planner: Planner, scenario: Scenario) -> Plan:
     """
     if isinstance(planner, GeometryPlanner):
         return snap_ends(planner.plan_scenario(scenario), scenario)
+    from impedance_diffusion.planning.validity import occupancy_estimate, plan_with_occupancy
+
     image, camera = planner_view(planner, scenario)
     start_px, goal_px = start_goal_px(scenario, camera)
-    plan = planner.plan(image, tuple(start_px), tuple(goal_px))
+    occupancy = occupancy_estimate(scenario, camera) if getattr(planner, "accepts_occupancy", False) else None
+    plan = plan_with_occupancy(planner, image, tuple(start_px), tuple(goal_px), occupancy)
     path_m = camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
     return snap_ends(replace(plan, path_m=path_m), scenario)
 

@@ -157,3 +157,35 @@ def judge(
     else:
         reason = None
     return PlanValidity(reason is None, reason, float(min_probability), collides)
+
+
+#: Obstacle inflation of the occupancy estimate built from a scenario, metres (drone radius plus margin).
+ESTIMATE_INFLATE_M = 0.10
+
+
+def occupancy_estimate(scenario, camera, inflate_m: float = ESTIMATE_INFLATE_M) -> np.ndarray:
+    """(H, W) bool occupancy estimate of a scenario in ``camera``'s pixels, conservative for exact checks.
+
+    A pixel is blocked when any point of it may lie within ``inflate_m`` of an obstacle (or off the arena):
+    its centre's clearance is below ``inflate_m`` plus half the pixel's diagonal. So a path that touches only
+    free cells (:func:`path_collides` False) keeps ``inflate_m`` from every obstacle everywhere along it.
+
+    Args:
+        scenario: the scene (:class:`~impedance_diffusion.world.scenario.Scenario`).
+        camera: the planning image's camera.
+        inflate_m: clearance the path needs, metres.
+    """
+    from impedance_diffusion.world.camera import local_metres_per_pixel
+    from impedance_diffusion.world.render import occupancy_grid
+
+    pixel_m = float(np.max(local_metres_per_pixel(camera)))
+    # occupancy_grid adds half a pixel side; half the diagonal needs (sqrt 2 - 1) / 2 pixel more
+    return occupancy_grid(scenario, camera, inflate_m + 0.5 * (np.sqrt(2.0) - 1.0) * pixel_m)
+
+
+def plan_with_occupancy(planner, image: np.ndarray, start_px, goal_px, occupancy: np.ndarray | None):
+    """``planner.plan(image, start_px, goal_px)``, giving it ``occupancy`` when it takes an occupancy estimate
+    (``accepts_occupancy``; the A* policy and other planners plan as before)."""
+    if occupancy is not None and getattr(planner, "accepts_occupancy", False):
+        return planner.plan(image, start_px, goal_px, occupancy=occupancy)
+    return planner.plan(image, start_px, goal_px)

@@ -364,8 +364,8 @@ def _astar_fallback(
 
     try:
         fallback = AStarPlanner().plan_on_grid(occupancy, tuple(start), tuple(goal), to_m)
-    except InputError as exc:
-        reason = f"{plan.failure_reason}; A* fallback: {exc}"
+    except InputError:
+        reason = f"{plan.failure_reason}; A* fallback: no path on the occupancy estimate either"
         return replace(plan, failure_reason=reason, info={**plan.info, "fallback": "astar"})
     path_px = np.array(fallback.path_px, dtype=np.float64)
     path_px[0], path_px[-1] = start, goal
