@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
 
-from impedance_diffusion.cli import demo, export, fly, plan, rag, run, train, world
-from impedance_diffusion.cli import eval as evaluation
 from impedance_diffusion.cli.common import RESULT_STREAM, CliParser
 from impedance_diffusion.errors import ImpedanceDiffusionError, short_repr
 
@@ -36,18 +35,38 @@ THIRD_PARTY_LOGGERS = (
     "filelock",
 )
 
-# The verb groups, in the order `impdiff --help` lists them; each module registers its own parsers.
-VERB_MODULES: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
-    world.register,
-    plan.register,
-    train.register,
-    evaluation.register,
-    run.register,
-    fly.register,
-    export.register,
-    rag.register,
-    demo.register,
-)
+# The verb groups (modules of impedance_diffusion.cli), in the order `impdiff --help` lists them; each module
+# registers its own parsers. Modules are imported when needed: only the one of the verb being run.
+VERB_GROUPS: tuple[str, ...] = ("world", "plan", "train", "eval", "run", "fly", "export", "rag", "demo")
+#: The module that registers each verb.
+VERB_MODULE_OF: dict[str, str] = {
+    "scenario": "world",
+    "data": "world",
+    "plan": "plan",
+    "train": "train",
+    "eval": "eval",
+    "run": "run",
+    "fly": "fly",
+    "campaign": "fly",
+    "export": "export",
+    "rag": "rag",
+    "perceive": "rag",
+    "demo": "demo",
+}
+
+
+def verb_register(group: str) -> Callable[[argparse._SubParsersAction], None]:
+    """The ``register`` function of the verb group module ``impedance_diffusion.cli.<group>``."""
+    return importlib.import_module(f"impedance_diffusion.cli.{group}").register
+
+
+def _groups_for(argv: Sequence[str] | None) -> tuple[str, ...]:
+    """The verb groups to register: the named verb's alone when ``argv`` names a known verb, else all."""
+    if argv is not None:
+        verb = next((a for a in argv if not a.startswith("-")), None)
+        if verb in VERB_MODULE_OF:
+            return (VERB_MODULE_OF[verb],)
+    return VERB_GROUPS
 
 
 def package_version() -> str:
@@ -60,8 +79,13 @@ def package_version() -> str:
         return __version__
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser (verbs are registered by the modules that implement them)."""
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser (verbs are registered by the modules that implement them).
+
+    Args:
+        argv: the arguments to be parsed; when they name a verb, only that verb's module is imported and
+            registered (a faster start). None: every verb (the full parser, as ``--help`` shows it).
+    """
     parser = CliParser(
         prog="impdiff",
         description="ImpedanceDiffusion: plan and fly drone-swarm missions from a single top-view image.",
@@ -70,8 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"impdiff {package_version()}")
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB")
-    for register in VERB_MODULES:
-        register(sub)
+    for group in _groups_for(argv):
+        verb_register(group)(sub)
     return parser
 
 
@@ -128,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bad is not None:
         print(f"impdiff: error: {bad}", file=sys.stderr)
         return 2
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     verbose, quiet = getattr(args, "verbose", False), getattr(args, "quiet", False)
     if verbose and quiet:

@@ -20,10 +20,6 @@ from impedance_diffusion.cli.common import (
     read_image,
 )
 from impedance_diffusion.errors import ConfigError, InputError
-from impedance_diffusion.planning.metrics import compute_path_metrics
-from impedance_diffusion.planning.outputs import write_plan_outputs
-from impedance_diffusion.planning.scenario_planning import plan_on_scenario, planner_view, reference_plan
-from impedance_diffusion.world.scenario_io import load_scenario
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,20 +28,105 @@ def register(sub: argparse._SubParsersAction) -> None:
     source = plan.add_mutually_exclusive_group(required=True)
     source.add_argument("--scenario", help="scenario YAML")
     source.add_argument("--image", help="top-view image (diffusion planner only)")
-    plan.add_argument("--start", help="start pixel u,v (with --image)")
-    plan.add_argument("--goal", help="goal pixel u,v (with --image)")
+    plan.add_argument(
+        "--start",
+        action="append",
+        help="start pixel u,v (with --image); repeat with --goal for several queries on one loaded model",
+    )
+    plan.add_argument(
+        "--goal", action="append", help="goal pixel u,v (with --image); the i-th --goal pairs with the i-th --start"
+    )
     plan.add_argument("--camera", help="with --image: 'ortho:WIDTH_M,HEIGHT_M' to also write metres")
     add_planner_argument(plan)
     plan.add_argument("--out", required=True, help="output folder (path.csv, overlay.png, plan.json)")
     add_json_flag(plan)
     add_diffusion_arguments(plan)
+    add_runtime_arguments(plan)
     plan.set_defaults(handler=cmd_plan)
 
 
+def add_runtime_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--threads`` and ``--backend`` (how the diffusion network runs)."""
+    group = parser.add_argument_group("inference runtime")
+    group.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="CPU threads for the network (default: OMP_NUM_THREADS, else at most 2 and no more than the cores "
+        "left free by the current load; use 1 when several processes share the machine)",
+    )
+    group.add_argument(
+        "--backend",
+        choices=("auto", "torch", "onnx"),
+        default="auto",
+        help="network backend: ONNX Runtime (the [onnx] extra) when installed, else torch",
+    )
+
+
+def _runtime(args: argparse.Namespace):
+    from impedance_diffusion.planning.diffusion.runtime import RuntimeConfig, apply_threads, default_threads
+
+    runtime = RuntimeConfig(threads=args.threads, backend=args.backend)
+    apply_threads(runtime.threads or default_threads())
+    return runtime
+
+
+def _pairs(args: argparse.Namespace, image) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    starts, goals = args.start or [None], args.goal or [None]
+    if len(starts) != len(goals):
+        raise ConfigError(f"got {len(starts)} --start and {len(goals)} --goal: give them in pairs")
+    pairs = []
+    for s_text, g_text in zip(starts, goals, strict=True):
+        start, goal = parse_pixel(s_text, "start"), parse_pixel(g_text, "goal")
+        check_start_goal_px(start, goal, image)
+        pairs.append((start, goal))
+    return pairs
+
+
+def _plan_many(args: argparse.Namespace, image, pairs, camera) -> int:
+    """Several ``--start/--goal`` pairs on one loaded model: ``OUT/pair_000/``, ... and ``OUT/plans.json``."""
+    from impedance_diffusion.atomic_io import write_json_atomic
+    from impedance_diffusion.planning.outputs import write_plan_outputs
+
+    planner = load_diffusion_planner(args, camera.pixels_to_metres if camera else None)
+    planner.use_runtime(_runtime(args))
+    results, invalid = [], 0
+    for i, (start, goal) in enumerate(pairs):
+        plan = planner.plan(image, start, goal)
+        out = Path(args.out) / f"pair_{i:03d}"
+        prepare_output_dir(out, "--out folder")
+        summary = write_plan_outputs(out, plan, image, 1.0, {})
+        results.append({"out_dir": str(out), "start_px": list(start), "goal_px": list(goal), **summary})
+        if not plan.valid:
+            invalid += 1
+            print(f"impdiff: plan {i} invalid: {plan.failure_reason}", file=sys.stderr)
+    write_json_atomic(Path(args.out) / "plans.json", {"plans": results})
+    emit_result(
+        args,
+        {"out_dir": str(args.out), "plans": results},
+        f"wrote {len(results)} plans under {args.out} (pair_000 .. pair_{len(results) - 1:03d}, plans.json)",
+    )
+    return 1 if invalid else 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
+    # imported here, so that `impdiff plan --image` loads only what it uses
+    from impedance_diffusion.planning.outputs import write_plan_outputs
+
     prepare_output_dir(args.out, "--out folder")  # before any model is loaded
     if args.scenario is not None:
+        from impedance_diffusion.planning.metrics import compute_path_metrics
+        from impedance_diffusion.planning.scenario_planning import (
+            plan_on_scenario,
+            planner_view,
+            reference_plan,
+        )
+        from impedance_diffusion.world.scenario_io import load_scenario
+
+        if args.start or args.goal:
+            raise ConfigError("--start/--goal go with --image (a scenario has its own start and goal)")
         scenario = load_scenario(args.scenario)
+        _runtime(args)
         planner = make_cli_planner(args)
         plan = plan_on_scenario(planner, scenario)
         image, _ = planner_view(planner, scenario)
@@ -61,10 +142,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if args.planner != "diffusion":
             raise ConfigError("--planner astar needs --scenario (A* plans on the scenario's occupancy grid)")
         image = read_image(args.image)
-        start, goal = parse_pixel(args.start, "start"), parse_pixel(args.goal, "goal")
-        check_start_goal_px(start, goal, image)
+        pairs = _pairs(args, image)
         camera = parse_camera(args.camera, image)
+        if len(pairs) > 1:
+            return _plan_many(args, image, pairs, camera)
+        (start, goal), = pairs
         planner = load_diffusion_planner(args, camera.pixels_to_metres if camera else None)
+        planner.use_runtime(_runtime(args))
         plan = planner.plan(image, start, goal)
         metrics = {}
         altitude = 1.0

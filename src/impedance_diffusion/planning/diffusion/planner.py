@@ -27,6 +27,7 @@ from impedance_diffusion.planning.diffusion.extract import (
 )
 from impedance_diffusion.planning.diffusion.masks import TRAJECTORY_CHANNEL, endpoint_blobs
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel, sampler_defaults
+from impedance_diffusion.planning.diffusion.runtime import RuntimeConfig, prepare_runtime
 from impedance_diffusion.planning.diffusion.sampler import (
     candidate_generators,
     make_scheduler,
@@ -34,7 +35,13 @@ from impedance_diffusion.planning.diffusion.sampler import (
     scheduler_name,
 )
 from impedance_diffusion.planning.seeding import stable_seed
-from impedance_diffusion.planning.validity import PlanValidity, ValidityConfig, judge, route_min_probability
+from impedance_diffusion.planning.validity import (
+    PlanValidity,
+    ValidityConfig,
+    calibrated_confidence,
+    judge,
+    route_min_probability,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -97,6 +104,8 @@ class DiffusionPlanner:
         pixels_to_metres: optional callable mapping (N, 2) input-image pixels ``(u, v)`` to (N, 2) metres
             ``(x, y)``; when given, ``Plan.path_m`` is filled.
         validity: how candidates are judged, the candidate budget and the fallback (defaults when None).
+        runtime: threads and inference backend (:mod:`~impedance_diffusion.planning.diffusion.runtime`);
+            None: the torch model as it is, torch's thread setting untouched.
 
     Seeding: every query is keyed by a stable digest of its image, start and goal
     (:func:`~impedance_diffusion.planning.diffusion.sampler.stable_seed`), and candidate ``j`` draws its noise
@@ -114,6 +123,7 @@ class DiffusionPlanner:
         extraction: ExtractionConfig | None = None,
         pixels_to_metres: PixelsToMetres | None = None,
         validity: ValidityConfig | None = None,
+        runtime: RuntimeConfig | None = None,
     ) -> None:
         self.model = model.eval()
         self.sampler = sampler or SamplerConfig()
@@ -121,6 +131,15 @@ class DiffusionPlanner:
         self.pixels_to_metres = pixels_to_metres
         self.validity = validity or ValidityConfig()
         make_scheduler(model.config, self.sampler)  # fail now on steps > T
+        self.runtime: RuntimeConfig | None = None
+        self._denoiser: torch.nn.Module = self.model
+        if runtime is not None:
+            self.use_runtime(runtime)
+
+    def use_runtime(self, runtime: RuntimeConfig) -> None:
+        """Run the network as ``runtime`` says from now on (threads, torch or ONNX Runtime backend)."""
+        self.runtime = runtime
+        self._denoiser = prepare_runtime(self.model, runtime)
 
     @property
     def image_size_px(self) -> int:
@@ -135,6 +154,7 @@ class DiffusionPlanner:
         extraction: ExtractionConfig | None = None,
         device: str | torch.device = "cpu",
         pixels_to_metres: PixelsToMetres | None = None,
+        runtime: RuntimeConfig | None = None,
     ) -> DiffusionPlanner:
         """Load a checkpoint folder; ``sampler=None`` uses the sampler defaults stored in it.
 
@@ -142,7 +162,7 @@ class DiffusionPlanner:
             CheckpointError: missing / corrupt / wrong-type checkpoint.
         """
         model = TopViewDiffusionModel.from_pretrained(path, device=device)
-        return cls(model, sampler or sampler_defaults(path), extraction, pixels_to_metres)
+        return cls(model, sampler or sampler_defaults(path), extraction, pixels_to_metres, runtime=runtime)
 
     def plan(
         self,
@@ -280,7 +300,7 @@ class DiffusionPlanner:
             ]
             chunks.append(
                 sample_masks(
-                    self.model, images[i : i + per_chunk], endpoints[i : i + per_chunk], sampler, generators
+                    self._denoiser, images[i : i + per_chunk], endpoints[i : i + per_chunk], sampler, generators
                 )
             )
         return torch.cat(chunks)
@@ -340,7 +360,9 @@ def _check_occupancy(occupancy: np.ndarray | None, size_wh: tuple[int, int]) -> 
 
 
 def _with_validity(plan: Plan, verdicts: list[PlanValidity], best: int, key: int) -> Plan:
-    """``plan`` with the chosen candidate's verdict in ``valid``/``failure_reason`` and the verdicts in ``info``."""
+    """``plan`` with the chosen candidate's verdict in ``valid``/``failure_reason``, the verdicts in ``info`` and
+    the calibrated confidence (:func:`~impedance_diffusion.planning.validity.calibrated_confidence`; the mean
+    route probability moves to ``info["mean_probability"]``)."""
     chosen = verdicts[best]
     reason = None
     if not chosen.valid:
@@ -353,7 +375,9 @@ def _with_validity(plan: Plan, verdicts: list[PlanValidity], best: int, key: int
         "min_probability": round(chosen.min_probability, 6),
         "collides": chosen.collides,
     }
-    return replace(plan, valid=chosen.valid, failure_reason=reason, info=info)
+    info["mean_probability"] = round(plan.confidence, 6)
+    confidence = calibrated_confidence(chosen.min_probability)
+    return replace(plan, confidence=confidence, valid=chosen.valid, failure_reason=reason, info=info)
 
 
 def _astar_fallback(
