@@ -1,0 +1,96 @@
+"""Settings of the two-stage FPV planner (the paper's Diffusion Planner 2) and its default checkpoint."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from impedance_diffusion.errors import CheckpointError
+from impedance_diffusion.validation import (
+    check_fields,
+    check_int,
+    check_non_negative,
+    check_positive,
+    check_range,
+)
+
+#: Folder of the shipped FPV checkpoint (``impedance_diffusion/checkpoints/fpv``); until one is shipped, a
+#: checkpoint must be named explicitly.
+FPV_CHECKPOINT_NAME = "fpv"
+
+
+def default_fpv_checkpoint() -> Path:
+    """Path of the shipped FPV checkpoint folder (it may not exist)."""
+    from impedance_diffusion.assets import checkpoint_dir
+
+    return checkpoint_dir(FPV_CHECKPOINT_NAME)
+
+
+def require_fpv_checkpoint(folder: str | Path | None) -> Path:
+    """The FPV checkpoint folder to load: ``folder``, or the shipped one when None.
+
+    Raises:
+        CheckpointError: (one line) the folder has no ``config.json`` (no FPV checkpoint shipped or given).
+    """
+    path = default_fpv_checkpoint() if folder is None else Path(folder)
+    if not (path / "config.json").is_file():
+        if folder is None:
+            raise CheckpointError(
+                f"planner 'fpv': no FPV checkpoint is shipped ({path} is missing); pass --checkpoint FOLDER"
+            )
+        raise CheckpointError(f"planner 'fpv': {path} is not a checkpoint folder (no config.json)")
+    return path
+
+
+@dataclass(frozen=True)
+class FPVPlannerConfig:
+    """How the FPV planner chains its stages.
+
+    Attributes:
+        max_stages: most FPV legs per trajectory (the goal not reached within them: the plan is invalid).
+        pitch_down_deg: camera pitch below the horizontal (as the training views).
+        hfov_deg: camera horizontal field of view (as the training views).
+        waypoint_clearance_m: an intermediate waypoint keeps at least this floor distance from every visible
+            floor edge (where the visible floor meets an obstacle, a wall or an occluded region).
+        occupancy_inflate_m: the leg's occupancy estimate blocks non-floor pixels and floor within this
+            distance of a visible floor edge (what a leg may not cross).
+        max_waypoint_range_m: waypoints lie at most this far from the drone (far floor is poorly resolved).
+        edge_margin_px: waypoints and a visible goal keep this many pixels from the left, right and top
+            image edges (the goal blob must fit in the view).
+        min_progress_m: a waypoint must bring the drone at least this much closer to the goal.
+        direct_goal_m: a goal this close to the drone is joined by a straight segment (it lies below the
+            view or within a pixel of the start blob).
+        joint_smooth_m: legs are smoothed over this arc length on either side of each joint (0: no smoothing).
+        top_view_px: side of the scenario top view whose pixels ``Plan.path_px`` uses.
+    """
+
+    max_stages: int = 4
+    pitch_down_deg: float = 25.0
+    hfov_deg: float = 90.0
+    waypoint_clearance_m: float = 0.25
+    occupancy_inflate_m: float = 0.10
+    max_waypoint_range_m: float = 2.5
+    edge_margin_px: int = 2
+    min_progress_m: float = 0.2
+    direct_goal_m: float = 0.4
+    joint_smooth_m: float = 0.15
+    top_view_px: int = 64
+
+    def __post_init__(self) -> None:
+        check_fields(self, check_int, ("max_stages",), 1, 16)
+        check_fields(self, check_int, ("edge_margin_px",), 0, 16)
+        check_fields(self, check_int, ("top_view_px",), 8, 4096)
+        check_fields(self, check_range, ("pitch_down_deg",), 0.0, 90.0, low_open=True, high_open=True)
+        check_fields(self, check_range, ("hfov_deg",), 0.0, 180.0, low_open=True, high_open=True)
+        check_fields(
+            self,
+            check_non_negative,
+            (
+                "waypoint_clearance_m",
+                "occupancy_inflate_m",
+                "min_progress_m",
+                "direct_goal_m",
+                "joint_smooth_m",
+            ),
+        )
+        check_fields(self, check_positive, ("max_waypoint_range_m",))

@@ -1,0 +1,92 @@
+"""FPV legs to one world path: back-projection to the floor, joining in the world frame, joint smoothing.
+
+A leg is planned in a view's pixels from the start blob (the bottom centre of the view, whose floor point lies
+a little ahead of the drone) to its target. Its world polyline is the drone's own floor point, then the leg's
+pixels back-projected to the floor, ending exactly at the target. Consecutive legs share the target point
+``B``; the stitched path is smoothed (Chaikin corner cutting) over ``joint_smooth_m`` on either side of each
+joint and its ends are put exactly on the start and the goal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from impedance_diffusion.errors import InputError
+from impedance_diffusion.world.fpv_camera import FPVCamera
+from impedance_diffusion.world.polyline import chaikin_smooth, cumulative_length
+
+
+def back_project_leg(camera: FPVCamera, path_px: np.ndarray, target_m: np.ndarray) -> np.ndarray:
+    """(N + 1, 2) floor polyline of a leg: the drone's floor point, the leg's pixels on the floor, the target.
+
+    Args:
+        camera: the view's camera.
+        path_px: (N, 2) leg in the view's pixels (first the start blob, last the target pixel).
+        target_m: (2,) the leg's exact end on the floor, metres (replaces the last back-projected point).
+
+    Raises:
+        InputError: a leg pixel at or above the horizon (it has no floor point).
+    """
+    pts = camera.pixels_to_metres(np.asarray(path_px, dtype=float))
+    if not np.all(np.isfinite(pts)):
+        raise InputError("the leg leaves the floor: a waypoint lies at or above the horizon")
+    leg = np.vstack([np.asarray(camera.floor_point_below_m, dtype=float)[None], pts])
+    leg[-1] = np.asarray(target_m, dtype=float)
+    return _drop_repeats(leg)
+
+
+def _drop_repeats(path: np.ndarray, tol_m: float = 1e-9) -> np.ndarray:
+    """Remove consecutive duplicates of an (N, 2) polyline (first and last points kept)."""
+    keep = np.concatenate([[True], np.hypot(*np.diff(path, axis=0).T) > tol_m])
+    out = path[keep]
+    if len(out) == 1:
+        out = np.vstack([out, path[-1:]])
+    out[-1] = path[-1]
+    return out
+
+
+def _smooth_joint(path: np.ndarray, joint: int, radius_m: float) -> np.ndarray:
+    """``path`` Chaikin-smoothed over ``radius_m`` of arc length either side of vertex ``joint`` (0 < joint < N-1)."""
+    s = cumulative_length(path)
+    lo = int(np.searchsorted(s, s[joint] - radius_m, side="left"))
+    hi = int(np.searchsorted(s, s[joint] + radius_m, side="right")) - 1
+    lo, hi = max(0, min(lo, joint - 1)), min(len(path) - 1, max(hi, joint + 1))
+    smoothed = chaikin_smooth(path[lo : hi + 1], 3)
+    return np.vstack([path[:lo], smoothed, path[hi + 1 :]])
+
+
+def stitch_legs(
+    legs: list[np.ndarray], start_m: np.ndarray, goal_m: np.ndarray, joint_smooth_m: float
+) -> np.ndarray:
+    """Join world legs end to start, smooth each joint, and put the ends exactly on ``start_m`` / ``goal_m``.
+
+    Args:
+        legs: K (N_k, 2) polylines in metres; leg ``k`` ends where leg ``k + 1`` starts (its waypoint ``B_k``).
+        start_m: (2,) start; the first leg's first point is moved onto it.
+        goal_m: (2,) goal; the last leg's last point is moved onto it.
+        joint_smooth_m: smoothing half-width at each joint, metres (0: the path passes exactly through each
+            ``B_k``).
+
+    Returns:
+        (M, 2) path from ``start_m`` to ``goal_m``.
+
+    Raises:
+        InputError: no legs, or a leg with fewer than two points.
+    """
+    if not legs or any(len(leg) < 2 for leg in legs):
+        raise InputError("stitching needs at least one leg of two or more points")
+    clean = [_drop_repeats(np.asarray(leg, dtype=float)) for leg in legs]
+    path = clean[0].copy()
+    joints = []
+    for leg in clean[1:]:
+        joints.append(len(path) - 1)
+        path = np.vstack([path, leg[1:]])
+    path[0], path[-1] = start_m, goal_m
+    if joint_smooth_m > 0:
+        shift = 0
+        for j in joints:
+            before = len(path)
+            path = _smooth_joint(path, j + shift, joint_smooth_m)
+            shift += len(path) - before
+    path[0], path[-1] = start_m, goal_m
+    return path

@@ -1,0 +1,169 @@
+"""What one FPV view tells the planner: free floor, its occupancy estimate, and the next target.
+
+Everything here uses only what the drone knows: the view (image, floor mask, depth), its own camera pose and
+the goal's position in metres. Obstacles outside the view are unknown.
+
+The **waypoint rule** (when the goal is not visible): among the *free* visible floor pixels -- floor whose
+floor point keeps ``waypoint_clearance_m`` from every visible floor edge, at most ``max_waypoint_range_m``
+from the drone, ``edge_margin_px`` inside the left, right and top image edges, and connected through free
+floor to the bottom rows of the view (where the drone enters it) -- pick the one with the smallest
+cost-to-go, the straight-line distance from its floor point to the goal (the only cost-to-go the drone can
+know without a map). Ties go to the pixel nearest the image centre column. The waypoint must bring the drone
+``min_progress_m`` closer to the goal, else the stage fails.
+
+A *visible floor edge* is a floor pixel with a 4-neighbour that is not floor: the foot of an obstacle, a wall,
+or floor hidden behind something. Image borders are not edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import label
+from scipy.spatial import cKDTree
+
+from impedance_diffusion.planning.fpv.config import FPVPlannerConfig
+from impedance_diffusion.world.camera import pixel_grid
+from impedance_diffusion.world.fpv_camera import FPVCamera
+from impedance_diffusion.world.fpv_render import FPVRender
+
+#: Rows at the bottom of the view through which the drone enters it (reachable free floor touches them).
+ENTRY_ROWS = 4
+
+
+@dataclass(frozen=True)
+class ViewFloor:
+    """The visible floor of one view (H, W the image size).
+
+    Attributes:
+        floor_m: (H, W, 2) floor point of each pixel in metres (NaN at or above the horizon).
+        floor: (H, W) bool visible floor.
+        edge_clearance_m: (H, W) floor distance from each floor pixel's point to the nearest visible floor
+            edge, metres (inf when the view has no edge; NaN off the floor).
+    """
+
+    floor_m: np.ndarray
+    floor: np.ndarray
+    edge_clearance_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class StageTarget:
+    """Where one FPV leg goes.
+
+    Attributes:
+        target_m: (2,) floor point of the leg's end, metres.
+        target_px: (2,) its pixel ``(u, v)`` in the view (NaN for a direct leg).
+        rule: ``"goal"`` (the goal is visible), ``"waypoint"`` (the waypoint rule) or ``"direct"`` (the goal is
+            too close to plan: a straight segment).
+        cost_to_go_m: straight-line distance from ``target_m`` to the goal.
+    """
+
+    target_m: np.ndarray
+    target_px: np.ndarray
+    rule: str
+    cost_to_go_m: float
+
+
+class NoWaypointError(Exception):
+    """No visible free floor brings the drone closer to the goal (the message says why)."""
+
+
+def view_floor(camera: FPVCamera, view: FPVRender) -> ViewFloor:
+    """The floor points, visible floor and edge clearance of ``view`` seen by ``camera``."""
+    h, w = camera.height_px, camera.width_px
+    floor_m = camera.pixels_to_metres(pixel_grid(w, h)).reshape(h, w, 2)
+    floor = np.asarray(view.floor_mask, dtype=bool) & np.all(np.isfinite(floor_m), axis=-1)
+    edge = np.zeros_like(floor)
+    edge[1:, :] |= floor[1:, :] & ~floor[:-1, :]
+    edge[:-1, :] |= floor[:-1, :] & ~floor[1:, :]
+    edge[:, 1:] |= floor[:, 1:] & ~floor[:, :-1]
+    edge[:, :-1] |= floor[:, :-1] & ~floor[:, 1:]
+    clearance = np.full((h, w), np.nan)
+    if edge.any():
+        dist, _ = cKDTree(floor_m[edge]).query(floor_m[floor])
+        clearance[floor] = dist
+    else:
+        clearance[floor] = np.inf
+    return ViewFloor(floor_m, floor, clearance)
+
+
+def view_occupancy(floor: ViewFloor, inflate_m: float) -> np.ndarray:
+    """(H, W) bool occupancy estimate of a view: not visible floor, or floor within ``inflate_m`` of an edge."""
+    near = np.zeros_like(floor.floor)
+    near[floor.floor] = floor.edge_clearance_m[floor.floor] < inflate_m
+    return ~floor.floor | near
+
+
+def _inside_margin(uv: np.ndarray, camera: FPVCamera, margin_px: int) -> np.ndarray:
+    """(N,) bool: pixels at least ``margin_px`` from the left, right and top edges and on the image."""
+    with np.errstate(invalid="ignore"):
+        return (
+            camera.in_image(uv)
+            & (uv[:, 0] >= margin_px - 0.5)
+            & (uv[:, 0] <= camera.width_px - 0.5 - margin_px)
+            & (uv[:, 1] >= margin_px - 0.5)
+        )
+
+
+def goal_visible(camera: FPVCamera, view: FPVRender, goal_m: np.ndarray, margin_px: int) -> np.ndarray | None:
+    """The goal's pixel when the goal floor point is in the view (with the margin) and not occluded, else None."""
+    uv = camera.metres_to_pixels(np.asarray(goal_m, dtype=float)[None])
+    if not (np.all(np.isfinite(uv)) and _inside_margin(uv, camera, margin_px)[0]):
+        return None
+    col, row = (int(round(float(x))) for x in uv[0])
+    col = min(max(col, 0), camera.width_px - 1)
+    row = min(max(row, 0), camera.height_px - 1)
+    if not view.floor_mask[row, col]:
+        return None
+    dist = math.dist((*goal_m, 0.0), camera.position_m)
+    if view.depth_m[row, col] < dist - max(0.05, 0.05 * dist):  # something stands before the goal
+        return None
+    return uv[0]
+
+
+def choose_target(
+    camera: FPVCamera, view: FPVRender, goal_m: np.ndarray, config: FPVPlannerConfig
+) -> StageTarget:
+    """The end of the next leg: the goal when visible, else the waypoint rule's point (module docstring).
+
+    Raises:
+        NoWaypointError: the goal is not visible and no free visible floor point makes progress.
+    """
+    goal = np.asarray(goal_m, dtype=float)
+    here = np.asarray(camera.floor_point_below_m)
+    to_goal = float(np.hypot(*(goal - here)))
+    if to_goal <= config.direct_goal_m:
+        return StageTarget(goal.copy(), np.full(2, np.nan), "direct", 0.0)
+    uv = goal_visible(camera, view, goal, config.edge_margin_px)
+    if uv is not None:
+        return StageTarget(goal.copy(), uv, "goal", 0.0)
+    floor = view_floor(camera, view)
+    h, w = camera.height_px, camera.width_px
+    grid = pixel_grid(w, h)
+    pts = floor.floor_m.reshape(-1, 2)
+    with np.errstate(invalid="ignore"):
+        free = (
+            floor.floor.ravel()
+            & (floor.edge_clearance_m.ravel() >= config.waypoint_clearance_m)
+            & (np.hypot(*(pts - here).T) <= config.max_waypoint_range_m)
+        )
+    labels, count = label(free.reshape(h, w))
+    entry = np.unique(labels[h - ENTRY_ROWS :, :])
+    reachable = np.isin(labels, entry[entry > 0]).ravel() if count else np.zeros(h * w, dtype=bool)
+    candidates = reachable & _inside_margin(grid, camera, config.edge_margin_px)
+    if not candidates.any():
+        raise NoWaypointError("no free visible floor reachable from the bottom of the view")
+    idx = np.flatnonzero(candidates)
+    cost = np.hypot(*(pts[idx] - goal).T)
+    centre = np.abs(grid[idx, 0] - (w - 1) / 2)
+    best = idx[np.lexsort((centre, np.round(cost, 6)))[0]]
+    best_cost = float(np.hypot(*(pts[best] - goal)))
+    if best_cost > to_goal - config.min_progress_m:
+        raise NoWaypointError(
+            f"no free visible floor brings the drone {config.min_progress_m:g} m closer to the goal "
+            f"(best {to_goal - best_cost:.2f} m)"
+        )
+    return StageTarget(pts[best].copy(), grid[best].copy(), "waypoint", best_cost)
