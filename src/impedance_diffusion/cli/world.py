@@ -59,6 +59,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--workers", type=int, default=2, help="worker processes")
     gen.add_argument("--shard-size", type=int, default=250, help="samples per shard")
     gen.add_argument(
+        "--scene-mix",
+        choices=("default", "hard"),
+        default="default",
+        help="top view: today's arenas and floor plans, or the hard mix (long walls, corridors, one-door rooms, "
+        "mazes, speckle, walled-off goals, map-style renders; recorded in the manifest)",
+    )
+    gen.add_argument(
         "--overwrite", action="store_true", help="delete the split(s) and generate them from scratch"
     )
     add_json_flag(gen)
@@ -140,7 +147,10 @@ def cmd_data_generate(args: argparse.Namespace) -> int:
     from impedance_diffusion.data.sample import TopviewSampleConfig
 
     sizes = SPLIT_SIZES_BY_KIND[args.kind]
-    sample_config = FPVSampleConfig() if args.kind == "fpv" else TopviewSampleConfig()
+    if args.kind == "fpv":
+        sample_config = FPVSampleConfig()
+    else:
+        sample_config = TopviewSampleConfig.hard() if args.scene_mix == "hard" else TopviewSampleConfig()
     splits = list(sizes) if args.split == "all" else [args.split]
     configs = [
         GenerateConfig(
