@@ -5,7 +5,7 @@ PIP := $(VENV)/bin/pip
 export HF_HUB_OFFLINE := 1
 export TRANSFORMERS_OFFLINE := 1
 
-.PHONY: demo test test-wheel lint venv clean
+.PHONY: demo test test-wheel test-crazyflow lint venv clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,5 +34,19 @@ test: venv lint
 test-wheel: venv
 	$(VENV)/bin/pytest -q -m wheel tests/integration/test_wheel.py
 
+# The crazyflow backend's suite (pytest -m crazyflow) in its own venv with the [crazyflow] extra, so JAX and
+# MuJoCo stay out of the project venv; JAX on the CPU, scipy in the array API mode crazyflow needs.
+CF_VENV := .venv-crazyflow
+
+$(CF_VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(CF_VENV)
+	$(CF_VENV)/bin/pip install --quiet --upgrade pip
+	$(CF_VENV)/bin/python -c "import torch" 2>/dev/null || $(CF_VENV)/bin/pip install --quiet torch==2.13.0
+	$(CF_VENV)/bin/pip install --quiet -e ".[test,crazyflow]"
+	touch $@
+
+test-crazyflow: $(CF_VENV)/.installed
+	SCIPY_ARRAY_API=1 JAX_PLATFORMS=cpu $(CF_VENV)/bin/pytest -q -m crazyflow
+
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) $(CF_VENV) out

@@ -44,9 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.add_argument("--no-animation", action="store_true", help="skip flight.gif")
     fly.add_argument(
         "--backend",
-        choices=("sim", "crazyflie"),
+        choices=("sim", "crazyflow", "crazyflie"),
         default="sim",
-        help="what flies: the embedded simulator, or a Crazyflie swarm over cflib (docs/hardware.md)",
+        help="what flies: the embedded simulator, the crazyflow simulator (the [crazyflow] extra), "
+        "or a Crazyflie swarm over cflib (docs/hardware.md)",
     )
     fly.add_argument("--swarm", default=None, help="swarm file (swarm.yaml) of --backend crazyflie")
     fly.add_argument(
@@ -105,10 +106,14 @@ def _with_followers(scenario, followers: int | None):
 
 
 def _flight_backend(args: argparse.Namespace, scenario):
-    """None (the simulator) or the Crazyflie backend of ``--backend crazyflie --swarm FILE [--dry-run]``."""
+    """None (the simulator), crazyflow's, or the Crazyflie backend of ``--backend crazyflie --swarm FILE``."""
     if args.backend != "crazyflie":
         if args.swarm is not None or args.dry_run:
             raise ConfigError("--swarm and --dry-run need --backend crazyflie")
+        if args.backend == "crazyflow":
+            from impedance_diffusion.backends.crazyflow_backend import CrazyflowBackend
+
+            return CrazyflowBackend(scenario)
         return None
     if args.swarm is None:
         raise ConfigError("--backend crazyflie needs --swarm swarm.yaml")

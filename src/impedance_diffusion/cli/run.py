@@ -138,14 +138,22 @@ def _swarm(args: argparse.Namespace, ground_truth):
     return (ground_truth.swarm if ground_truth is not None else None), None
 
 
-def _backend(args: argparse.Namespace, swarm_file):
+def _backend(args: argparse.Namespace, swarm_file, ground_truth=None, swarm=None):
     """None (the embedded simulator) or the backend ``--backend`` names."""
     if args.backend == "sim":
         if args.dry_run:
             raise ConfigError("--dry-run needs --backend crazyflie")
         return None
     if args.backend == "crazyflow":
-        raise ConfigError("--backend crazyflow: not available in this installation (use sim or crazyflie)")
+        if args.dry_run or swarm_file is not None:
+            raise ConfigError("--swarm and --dry-run need --backend crazyflie")
+        if ground_truth is None:
+            raise ConfigError("--backend crazyflow needs --ground-truth SCENARIO.yaml (the world it simulates)")
+        from dataclasses import replace
+
+        from impedance_diffusion.backends.crazyflow_backend import CrazyflowBackend
+
+        return CrazyflowBackend(ground_truth if swarm is None else replace(ground_truth, swarm=swarm))
     if swarm_file is None:
         raise ConfigError("--backend crazyflie needs --swarm swarm.yaml")
     from impedance_diffusion.backends.crazyflie import CrazyflieBackend
@@ -178,7 +186,7 @@ def run_image_mission(
     check_mission_points(arena, start, goal)  # the cheap checks before any model is loaded
     check_camera_covers(camera, arena_m)
     swarm, swarm_file = _swarm(args, ground_truth)
-    backend = _backend(args, swarm_file)
+    backend = _backend(args, swarm_file, ground_truth, swarm)
     checkpoint, sampler = diffusion_settings(args)
     config = MissionConfig(
         planner=args.planner,
