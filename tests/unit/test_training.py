@@ -175,17 +175,27 @@ def test_train_writes_logs_and_checkpoints(tmp_path):
     assert tuple(plan.path_px[0]) == (2.0, 2.0) and tuple(plan.path_px[-1]) == (13.0, 12.0)
 
 
-def test_interrupted_run_resumes_to_identical_weights(tmp_path):
+@pytest.mark.parametrize("ema_decay", [None, 0.9])
+def test_interrupted_run_resumes_to_identical_weights(tmp_path, ema_decay):
     train_ds, val_ds = LineDataset(16), LineDataset(6, seed=1)
-    unbroken = train(_run(), TINY, train_ds, val_ds, tmp_path / "a")
+    unbroken = train(_run(ema_decay=ema_decay), TINY, train_ds, val_ds, tmp_path / "a")
 
     # 1 access for the format check, 16 for epoch 0, 12 for steps 5-7: killed fetching step 8
     with pytest.raises(KilledError):
-        train(_run(), TINY, InterruptingDataset(train_ds, 30), val_ds, tmp_path / "b")
+        train(_run(ema_decay=ema_decay), TINY, InterruptingDataset(train_ds, 30), val_ds, tmp_path / "b")
     state = json.loads((tmp_path / "b" / "last" / "training_state.json").read_text())
     assert (state["global_step"], state["epoch"], state["batch_in_epoch"]) == (6, 1, 2)
     assert not (tmp_path / "b" / "final").exists()
-    resumed = train(_run(num_workers=0, progress=False), TINY, train_ds, val_ds, tmp_path / "b")
+    assert (tmp_path / "b" / "last" / "ema.safetensors").is_file() == (ema_decay is not None)
+    if ema_decay is not None:
+        assert state["ema_updates"] == 6
+    resumed = train(_run(num_workers=0, progress=False, ema_decay=ema_decay), TINY, train_ds, val_ds, tmp_path / "b")
+    extra = json.loads((tmp_path / "b" / "final" / "config.json").read_text())["extra"]
+    assert extra["ema_decay"] == ema_decay
+    if ema_decay is not None:  # the final checkpoint holds the average, not the last raw weights
+        raw = TopViewDiffusionModel.from_pretrained(tmp_path / "b" / "last" / "model").state_dict()
+        final = _params(resumed.final_dir)
+        assert any(not torch.allclose(raw[k], final[k]) for k in raw)
 
     assert resumed.global_step == unbroken.global_step == 12
     pa, pb = _params(unbroken.final_dir), _params(resumed.final_dir)

@@ -37,6 +37,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument(
+        "--ema-decay",
+        type=float,
+        default=None,
+        help="keep an EMA of the weights with this decay (e.g. 0.999, warmed up); the final checkpoint holds it",
+    )
+    train.add_argument(
         "--overwrite", action="store_true", help="delete OUT's checkpoints and logs and start again"
     )
     add_json_flag(train)
@@ -65,6 +71,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         checkpoint_every_steps=args.checkpoint_every,
         progress=not args.no_progress,
+        ema_decay=args.ema_decay,
     )
     train_set = TopviewTorchDataset(args.data, "train", limit=args.limit)
     val_set = TopviewTorchDataset(args.data, "val", limit=args.val_limit)

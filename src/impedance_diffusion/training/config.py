@@ -55,6 +55,9 @@ class TrainRunConfig(DictConfigMixin):
         w_traj: trajectory-channel weight w_t.
         lambda_path: weight of the trajectory reconstruction loss.
         lambda_end: weight of the endpoint loss.
+        ema_decay: keep an exponential moving average of the weights with this decay (warmed up, see
+            :mod:`~impedance_diffusion.training.ema`); the final checkpoint and the validation pass use the
+            average. None: no average (the raw weights are saved).
     """
 
     epochs: int = 30
@@ -79,6 +82,7 @@ class TrainRunConfig(DictConfigMixin):
     w_traj: float = 2.0
     lambda_path: float = 1.0
     lambda_end: float = 2.0
+    ema_decay: float | None = None
 
     def __post_init__(self) -> None:
         src = "TrainRunConfig"
@@ -106,3 +110,4 @@ class TrainRunConfig(DictConfigMixin):
         check_choice(src, "lr_schedule", self.lr_schedule, LR_SCHEDULES)
         check_choice(src, "mixed_precision", self.mixed_precision, MIXED_PRECISION)
         check_fields(self, check_bool, ("augment_dihedral", "progress"))
+        check_optional(check_range, src, "ema_decay", self.ema_decay, 0.0, 1.0, low_open=True, high_open=True)

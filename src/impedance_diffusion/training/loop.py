@@ -44,6 +44,7 @@ from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
 from impedance_diffusion.planning.diffusion.sampler import make_train_scheduler
 from impedance_diffusion.training.config import RESUME_FREE_FIELDS, TrainRunConfig
 from impedance_diffusion.training.csv_log import append_csv, prepare_csv
+from impedance_diffusion.training.ema import WeightEMA
 from impedance_diffusion.training.state_io import load_training_state, save_training_state
 
 logger = logging.getLogger(__name__)
@@ -198,9 +199,15 @@ def _check_dataset(ds: Dataset, size: int, what: str) -> int:
 
 
 def _save_last(
-    folder: Path, model: TopViewDiffusionModel, optimizer: torch.optim.Optimizer, state: dict
+    folder: Path,
+    model: TopViewDiffusionModel,
+    optimizer: torch.optim.Optimizer,
+    state: dict,
+    ema: WeightEMA | None = None,
 ) -> None:
     model.save_pretrained(folder / "model", extra={"global_step": state["global_step"]})
+    if ema is not None:
+        ema.save(folder)
     save_training_state(folder, optimizer, state)
 
 
@@ -406,10 +413,17 @@ def train(
         saved = load_training_state(last, optimizer, STATE_TYPE, STATE_VERSION)
         _check_resumable(saved, run, model_config, world, data)
         state = {k: saved[k] for k in state}
+        ema_updates = int(saved.get("ema_updates", 0))
         logger.info("resuming from %s at step %d (epoch %d)", last, state["global_step"], state["epoch"])
     if main:
         prepare_csv(out / "metrics.csv", METRICS_FIELDS, state["global_step"])
         prepare_csv(out / "val.csv", VAL_FIELDS, state["global_step"])
+    ema = None
+    if run.ema_decay is not None:
+        ema = WeightEMA(model, run.ema_decay, ema_updates if resume else 0)
+        if resume:
+            ema.load(last)
+        ema.model.to(accelerator.device)
     model, optimizer = accelerator.prepare(model, optimizer)
     model.train()
     scheduler = make_train_scheduler(model_config)
@@ -431,9 +445,11 @@ def train(
             "model": model_config.to_dict(),
             "data": data,
         }
+        if ema is not None:
+            st["ema_updates"] = ema.updates
         if main:
             replace_dir_atomic(
-                last, lambda tmp: _save_last(tmp, accelerator.unwrap_model(model), optimizer, st)
+                last, lambda tmp: _save_last(tmp, accelerator.unwrap_model(model), optimizer, st, ema)
             )
         accelerator.wait_for_everyone()
         saved_step = step
@@ -463,6 +479,8 @@ def train(
                 accelerator.clip_grad_norm_(model.parameters(), run.grad_clip_norm)
             optimizer.step()
             optimizer.zero_grad(set_to_none=True)
+            if ema is not None:
+                ema.update(accelerator.unwrap_model(model))
             step += 1
             samples += run.batch_size * world
             bar.update(1)
@@ -491,7 +509,7 @@ def train(
                 checkpoint(epoch, b + 1)
         epoch_done = b + 1 >= per_epoch
         if dataset_val is not None and epoch_done:
-            val = evaluate(model, dataset_val, run, accelerator)
+            val = evaluate(model if ema is None else ema.model, dataset_val, run, accelerator)
             logger.info("epoch %d step %d val_loss %.5f", epoch, step, val["val_loss"])
             if main:
                 append_csv(out / "val.csv", VAL_FIELDS, dict(val, epoch=epoch, step=step))
@@ -504,12 +522,13 @@ def train(
     if step > state["global_step"] and not _weights_finite(accelerator.unwrap_model(model)):
         raise _diverged(step, "the weights are", saved_step, run)  # every process: the weights are the same
     if main and (step > state["global_step"] or not (final / "config.json").is_file()):
-        unwrapped = accelerator.unwrap_model(model)
+        unwrapped = accelerator.unwrap_model(model) if ema is None else ema.model
         extra = {
             "global_step": step,
             "epochs_completed": epoch,
             "val_loss": None if val is None else val["val_loss"],
             "dataset_kind": str(getattr(dataset_train, "kind", "topview")),
+            "ema_decay": run.ema_decay,
         }
         replace_dir_atomic(final, lambda tmp: unwrapped.save_pretrained(tmp, sampler_defaults, extra=extra))
     accelerator.wait_for_everyone()
