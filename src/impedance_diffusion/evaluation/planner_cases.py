@@ -25,6 +25,7 @@ from impedance_diffusion.planning.validity import occupancy_estimate
 from impedance_diffusion.validation import check_int, check_optional, check_positive
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
+from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario, parse_scenario
 from impedance_diffusion.yaml_io import read_scenario_index
 
@@ -54,6 +55,9 @@ class PlannerCase:
             so that a wall one cell thick is not stepped over).
         estimate: (H, W) bool occupancy estimate given to the planner's validity check; None: ``occupancy``
             (scenes: :func:`~impedance_diffusion.planning.validity.occupancy_estimate`, conservative at 0.10 m).
+        scenario: the 3-D scene, for planners that render their own views (the FPV planner); None for grids.
+        metres_to_pixels: (N, 2) metres -> (N, 2) pixels, the inverse of ``pixels_to_metres`` (with
+            ``scenario``).
     """
 
     name: str
@@ -71,6 +75,8 @@ class PlannerCase:
     image_id: str = ""
     spacing_m: float = DEFAULT_SPACING_M
     estimate: np.ndarray | None = None
+    scenario: Scenario | None = None
+    metres_to_pixels: Callable[[np.ndarray], np.ndarray] | None = None
 
 
 def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = None) -> list[PlannerCase]:
@@ -101,6 +107,8 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
                 obstacles=occupancy_grid(scenario, camera, 0.0),
                 estimate=occupancy_estimate(scenario, camera),
                 image_id=f"{split}/{i}",
+                scenario=scenario,
+                metres_to_pixels=camera.metres_to_pixels,
             )
         )
     return cases
@@ -137,6 +145,8 @@ def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
                 obstacles=occupancy_grid(scenario, camera, 0.0),
                 estimate=occupancy_estimate(scenario, camera),
                 image_id=str(path),
+                scenario=scenario,
+                metres_to_pixels=camera.metres_to_pixels,
             )
         )
     return cases
