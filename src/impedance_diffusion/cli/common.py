@@ -19,6 +19,8 @@ import numpy as np
 from impedance_diffusion.errors import ConfigError, InputError, short_repr
 
 PLANNERS = ("diffusion", "astar")
+#: The verbs that plan on scenarios without flying (``plan``, ``eval planner``) also offer the FPV planner.
+PLANNERS_WITH_FPV = (*PLANNERS, "fpv")
 DEFAULT_PLANNER = "diffusion"
 RESULT_STREAM = "result_stream"  # namespace attribute: where a verb's result goes (the real stdout)
 
@@ -95,14 +97,26 @@ def emit_result(args: argparse.Namespace, result: Any, text: str | None = None) 
         print(text, file=stream)
 
 
-def add_planner_argument(parser: argparse.ArgumentParser) -> None:
+def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:
     """``--planner``: the same choices and default on every verb (A* is the baseline you ask for)."""
     parser.add_argument(
         "--planner",
-        choices=PLANNERS,
+        choices=choices,
         default=DEFAULT_PLANNER,
-        help="global planner: the diffusion planner, or the A* baseline",
+        help="global planner: the diffusion planner, or the A* baseline"
+        + (" (fpv: the two-stage FPV diffusion planner, needs --checkpoint)" if "fpv" in choices else ""),
     )
+
+
+def add_fpv_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--cross-modal`` and ``--via`` of ``--planner fpv`` (the paper's top-view deployment of the FPV model)."""
+    group = parser.add_argument_group("fpv planner")
+    group.add_argument(
+        "--cross-modal",
+        action="store_true",
+        help="the FPV checkpoint on the top-view image through --via (out of its training distribution)",
+    )
+    group.add_argument("--via", help="with --cross-modal: midpoint pixel u,v of the planned top view")
 
 
 def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str = "--seed") -> None:
@@ -155,8 +169,8 @@ def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str
         )
 
 
-def diffusion_sampler(args: argparse.Namespace):
-    """The sampler settings: the ``--checkpoint``'s defaults with the command line's overrides.
+def diffusion_sampler(args: argparse.Namespace, checkpoint=None):
+    """The sampler settings: the checkpoint's (``--checkpoint`` unless given) defaults with the overrides.
 
     Raises:
         CheckpointError: a missing or unreadable checkpoint.
@@ -166,7 +180,7 @@ def diffusion_sampler(args: argparse.Namespace):
 
     from impedance_diffusion.planning.diffusion.model import sampler_defaults
 
-    sampler = sampler_defaults(args.checkpoint)
+    sampler = sampler_defaults(args.checkpoint if checkpoint is None else checkpoint)
     overrides: dict[str, Any] = {}
     if args.sampler_seed is not None:
         overrides["seed"] = args.sampler_seed
@@ -212,9 +226,25 @@ def diffusion_settings(args: argparse.Namespace):
     """``(checkpoint folder, sampler settings)`` for ``--planner diffusion``, ``(None, None)`` otherwise."""
     from pathlib import Path
 
+    if args.planner == "fpv":
+        folder = fpv_checkpoint(args)
+        return folder, diffusion_sampler(args, folder)
     if args.planner != "diffusion":
         return None, None
     return Path(args.checkpoint), diffusion_sampler(args)
+
+
+def fpv_checkpoint(args: argparse.Namespace):
+    """The FPV checkpoint folder of ``--planner fpv``: ``--checkpoint``, else the shipped FPV one.
+
+    Raises:
+        CheckpointError: (one line) no FPV checkpoint shipped and none given, or not a checkpoint folder.
+    """
+    from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
+    from impedance_diffusion.planning.fpv import require_fpv_checkpoint
+
+    given = None if args.checkpoint == str(TOPVIEW_CHECKPOINT) else args.checkpoint  # the top view's default
+    return require_fpv_checkpoint(given)
 
 
 def make_cli_planner(args: argparse.Namespace):
@@ -222,6 +252,16 @@ def make_cli_planner(args: argparse.Namespace):
     from impedance_diffusion.planning.scenario_planning import make_planner
 
     checkpoint, sampler = diffusion_settings(args)
+    if args.planner == "fpv" and getattr(args, "cross_modal", False):
+        from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+        from impedance_diffusion.planning.fpv import CrossModalFPVPlanner
+
+        if getattr(args, "via", None) is None:
+            raise ConfigError("--cross-modal needs --via U,V (the midpoint pixel of the top view)")
+        leg = DiffusionPlanner.from_pretrained(checkpoint, sampler=sampler)
+        return _with_validity(CrossModalFPVPlanner(leg, parse_pixel(args.via, "via")), args)
+    if getattr(args, "via", None) is not None and not getattr(args, "cross_modal", False):
+        raise ConfigError("--via is only for --planner fpv --cross-modal (the FPV planner picks its own)")
     return _with_validity(make_planner(args.planner, checkpoint, sampler), args)
 
 

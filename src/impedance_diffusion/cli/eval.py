@@ -11,6 +11,7 @@ from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_file, write_json_atomic
 from impedance_diffusion.cli.common import (
+    PLANNERS_WITH_FPV,
     add_database_arguments,
     add_diffusion_arguments,
     add_json_flag,
@@ -34,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     planner = verbs.add_parser(
         "planner", help="planner metrics on a split, the paper's scenarios or MovingAI"
     )
-    add_planner_argument(planner)
+    add_planner_argument(planner, PLANNERS_WITH_FPV)
     planner.add_argument("--data", help="generated data folder (with --split)")
     planner.add_argument("--split", default="test", help="split of --data")
     planner.add_argument("--n", type=int, default=None, help="first N samples of the split (default: all)")
@@ -126,6 +127,8 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
     sources = [s for s in (args.data, args.scenarios, args.movingai) if s]
     if len(sources) != 1:
         raise ConfigError("eval planner: give exactly one of --data, --scenarios, --movingai")
+    if args.planner == "fpv" and args.movingai:
+        raise ConfigError("eval planner --planner fpv: MovingAI grids have no 3-D scene to render views from")
     if args.data:
         cases = cases_from_split(args.data, args.split, args.n)
     elif args.scenarios:
@@ -139,7 +142,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         raise InputError("eval planner: no evaluation cases in the given folder")
     if args.images_out:
         _write_case_images(args.images_out, cases)
-    planner = load_diffusion_planner(args) if args.planner == "diffusion" else None
+    planner = _eval_planner(args)
     with _keep_partial(args):
         result = evaluate_planner(
             args.planner, cases, planner, batch_size=args.batch_size, use_occupancy=not args.no_occupancy
@@ -150,7 +153,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
             "num_steps": planner.sampler.num_steps,
             "num_candidates": planner.sampler.num_candidates,
             "seed": planner.sampler.seed,
-            "checkpoint": args.checkpoint,
+            "checkpoint": str(_checkpoint_used(args)),
         }
         result["validity"] = {
             "min_probability": planner.validity.min_probability,
@@ -164,6 +167,25 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         text = f"{result['table_iii']}\n{text}"
     _report(args, result, text)
     return 0
+
+
+def _eval_planner(args: argparse.Namespace):
+    """The loaded planner of ``--planner``: the diffusion planner, the two-stage FPV planner, or None (A*)."""
+    if args.planner == "diffusion":
+        return load_diffusion_planner(args)
+    if args.planner == "fpv":
+        from impedance_diffusion.cli.common import make_cli_planner
+
+        return make_cli_planner(args)
+    return None
+
+
+def _checkpoint_used(args: argparse.Namespace):
+    if args.planner == "fpv":
+        from impedance_diffusion.cli.common import fpv_checkpoint
+
+        return fpv_checkpoint(args)
+    return args.checkpoint
 
 
 def _write_case_images(folder: str, cases) -> None:

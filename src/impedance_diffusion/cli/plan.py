@@ -8,7 +8,9 @@ from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
+    PLANNERS_WITH_FPV,
     add_diffusion_arguments,
+    add_fpv_arguments,
     add_json_flag,
     add_planner_argument,
     check_start_goal_px,
@@ -37,11 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--goal", action="append", help="goal pixel u,v (with --image); the i-th --goal pairs with the i-th --start"
     )
     plan.add_argument("--camera", help="with --image: 'ortho:WIDTH_M,HEIGHT_M' to also write metres")
-    add_planner_argument(plan)
+    add_planner_argument(plan, PLANNERS_WITH_FPV)
     plan.add_argument("--out", required=True, help="output folder (path.csv, overlay.png, plan.json)")
     add_json_flag(plan)
     add_diffusion_arguments(plan)
     add_runtime_arguments(plan)
+    add_fpv_arguments(plan)
     plan.set_defaults(handler=cmd_plan)
 
 
@@ -109,10 +112,45 @@ def _plan_many(args: argparse.Namespace, image, pairs, camera) -> int:
     return 1 if invalid else 0
 
 
+def _plan_cross_modal(args: argparse.Namespace, image, pairs, camera) -> int:
+    """``--planner fpv --cross-modal --via U,V`` on a top-view image (one ``--start/--goal`` pair)."""
+    from dataclasses import replace
+
+    from impedance_diffusion.planning.outputs import write_plan_outputs
+
+    if len(pairs) != 1:
+        raise ConfigError("--cross-modal plans one --start/--goal pair")
+    (start, goal), = pairs
+    _runtime(args)
+    plan = make_cli_planner(args).plan(image, start, goal)
+    if camera is not None:
+        plan = replace(plan, path_m=camera.pixels_to_metres(plan.path_px))
+    summary = write_plan_outputs(args.out, plan, image, 1.0, {})
+    return _report(args, plan, summary)
+
+
+def _report(args: argparse.Namespace, plan, summary: dict) -> int:
+    """Print the result (with the cross-modal note) and return the exit code (1 for an invalid plan)."""
+    shift = plan.info.get("distribution_shift")
+    emit_result(
+        args,
+        {"out_dir": str(args.out), **summary},
+        f"wrote {Path(args.out) / 'path.csv'}, overlay.png, plan.json "
+        f"({summary['num_waypoints']} waypoints, {plan.inference_ms:.0f} ms)"
+        + (f"\nnote: {shift}" if shift else ""),
+    )
+    if not plan.valid:
+        print(f"impdiff: plan invalid: {plan.failure_reason}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     # imported here, so that `impdiff plan --image` loads only what it uses
     from impedance_diffusion.planning.outputs import write_plan_outputs
 
+    if args.cross_modal and args.planner != "fpv":
+        raise ConfigError("--cross-modal is a mode of --planner fpv")
     prepare_output_dir(args.out, "--out folder")  # before any model is loaded
     if args.scenario is not None:
         from impedance_diffusion.planning.metrics import compute_path_metrics
@@ -139,11 +177,15 @@ def cmd_plan(args: argparse.Namespace) -> int:
         ).to_dict()
         altitude = scenario.arena.altitude_m
     else:
-        if args.planner != "diffusion":
+        if args.planner == "astar":
             raise ConfigError("--planner astar needs --scenario (A* plans on the scenario's occupancy grid)")
+        if args.planner == "fpv" and not args.cross_modal:
+            raise ConfigError("--planner fpv needs --scenario (it renders its views), or --cross-modal --via U,V")
         image = read_image(args.image)
         pairs = _pairs(args, image)
         camera = parse_camera(args.camera, image)
+        if args.planner == "fpv":
+            return _plan_cross_modal(args, image, pairs, camera)
         if len(pairs) > 1:
             return _plan_many(args, image, pairs, camera)
         (start, goal), = pairs
@@ -153,13 +195,4 @@ def cmd_plan(args: argparse.Namespace) -> int:
         metrics = {}
         altitude = 1.0
     summary = write_plan_outputs(args.out, plan, image, altitude, metrics)
-    emit_result(
-        args,
-        {"out_dir": str(args.out), **summary},
-        f"wrote {Path(args.out) / 'path.csv'}, overlay.png, plan.json "
-        f"({summary['num_waypoints']} waypoints, {plan.inference_ms:.0f} ms)",
-    )
-    if not plan.valid:
-        print(f"impdiff: plan invalid: {plan.failure_reason}", file=sys.stderr)
-        return 1
-    return 0
+    return _report(args, plan, summary)

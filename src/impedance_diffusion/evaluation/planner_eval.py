@@ -40,6 +40,19 @@ PAPER_P1: dict[str, tuple[str, float, float, float, float]] = {
     "E7": ("Human-Chair", 2.338, 0.318, 0.034, 8.099),
     "E8": ("2 Human", 2.339, 0.036, 0.045, 7.117),
 }
+#: The paper's Table III, Diffusion Planner 2 (the FPV planner), in the layout of ``PAPER_P1``.
+PAPER_P2: dict[str, tuple[str, float, float, float, float]] = {
+    "E1": ("Cyl.-Gate", 2.191, 0.067, 0.028, 7.279),
+    "E2": ("2 Cyl.-Gate", 2.235, 0.146, 0.047, 9.022),
+    "E3": ("Cyl.-Gate-Chair", 2.270, 0.369, 0.147, 8.553),
+    "E4": ("Chair-Trolley", 2.191, 0.295, 0.050, 10.216),
+    "E5": ("5 Cyl.", 2.351, 0.447, 0.045, 11.812),
+    "E6": ("4 Cyl.-Human", 2.366, 0.447, 0.045, 9.304),
+    "E7": ("Human-Chair", 2.354, 0.119, 0.034, 15.313),
+    "E8": ("2 Human", 2.509, 0.085, 0.047, 16.760),
+}
+#: The paper's stated means over E1-E8 (collision ratio, total turning rad) of P1 and P2.
+PAPER_MEANS = {"diffusion": (0.348, 9.41), "fpv": (0.246, 11.03)}
 METRIC_KEYS = ("collision_ratio", "goal_error_m", "total_turning_rad", "path_length_m", "length_ratio_astar")
 #: A plan counts as generated when it starts and ends within this many pixels of the query's start and goal.
 GENERATION_TOLERANCE_PX = 1.5
@@ -81,10 +94,27 @@ def _plans(
                 )
             )
             bar.update(len(chunk))
+    elif planner_name == "fpv":
+        if diffusion_planner is None:
+            raise InputError("fpv evaluation needs a loaded TwoStageFPVPlanner")
+        for case in cases:
+            plans.append(_fpv_plan(diffusion_planner, case))
+            bar.update()
     else:
-        raise InputError(f"unknown planner {short_repr(planner_name)}: expected astar or diffusion")
+        raise InputError(f"unknown planner {short_repr(planner_name)}: expected astar, diffusion or fpv")
     bar.close()
     return plans
+
+
+def _fpv_plan(planner, case: PlannerCase) -> Plan:
+    """The FPV planner on a case's scene (it renders its own views); ``path_px`` in the case's pixels."""
+    if case.scenario is None or case.metres_to_pixels is None:
+        raise InputError(
+            f"case {short_repr(case.name)}: the fpv planner needs a 3-D scene (paper scenarios or a data split)"
+        )
+    plan = planner.plan_scenario(case.scenario)
+    path_m = np.asarray(plan.path_m, dtype=float)
+    return replace(plan, path_px=np.asarray(case.metres_to_pixels(path_m), dtype=float), path_m=path_m)
 
 
 def _estimate(case: PlannerCase):
@@ -103,9 +133,10 @@ def evaluate_planner(
     """Evaluate on ``cases``; returns ``{"aggregate": {...}, "groups": {...}, "per_sample": [...]}``.
 
     Args:
-        planner_name: ``astar`` or ``diffusion``.
+        planner_name: ``astar``, ``diffusion`` or ``fpv``.
         cases: the cases.
-        diffusion_planner: the loaded diffusion planner (``diffusion`` only).
+        diffusion_planner: the loaded diffusion planner (``diffusion``), or the
+            :class:`~impedance_diffusion.planning.fpv.TwoStageFPVPlanner` (``fpv``; cases need a scenario).
         batch_size: diffusion queries per batch (results do not depend on it).
         progress: show a progress bar.
         use_occupancy: give the diffusion planner each case's occupancy estimate for its validity check
@@ -147,6 +178,7 @@ def _case_row(case: PlannerCase, plan: Plan | None) -> dict:
     ends_ok = (
         math.dist(plan.path_px[0], case.start_px) <= GENERATION_TOLERANCE_PX
         and math.dist(plan.path_px[-1], case.goal_px) <= GENERATION_TOLERANCE_PX
+        and plan.info.get("goal_reached", True)  # an FPV plan whose stages never reached the goal
     )
     path_px = np.asarray(plan.path_px, dtype=float)
     path_m = case.pixels_to_metres(path_px)
@@ -174,6 +206,8 @@ def _case_row(case: PlannerCase, plan: Plan | None) -> dict:
         crosses_occupancy=path_collides(path_px, case.occupancy),
         through_wall=through_wall(path_px, obstacles),
     )
+    if "num_stages" in plan.info:
+        row.update(num_stages=plan.info["num_stages"], stage_ms=plan.info.get("stage_ms"))
     return row
 
 
@@ -211,6 +245,10 @@ def aggregate(rows: Sequence[dict]) -> dict:
     out: dict = {"num_cases": len(rows), "generation_rate": len(generated) / len(rows) if rows else 0.0}
     for key in METRIC_KEYS:
         out[key] = _mean(generated, key)
+    out["min_clearance_m"] = _mean(generated, "min_clearance_m")
+    if any("num_stages" in r for r in rows):
+        out["num_stages_mean"] = _mean(rows, "num_stages")
+        out["num_stages_max"] = max((r["num_stages"] for r in rows if "num_stages" in r), default=None)
     times = [r["inference_ms"] for r in rows if "inference_ms" in r]
     out["inference_ms_median"] = float(np.median(times)) if times else None
     out["inference_ms_p95"] = float(np.percentile(times, 95)) if times else None
@@ -234,31 +272,73 @@ def aggregate(rows: Sequence[dict]) -> dict:
     return out
 
 
+def _fmt(value, digits: int = 3) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
 def table_iii(result: dict) -> str:
-    """The paper's Table III layout (E1-E8) with our numbers beside the paper's P1 column (Markdown)."""
+    """The paper's Table III layout (E1-E8) with our numbers beside the paper's column of the same planner
+    (P2 for ``fpv``, P1 otherwise), as Markdown."""
+    fpv = result.get("planner") == "fpv"
+    paper, tag = (PAPER_P2, "P2") if fpv else (PAPER_P1, "P1")
     lines = [
-        "| Exp. | Scenario | Path (m) ours / P1 | Coll. (-) ours / P1 | Goal (m) ours / P1 | "
-        "Turn (rad) ours / P1 | configs |",
+        f"| Exp. | Scenario | Path (m) ours / {tag} | Coll. (-) ours / {tag} | Goal (m) ours / {tag} | "
+        f"Turn (rad) ours / {tag} | configs |",
         "|---|---|---|---|---|---|---|",
     ]
-    for exp, (title, p_len, p_coll, p_goal, p_turn) in PAPER_P1.items():
+    for exp, (title, p_len, p_coll, p_goal, p_turn) in paper.items():
         g = result["groups"].get(exp)
         if g is None:
             continue
-
-        def fmt(value, digits=3):
-            return "n/a" if value is None else f"{value:.{digits}f}"
-
         lines.append(
-            f"| {exp} | {title} | {fmt(g['path_length_m'])} / {p_len:.3f} | "
-            f"{fmt(g['collision_ratio'])} / {p_coll:.3f} | {fmt(g['goal_error_m'])} / {p_goal:.3f} | "
-            f"{fmt(g['total_turning_rad'], 2)} / {p_turn:.2f} | {g['num_cases']} |"
+            f"| {exp} | {title} | {_fmt(g['path_length_m'])} / {p_len:.3f} | "
+            f"{_fmt(g['collision_ratio'])} / {p_coll:.3f} | {_fmt(g['goal_error_m'])} / {p_goal:.3f} | "
+            f"{_fmt(g['total_turning_rad'], 2)} / {p_turn:.2f} | {g['num_cases']} |"
         )
     a = result["aggregate"]
-    p_mean = np.mean([v[1:] for v in PAPER_P1.values()], axis=0)
+    p_mean = np.mean([v[1:] for v in paper.values()], axis=0)
+    coll, turn = PAPER_MEANS["fpv" if fpv else "diffusion"]
     lines.append(
-        f"| all | mean | {a['path_length_m']:.3f} / {p_mean[0]:.3f} | {a['collision_ratio']:.3f} / 0.348 | "
-        f"{a['goal_error_m']:.3f} / {p_mean[2]:.3f} | {a['total_turning_rad']:.2f} / 9.41 | "
+        f"| all | mean | {_fmt(a['path_length_m'])} / {p_mean[0]:.3f} | {_fmt(a['collision_ratio'])} / {coll:.3f} | "
+        f"{_fmt(a['goal_error_m'])} / {p_mean[2]:.3f} | {_fmt(a['total_turning_rad'], 2)} / {turn:.2f} | "
         f"{a['num_cases']} |"
     )
+    return "\n".join(lines)
+
+
+def table_iii_p1_p2(p1: dict, p2: dict) -> str:
+    """Table III with three columns per metric: ours P1 (``diffusion``), ours P2 (``fpv``), paper P1 / P2.
+
+    Args:
+        p1: :func:`evaluate_planner` result of the top-view planner on the paper scenarios.
+        p2: the same for the FPV planner.
+    """
+    keys = (("path_length_m", 3), ("collision_ratio", 3), ("goal_error_m", 3), ("total_turning_rad", 2))
+    head = " | ".join(
+        f"{name} ours P1 | ours P2 | paper P1 / P2" for name in ("Path (m)", "Coll.", "Goal (m)", "Turn")
+    )
+    lines = [f"| Exp. | Scenario | {head} | P2 stages | P2 min clr (m) |", "|---|---|" + "---|" * 14]
+
+    def row(exp: str, title: str, g1: dict | None, g2: dict | None, paper1, paper2) -> str:
+        cells = []
+        for k, (key, digits) in enumerate(keys):
+            cells += [
+                _fmt(None if g1 is None else g1[key], digits),
+                _fmt(None if g2 is None else g2[key], digits),
+                f"{paper1[k]:.{digits}f} / {paper2[k]:.{digits}f}",
+            ]
+        stages = _fmt(None if g2 is None else g2.get("num_stages_mean"), 2)
+        clearance = _fmt(None if g2 is None else g2.get("min_clearance_m"), 3)
+        return f"| {exp} | {title} | {' | '.join(cells)} | {stages} | {clearance} |"
+
+    for exp, (title, *paper1) in PAPER_P1.items():
+        g1, g2 = p1["groups"].get(exp), p2["groups"].get(exp)
+        if g1 is None and g2 is None:
+            continue
+        lines.append(row(exp, title, g1, g2, paper1, PAPER_P2[exp][1:]))
+    m1 = np.mean([v[1:] for v in PAPER_P1.values()], axis=0)
+    m2 = np.mean([v[1:] for v in PAPER_P2.values()], axis=0)
+    m1[1], m1[3] = PAPER_MEANS["diffusion"]
+    m2[1], m2[3] = PAPER_MEANS["fpv"]
+    lines.append(row("all", "mean", p1["aggregate"], p2["aggregate"], m1, m2))
     return "\n".join(lines)

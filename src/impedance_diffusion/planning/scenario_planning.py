@@ -29,6 +29,8 @@ if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
 
 PLANNER_NAMES = ("diffusion", "astar")
+#: The FPV planner (Diffusion Planner 2, :mod:`impedance_diffusion.planning.fpv`): plans on scenarios only.
+FPV_PLANNER_NAME = "fpv"
 #: Grid side (pixels) and obstacle inflation (metres) of :func:`reference_plan`: those the data set labels with.
 REFERENCE_IMAGE_PX = 64
 REFERENCE_INFLATE_M = 0.10
@@ -262,11 +264,12 @@ def make_planner(
     checkpoint: str | os.PathLike | None = None,
     sampler: SamplerConfig | None = None,
 ) -> Planner:
-    """The planner called ``name``: ``"astar"`` (the A* policy) or ``"diffusion"``.
+    """The planner called ``name``: ``"astar"`` (the A* policy), ``"diffusion"`` or ``"fpv"`` (two-stage FPV).
 
     Args:
         name: planner name.
-        checkpoint: diffusion checkpoint folder (the shipped one when None).
+        checkpoint: diffusion checkpoint folder (the shipped one when None; for ``fpv`` the shipped FPV
+            checkpoint, an error while none is shipped).
         sampler: diffusion sampler settings (the checkpoint's defaults when None).
 
     Raises:
@@ -283,4 +286,10 @@ def make_planner(
 
         folder = Path(checkpoint) if checkpoint is not None else TOPVIEW_CHECKPOINT
         return DiffusionPlanner.from_pretrained(folder, sampler=sampler)
-    raise field_error("planner", "name", name, f"must be one of {list(PLANNER_NAMES)}")
+    if name == FPV_PLANNER_NAME:
+        from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+        from impedance_diffusion.planning.fpv import TwoStageFPVPlanner, require_fpv_checkpoint
+
+        folder = require_fpv_checkpoint(checkpoint)
+        return TwoStageFPVPlanner(DiffusionPlanner.from_pretrained(folder, sampler=sampler))
+    raise field_error("planner", "name", name, f"must be one of {[*PLANNER_NAMES, FPV_PLANNER_NAME]}")

@@ -46,13 +46,23 @@ def _drop_repeats(path: np.ndarray, tol_m: float = 1e-9) -> np.ndarray:
 
 
 def _smooth_joint(path: np.ndarray, joint: int, radius_m: float) -> np.ndarray:
-    """``path`` Chaikin-smoothed over ``radius_m`` of arc length either side of vertex ``joint`` (0 < joint < N-1)."""
+    """``path`` Chaikin-smoothed within ``radius_m`` of arc length either side of vertex ``joint``.
+
+    Points are inserted at exactly ``radius_m`` before and after the joint (where the path is that long), so
+    the smoothed stretch stays within ``radius_m`` of the joint and the rest of the path is unchanged.
+    """
     s = cumulative_length(path)
-    lo = int(np.searchsorted(s, s[joint] - radius_m, side="left"))
-    hi = int(np.searchsorted(s, s[joint] + radius_m, side="right")) - 1
-    lo, hi = max(0, min(lo, joint - 1)), min(len(path) - 1, max(hi, joint + 1))
-    smoothed = chaikin_smooth(path[lo : hi + 1], 3)
-    return np.vstack([path[:lo], smoothed, path[hi + 1 :]])
+    a, b = s[joint] - radius_m, s[joint] + radius_m
+    before = path[s < a] if a > 0 else path[:1]
+    after = path[s > b] if b < s[-1] else path[-1:]
+    inner_idx = (s >= max(a, 0.0)) & (s <= min(b, s[-1]))
+    ends = [np.interp([max(a, 0.0), min(b, s[-1])], s, path[:, k]) for k in range(2)]
+    lo_pt, hi_pt = np.array([ends[0][0], ends[1][0]]), np.array([ends[0][1], ends[1][1]])
+    stretch = _drop_repeats(np.vstack([lo_pt, path[inner_idx], hi_pt]))
+    smoothed = chaikin_smooth(stretch, 3)
+    head = before if a > 0 else np.empty((0, 2))
+    tail = after if b < s[-1] else np.empty((0, 2))
+    return np.vstack([head, smoothed, tail])
 
 
 def stitch_legs(
