@@ -14,11 +14,11 @@ nearest footprint point, see :mod:`~impedance_diffusion.world.obstacle_field`):
 few millimetres (e.g. human, delta = 0.5 m: 7 mm). ``horizon_s`` replaces ``h``: ``u`` is then the distance
 the virtual mass travels from rest under ``F_n`` in ``horizon_s`` (a gain of ``(horizon_s / dt)^2``).
 
-``cap_at_penetration`` (beyond the paper; on in the swarm controller's default config) limits each pair's ``|u|`` to its penetration
-``delta``: a target is never pushed past the edge of the deflection region. At rest ``|u| = 0.5 k h^2 / m
-delta`` is well under ``delta`` for Table I, so the cap only cuts the spikes of the ``delta''`` difference when
-the target jumps (a leader yielding to a walker moves its setpoint by centimetres in one step, which the
-second difference turns into metres).
+``cap_at_penetration`` (beyond the paper; on in the swarm controller's default config) limits each pair's
+``|u|`` to its penetration ``delta``: a target is never pushed past the edge of the deflection region. At rest
+``|u| = 0.5 k h^2 / m delta`` is well under ``delta`` for Table I, so the cap only cuts the spikes of the
+``delta''`` difference when the target jumps (a leader yielding to a walker moves its setpoint by centimetres
+in one step, which the second difference turns into metres).
 
 ``unilateral`` (default True) clips ``F_n`` at 0: a virtual contact can push a follower away but never pull it
 towards the obstacle, which the damping term would otherwise do while the follower leaves the region. The
