@@ -196,3 +196,33 @@ def test_mission_refuses_an_invalid_plan(tmp_path):
     config = MissionConfig(planner="astar", semantics="table")
     with pytest.raises(InvalidPlanError, match="no way found"):
         run_scenario_mission(scenario, config, planner=NeverSure())
+
+
+def test_extraction_keeps_to_free_cells_when_an_occupancy_is_given():
+    from impedance_diffusion.planning.diffusion.extract import extract_path
+    from impedance_diffusion.planning.validity import route_min_probability
+
+    p = np.full((32, 32), 0.01)
+    p[16, 2:30] = 0.95  # the model's way: straight through the wall
+    wall = np.zeros((32, 32), dtype=bool)
+    wall[:26, 15:17] = True  # the way round is by the gap at rows 26-31
+    straight = extract_path(p, (2.0, 16.0), (29.0, 16.0))
+    assert path_collides(straight.path_px, wall)
+    free = extract_path(p, (2.0, 16.0), (29.0, 16.0), blocked=wall)
+    assert not path_collides(free.path_px, wall)
+    np.testing.assert_allclose(free.path_px[[0, -1]], [[2.0, 16.0], [29.0, 16.0]])
+    assert route_min_probability(p, free.route_px) == pytest.approx(0.01)  # the model found no such way
+    walled = wall.copy()
+    walled[:, 15:17] = True
+    boxed = extract_path(p, (2.0, 16.0), (29.0, 16.0), blocked=walled)  # no free route: the plain one
+    np.testing.assert_allclose(boxed.path_px, straight.path_px)
+
+
+def test_crop_around_holds_both_cells_at_an_odd_distance(tmp_path):
+    from impedance_diffusion.evaluation.planner_cases import _crop_around
+
+    for a, b in (((3, 10), (3, 73)), ((90, 0), (27, 5)), ((0, 0), (63, 63))):
+        r0, c0, h, w = _crop_around((100, 120), a, b, 64)
+        for r, c in (a, b):
+            assert r0 <= r < r0 + h and c0 <= c < c0 + w
+        assert 0 <= r0 <= 100 - h and 0 <= c0 <= 120 - w

@@ -199,7 +199,9 @@ def _grid_case(
     return PlannerCase(
         name=name,
         group=group,
-        image=render_grid(blocked, np.random.default_rng(stable_seed(seed, name))),
+        image=render_grid(
+            blocked, np.random.default_rng(stable_seed(seed, image_id))
+        ),  # same crop, same image
         start_px=(float(start_px[0]), float(start_px[1])),
         goal_px=(float(goal_px[0]), float(goal_px[1])),
         occupancy=blocked,
@@ -219,8 +221,10 @@ def _crop_around(grid_hw: tuple[int, int], a_rc, b_rc, size: int) -> tuple[int, 
     h, w = min(size, grid_hw[0]), min(size, grid_hw[1])
     if abs(a_rc[0] - b_rc[0]) >= h or abs(a_rc[1] - b_rc[1]) >= w:
         return None
-    r0 = int(np.clip((a_rc[0] + b_rc[0]) // 2 - h // 2, 0, grid_hw[0] - h))
-    c0 = int(np.clip((a_rc[1] + b_rc[1]) // 2 - w // 2, 0, grid_hw[1] - w))
+    r0 = (a_rc[0] + b_rc[0]) // 2 - h // 2
+    c0 = (a_rc[1] + b_rc[1]) // 2 - w // 2
+    r0 = int(np.clip(r0, max(0, max(a_rc[0], b_rc[0]) - h + 1), min(grid_hw[0] - h, min(a_rc[0], b_rc[0]))))
+    c0 = int(np.clip(c0, max(0, max(a_rc[1], b_rc[1]) - w + 1), min(grid_hw[1] - w, min(a_rc[1], b_rc[1]))))
     return r0, c0, h, w
 
 

@@ -25,8 +25,22 @@ from impedance_diffusion.errors import ImpedanceDiffusionError, InputError
 from impedance_diffusion.validation import check_choice, check_int, check_optional, check_range
 
 FALLBACKS = ("astar",)
-#: Chosen on the validation split (docs/benchmarks.md): the smallest minimum route probability of a valid plan.
-DEFAULT_MIN_PROBABILITY = 0.05
+#: Chosen on the validation split (docs/benchmarks.md): the selected plans' minimum route probabilities have an
+#: empty band between 0.03 and 0.23 there; 0.1 lies inside it.
+DEFAULT_MIN_PROBABILITY = 0.1
+
+
+#: Confidence calibration, fitted on the first 400 samples of the validation split (selected plans planned
+#: without an occupancy estimate): minimum route probability (bin medians) -> share of those plans with no
+#: sample within 0.10 m of an obstacle, made monotone (pool adjacent violators); linear in between.
+CONFIDENCE_KNOTS_MIN_P = (0.0076, 0.382, 0.771, 0.824, 0.868)
+CONFIDENCE_KNOTS_FREE = (0.143, 0.500, 0.798, 0.833, 0.902)
+
+
+def calibrated_confidence(min_probability: float) -> float:
+    """The calibrated confidence in [0, 1] of a plan whose route's minimum probability is ``min_probability``:
+    the validation split's collision-free rate of plans like it (:data:`CONFIDENCE_KNOTS_MIN_P`)."""
+    return float(np.interp(min_probability, CONFIDENCE_KNOTS_MIN_P, CONFIDENCE_KNOTS_FREE))
 
 
 class InvalidPlanError(ImpedanceDiffusionError):

@@ -5,6 +5,11 @@ pixel lies on the path (no sigmoid: the value is already in range). The route fr
 minimises the sum of ``-log p`` (plus a small constant per pixel travelled) is the most probable
 connected path under a per-pixel independence reading of the map; it always exists, so every query gets a
 path joining start and goal.
+
+With an occupancy estimate (``blocked``) the route is searched in free cells only, and smoothing and
+resampling are relaxed where they would pull the path into a blocked cell (:func:`_free_route_path`). When
+no free route exists the unconstrained route is returned: it crosses the occupancy, and the validity check
+says so.
 """
 
 from __future__ import annotations
@@ -66,7 +71,9 @@ def min_cost_route(
     goal_uv: tuple[float, float] | np.ndarray,
     step_cost: float = 0.05,
     eps: float = 1e-4,
-) -> np.ndarray:
+    blocked: np.ndarray | None = None,
+    fully_connected: bool = True,
+) -> np.ndarray | None:
     """8-connected pixel route minimising the path integral of ``-log p + step_cost``.
 
     ``MCP_Geometric`` charges a move between neighbours ``distance * (cost_a + cost_b) / 2``, so the total is
@@ -78,9 +85,12 @@ def min_cost_route(
         goal_uv: goal ``(u, v)`` pixels.
         step_cost: constant cost per pixel of length, >= 0.
         eps: probability floor.
+        blocked: optional (H, W) bool map of impassable pixels (the start's and goal's pixels stay passable).
+        fully_connected: 8-connected moves (4-connected when False).
 
     Returns:
-        (M, 2) int array of pixel centres ``(u, v)``, from the start's pixel to the goal's (M >= 1).
+        (M, 2) int array of pixel centres ``(u, v)``, from the start's pixel to the goal's (M >= 1); None when
+        ``blocked`` leaves no route.
 
     Raises:
         InputError: start or goal outside the map, or a map that is not 2-D.
@@ -94,8 +104,14 @@ def min_cost_route(
     costs = -np.log(np.clip(np.nan_to_num(p, nan=eps), eps, 1.0)) + step_cost
     if s_rc == g_rc:
         return np.array([[s_rc[1], s_rc[0]]], dtype=np.int64)
-    mcp = MCP_Geometric(costs, fully_connected=True)
-    mcp.find_costs(starts=[s_rc], ends=[g_rc])
+    if blocked is not None:
+        free_costs = costs[s_rc], costs[g_rc]
+        costs = np.where(np.asarray(blocked, dtype=bool), np.inf, costs)
+        costs[s_rc], costs[g_rc] = free_costs
+    mcp = MCP_Geometric(costs, fully_connected=fully_connected)
+    cumulative, _ = mcp.find_costs(starts=[s_rc], ends=[g_rc])
+    if not np.isfinite(cumulative[g_rc]):
+        return None
     rc = np.asarray(mcp.traceback(g_rc), dtype=np.int64)
     return rc[:, ::-1].copy()
 
@@ -167,6 +183,7 @@ def extract_path(
     start_uv: tuple[float, float] | np.ndarray,
     goal_uv: tuple[float, float] | np.ndarray,
     config: ExtractionConfig | None = None,
+    blocked: np.ndarray | None = None,
 ) -> ExtractedPath:
     """Route over ``-log p``, endpoints replaced by the exact start/goal, smoothed and resampled.
 
@@ -175,23 +192,65 @@ def extract_path(
         start_uv: start ``(u, v)`` in pixels.
         goal_uv: goal ``(u, v)`` in pixels.
         config: extraction settings (defaults when None).
+        blocked: optional (H, W) bool occupancy estimate on the map's grid: the route keeps to free cells
+            when it can (see the module docstring).
 
     Returns:
         The extracted path with its confidence (mean p along the route) and selection score.
     """
     cfg = config or ExtractionConfig()
     p = np.clip(np.nan_to_num(np.asarray(probability, dtype=np.float64), nan=cfg.eps), cfg.eps, 1.0)
-    route = min_cost_route(p, start_uv, goal_uv, cfg.step_cost, cfg.eps)
     start = np.asarray(start_uv, dtype=np.float64).reshape(2)
     goal = np.asarray(goal_uv, dtype=np.float64).reshape(2)
-    pts = route.astype(np.float64)
-    pts = np.concatenate([[start], pts[1:-1], [goal]]) if len(pts) >= 2 else np.stack([start, goal])
-    path = resample_polyline(smooth_polyline(pts, cfg.smooth_window), cfg.spacing_px)
+    found = (
+        None if blocked is None else _free_route_path(p, start, goal, cfg, np.asarray(blocked, dtype=bool))
+    )
+    if found is None:
+        route = min_cost_route(p, start_uv, goal_uv, cfg.step_cost, cfg.eps)
+        path = resample_polyline(
+            smooth_polyline(_with_ends(route, start, goal), cfg.smooth_window), cfg.spacing_px
+        )
+    else:
+        route, path = found
     route_p = p[route[:, 1], route[:, 0]]
     mean_log_p = float(np.mean(np.log(route_p)))
     length = polyline_length(path)
     score = candidate_score(mean_log_p, length, float(np.linalg.norm(goal - start)), cfg.length_penalty)
     return ExtractedPath(path, route, float(np.mean(route_p)), mean_log_p, length, score)
+
+
+def _with_ends(route: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The route's pixel centres as floats with the first and last replaced by the exact start and goal."""
+    pts = route.astype(np.float64)
+    return np.concatenate([[start], pts[1:-1], [goal]]) if len(pts) >= 2 else np.stack([start, goal])
+
+
+def _free_route_path(
+    p: np.ndarray, start: np.ndarray, goal: np.ndarray, cfg: ExtractionConfig, blocked: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(route, path)`` keeping to the free cells of ``blocked`` (exact segment-cell check), or None.
+
+    Tried in order until one path touches no blocked cell: the 8-connected route smoothed and resampled as
+    usual, then smoothed over 3 and over 1 pixel without resampling (resampling chords cut corners); then the
+    same with a 4-connected route (8-connected moves may pass a blocked corner). None when no free route
+    exists or every try touches a blocked cell.
+    """
+    from impedance_diffusion.planning.validity import path_collides
+
+    for fully_connected in (True, False):
+        route = min_cost_route(p, start, goal, cfg.step_cost, cfg.eps, blocked, fully_connected)
+        if route is None:
+            return None
+        pts = _with_ends(route, start, goal)
+        tries = (
+            resample_polyline(smooth_polyline(pts, cfg.smooth_window), cfg.spacing_px),
+            smooth_polyline(pts, min(3, cfg.smooth_window)),
+            pts,
+        )
+        for path in tries:
+            if not path_collides(path, blocked):
+                return route, path
+    return None
 
 
 def select_best(candidates: list[ExtractedPath]) -> int:

@@ -241,6 +241,7 @@ class DiffusionPlanner:
         )
         occ = [_check_occupancy(o, wh) for o, wh in zip(occupancies, sizes_wh, strict=True)]
         keys = [stable_seed(im, s, g) for im, s, g in zip(rgb, s_in, g_in, strict=True)]
+        occ_model = [None if o is None else _model_grid_occupancy(o, size) for o in occ]
         q = len(rgb)
         cands: list[list[ExtractedPath]] = [[] for _ in range(q)]
         probs: list[list[np.ndarray]] = [[] for _ in range(q)]
@@ -253,7 +254,7 @@ class DiffusionPlanner:
             for row, i in enumerate(pending):
                 for m in masks[row]:
                     p = probability_from_x0(m[TRAJECTORY_CHANNEL].numpy(), self.extraction.eps)
-                    c = extract_path(p, s_model[i], g_model[i], self.extraction)
+                    c = extract_path(p, s_model[i], g_model[i], self.extraction, occ_model[i])
                     path_in = _scale_uv(c.path_px, (size, size), sizes_wh[i])
                     path_in[0], path_in[-1] = s_in[i], g_in[i]
                     cands[i].append(c)
@@ -357,6 +358,14 @@ def _check_occupancy(occupancy: np.ndarray | None, size_wh: tuple[int, int]) -> 
             f"occupancy grid of shape {occ.shape} does not match the {size_wh[0]}x{size_wh[1]} image"
         )
     return occ.astype(bool)
+
+
+def _model_grid_occupancy(occupancy: np.ndarray, size: int) -> np.ndarray:
+    """(size, size) bool: a model pixel is blocked when it overlaps a blocked input pixel (conservative)."""
+    if occupancy.shape == (size, size):
+        return occupancy
+    grey = Image.fromarray(occupancy.astype(np.float32)).resize((size, size), Image.Resampling.BOX)
+    return np.asarray(grey) > 0.0
 
 
 def _with_validity(plan: Plan, verdicts: list[PlanValidity], best: int, key: int) -> Plan:
