@@ -9,6 +9,7 @@ from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
+    PLANNERS_WITH_FPV,
     add_diffusion_arguments,
     add_json_flag,
     add_planner_argument,
@@ -64,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenarios", required=True, help="folder with index.yaml, or an index / scenario file"
     )
     campaign.add_argument("--runs", type=int, default=5, help="runs per configuration")
-    add_planner_argument(campaign)
+    add_planner_argument(campaign, PLANNERS_WITH_FPV)
     campaign.add_argument("--out", required=True, help="output folder (summary.json, report.md, flights/)")
     campaign.add_argument("--seed", type=int, default=0, help="base seed")
     campaign.add_argument(

@@ -8,8 +8,9 @@ floor point keeps ``waypoint_clearance_m`` from every visible floor edge, at mos
 from the drone, ``edge_margin_px`` inside the left, right and top image edges, and connected through free
 floor to the bottom rows of the view (where the drone enters it) -- pick the one with the smallest
 cost-to-go, the straight-line distance from its floor point to the goal (the only cost-to-go the drone can
-know without a map). Ties go to the pixel nearest the image centre column. The waypoint must bring the drone
-``min_progress_m`` closer to the goal, else the stage fails.
+know without a map). Ties go to the pixel nearest the image centre column. When no pixel qualifies (a drone
+that starts next to an obstacle), the clearance is lowered in steps down to ``occupancy_inflate_m``. The
+waypoint must bring the drone ``min_progress_m`` closer to the goal, else the stage fails.
 
 A *visible floor edge* is a floor pixel with a 4-neighbour that is not floor: the foot of an obstacle, a wall,
 or floor hidden behind something. Image borders are not edges.
@@ -124,6 +125,31 @@ def goal_visible(camera: FPVCamera, view: FPVRender, goal_m: np.ndarray, margin_
     return uv[0]
 
 
+def _clearance_ladder(config: FPVPlannerConfig) -> list[float]:
+    """Waypoint clearances tried in turn: the configured one, then smaller down to the occupancy inflation
+    (a drone that starts close to an obstacle sees no floor with the full clearance at the bottom of its view)."""
+    high, low = config.waypoint_clearance_m, min(config.occupancy_inflate_m, config.waypoint_clearance_m)
+    return [high, *(v for v in (0.6 * high, low) if v < high)]
+
+
+def _candidates(
+    camera: FPVCamera, floor: ViewFloor, here: np.ndarray, clearance_m: float, config: FPVPlannerConfig
+) -> np.ndarray:
+    """(H * W,) bool waypoint candidates at one clearance (module docstring)."""
+    h, w = camera.height_px, camera.width_px
+    pts = floor.floor_m.reshape(-1, 2)
+    with np.errstate(invalid="ignore"):
+        free = (
+            floor.floor.ravel()
+            & (floor.edge_clearance_m.ravel() >= clearance_m)
+            & (np.hypot(*(pts - here).T) <= config.max_waypoint_range_m)
+        )
+    labels, count = label(free.reshape(h, w))
+    entry = np.unique(labels[h - ENTRY_ROWS :, :])
+    reachable = np.isin(labels, entry[entry > 0]).ravel() if count else np.zeros(h * w, dtype=bool)
+    return reachable & _inside_margin(pixel_grid(w, h), camera, config.edge_margin_px)
+
+
 def choose_target(
     camera: FPVCamera, view: FPVRender, goal_m: np.ndarray, config: FPVPlannerConfig
 ) -> StageTarget:
@@ -141,24 +167,17 @@ def choose_target(
     if uv is not None:
         return StageTarget(goal.copy(), uv, "goal", 0.0)
     floor = view_floor(camera, view)
-    h, w = camera.height_px, camera.width_px
-    grid = pixel_grid(w, h)
+    grid = pixel_grid(camera.width_px, camera.height_px)
     pts = floor.floor_m.reshape(-1, 2)
-    with np.errstate(invalid="ignore"):
-        free = (
-            floor.floor.ravel()
-            & (floor.edge_clearance_m.ravel() >= config.waypoint_clearance_m)
-            & (np.hypot(*(pts - here).T) <= config.max_waypoint_range_m)
-        )
-    labels, count = label(free.reshape(h, w))
-    entry = np.unique(labels[h - ENTRY_ROWS :, :])
-    reachable = np.isin(labels, entry[entry > 0]).ravel() if count else np.zeros(h * w, dtype=bool)
-    candidates = reachable & _inside_margin(grid, camera, config.edge_margin_px)
-    if not candidates.any():
+    for clearance_m in _clearance_ladder(config):
+        candidates = _candidates(camera, floor, here, clearance_m, config)
+        if candidates.any():
+            break
+    else:
         raise NoWaypointError("no free visible floor reachable from the bottom of the view")
     idx = np.flatnonzero(candidates)
     cost = np.hypot(*(pts[idx] - goal).T)
-    centre = np.abs(grid[idx, 0] - (w - 1) / 2)
+    centre = np.abs(grid[idx, 0] - (camera.width_px - 1) / 2)
     best = idx[np.lexsort((centre, np.round(cost, 6)))[0]]
     best_cost = float(np.hypot(*(pts[best] - goal)))
     if best_cost > to_goal - config.min_progress_m:
