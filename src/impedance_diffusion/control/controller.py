@@ -13,7 +13,15 @@ One :meth:`SwarmController.step` turns measured poses and obstacle positions int
 5. safety projections beyond the paper, alternated ``safety_rounds`` times: drone separation
    (:func:`~impedance_diffusion.control.formation.enforce_separation`), then clearance from obstacles, from
    moving obstacles' look-ahead positions and from the arena walls
-   (:func:`~impedance_diffusion.control.obstacle_impedance.keep_clear`), which has the last word.
+   (:func:`~impedance_diffusion.control.obstacle_impedance.keep_clear`), which has the last word; a follower
+   whose target those projections keep from its slot for a while takes a grid path around the obstacle or the
+   leader in its way (:mod:`~impedance_diffusion.control.escape`);
+6. the people layer (:mod:`~impedance_diffusion.control.people`, ``ControllerConfig.people``): obstacles that
+   move are tracked from the reported centres; the leader's APF command gets the TTC repulsion and the yield
+   check, each follower's target the yield check; every drone is slowed within the speed-limit radius of a
+   class that has one (the leader to the smallest cap of any drone of the swarm), and the obstacle clearance
+   projection runs once more after it. The limits are read from each obstacle's parameters when they have
+   ``max_speed_near_m_s`` and ``speed_limit_radius_m`` (Table I's entries do; other parameter sources may not).
 
 With ``ObstacleImpedanceConfig()`` (``horizon_s=None``, ``min_clearance_m=0``) the drone--obstacle step is the
 paper's literal equation with no projection; the default config uses a 0.3 s deflection horizon and a 0.15 m
