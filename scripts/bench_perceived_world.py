@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from impedance_diffusion.errors import ImpedanceDiffusionError
 from impedance_diffusion.evaluation.campaign import CampaignConfig
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.perception.embedded import EmbeddedReader
@@ -143,12 +144,18 @@ def main(argv: list[str] | None = None) -> int:
             world0 = perceive_world(image, camera, reader, resolver, scenario.arena, pconfig)
             perceive_s = time.time() - tp
             errors = perception_errors(scenario, world0)
-            perceived_scenario = PerceivedWorldTracker(scenario.arena).update(world0, 0.0).to_scenario(
-                scenario.arena, scenario.start_m, scenario.goal_m, scenario.swarm
+            perceived_scenario = (
+                PerceivedWorldTracker(scenario.arena)
+                .update(world0, 0.0)
+                .to_scenario(scenario.arena, scenario.start_m, scenario.goal_m, scenario.swarm)
             )
-            plan = plan_on_scenario(planner, perceived_scenario).path_m
+            try:
+                plan = plan_on_scenario(planner, perceived_scenario).path_m
+            except ImpedanceDiffusionError as exc:  # counted as failed runs
+                print(f"{variant:<12} {scenario.name:<6} planning failed: {exc}", flush=True)
+                plan = None
             runs = []
-            for k in range(args.runs):
+            for k in range(args.runs if plan is not None else 0):
                 tracker = PerceivedWorldTracker(scenario.arena)
                 world = tracker.update(world0, 0.0)
                 stream = None
@@ -189,13 +196,16 @@ def main(argv: list[str] | None = None) -> int:
                 "perceived": [item.to_dict() for item in world0.items],
                 "errors": errors,
                 "perceive_s": round(perceive_s, 2),
-                "runs": runs,
+                "runs": runs
+                or [{"success": False, "failure_reason": "planning_failed", "collisions": 0}] * args.runs,
             }
             if variant == "clean":
                 truth_plan = plan_on_scenario(planner, scenario).path_m
                 truth_runs = []
                 for k in range(args.runs):
-                    result = fly(scenario, truth_plan, table, cfg, rng=np.random.default_rng([args.seed, i, k]))
+                    result = fly(
+                        scenario, truth_plan, table, cfg, rng=np.random.default_rng([args.seed, i, k])
+                    )
                     truth_runs.append({"success": result.success, "collisions": len(result.collisions)})
                 row["truth_runs"] = truth_runs
             rows.append(row)

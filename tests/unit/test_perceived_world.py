@@ -233,3 +233,14 @@ def test_a_pale_object_only_partly_segmented_gets_its_class_size_at_the_detectio
     (o,) = world.obstacles
     assert o.kind == "trolley" and math.hypot(o.x_m - 2.0, o.y_m - 1.5) < 0.1
     assert o.bounding_radius_m() >= cart.bounding_radius_m() - 1e-9
+
+
+def test_a_camera_that_sees_past_the_arena_edge_adds_no_edge_obstacle():
+    pole = Obstacle("pole", "cylinder", 1.75, 1.75, radius_m=0.1)
+    shifted = OrthoTopCamera(3.5, 3.5, 350, 350, (-0.08, 0.04))  # the true view, 8 cm / 4 cm off
+    nominal = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(pole), shifted)
+    world = perceive_world(image, nominal, FixedReader([("cylinder", 1.83, 1.71)]), RESOLVER, ARENA)
+    assert [o.kind for o in world.obstacles] == ["cylinder"]
+    with pytest.raises(ConfigError, match="edge_band_m"):
+        SegmentationConfig(edge_band_m=-1.0)

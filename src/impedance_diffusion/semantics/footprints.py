@@ -8,8 +8,8 @@ lighting, colour cast and brightness gradient a real camera adds. A pixel is *no
 floor), brighter than ``brighter_ratio`` times it, or off the floor's chromaticity by more than
 ``chroma_distance``. The mask is opened (speckles of noise removed), its holes filled, and cut into 8-connected
 components; components smaller than ``min_area_m2`` are dropped. A strip of ``border_margin_m`` along the arena
-edge is ignored, so a camera that sees slightly past the edge does not turn the dark off-arena floor into
-obstacles.
+edge is ignored, and components lying wholly within ``edge_band_m`` of the edge are dropped, so a camera that
+sees slightly past the edge (a tilt) does not turn the dark off-arena floor into obstacles.
 
 Metres come from the camera: each component's pixel centres are mapped with ``pixels_to_metres`` onto the
 camera's plane. The renders draw every obstacle as its floor footprint, so the component *is* the footprint;
@@ -46,6 +46,8 @@ class SegmentationConfig:
             from the floor's is not floor.
         min_area_m2: components smaller than this (floor area, m^2) are noise.
         border_margin_m: width of the strip along the arena edge that is not segmented, m.
+        edge_band_m: a component lying wholly within this distance of the arena edge is the dark floor
+            outside the arena seen by a slightly misplaced camera, and is dropped, m.
         opening_px: side of the square structuring element that removes speckles, pixels (1: none).
         max_fit_pixels: the floor plane is fitted on at most this many pixels (evenly subsampled).
     """
@@ -55,6 +57,7 @@ class SegmentationConfig:
     chroma_distance: float = 0.045
     min_area_m2: float = 0.002
     border_margin_m: float = 0.05
+    edge_band_m: float = 0.15
     opening_px: int = 3
     max_fit_pixels: int = 200_000
 
@@ -65,6 +68,7 @@ class SegmentationConfig:
             "chroma_distance": 0.0 < self.chroma_distance < 1.0,
             "min_area_m2": 0.0 <= self.min_area_m2 < 100.0,
             "border_margin_m": 0.0 <= self.border_margin_m < 10.0,
+            "edge_band_m": 0.0 <= self.edge_band_m < 10.0,
             "opening_px": isinstance(self.opening_px, int) and 1 <= self.opening_px <= 15,
             "max_fit_pixels": isinstance(self.max_fit_pixels, int) and self.max_fit_pixels >= 100,
         }
@@ -156,6 +160,16 @@ def _fit_floor(rgb: np.ndarray, uv: np.ndarray, config: SegmentationConfig) -> n
     return model
 
 
+def _in_edge_band(points_m: np.ndarray, arena: Arena, band_m: float) -> bool:
+    """Whether every point (N, 2) lies within ``band_m`` of the arena's edge."""
+    if band_m <= 0:
+        return False
+    edge = np.minimum.reduce(
+        [points_m[:, 0], arena.width_m - points_m[:, 0], points_m[:, 1], arena.height_m - points_m[:, 1]]
+    )
+    return bool((edge < band_m).all())
+
+
 def _chroma_gap(rgb: np.ndarray, floor: np.ndarray) -> np.ndarray:
     c1 = rgb / np.maximum(rgb.sum(axis=1, keepdims=True), 1.0)
     c2 = floor / np.maximum(floor.sum(axis=1, keepdims=True), 1.0)
@@ -211,7 +225,9 @@ def segment_obstacles(
         for k in range(1, count + 1):
             idx = order[bounds[k - 1] : bounds[k]]
             areas = _pixel_areas_m2(camera, uv[idx])
-            if float(areas.sum()) < config.min_area_m2:
+            if float(areas.sum()) < config.min_area_m2 or _in_edge_band(
+                floor_m[idx], arena, config.edge_band_m
+            ):
                 flat[idx] = 0
                 continue
             components.append(Component(k, uv[idx], floor_m[idx], areas))
