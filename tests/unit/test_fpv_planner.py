@@ -137,8 +137,9 @@ def test_stage_bound_is_respected(one_thread, max_stages):
     planner = TwoStageFPVPlanner(_tiny(min_probability=0.0), FPVPlannerConfig(max_stages=max_stages))
     source = _Counting(ScenarioViewSource(scene))
     plan = planner.plan_views(source, scene.start_m, scene.goal_m, 1.0)
-    assert source.calls <= max_stages
-    assert plan.info["num_stages"] == source.calls <= max_stages
+    offsets = len(planner.config.yaw_offsets_deg)  # a stage may look along several headings
+    assert plan.info["num_stages"] <= max_stages
+    assert plan.info["num_stages"] <= source.calls <= max_stages * offsets
     assert np.array_equal(plan.path_m[0], scene.start_m) and np.array_equal(plan.path_m[-1], scene.goal_m)
     if max_stages == 1:  # the goal is behind the wall: one stage cannot reach it
         assert not plan.valid and not plan.info["goal_reached"]
@@ -214,6 +215,24 @@ def test_cli_cross_modal_needs_fpv_and_via(tmp_path, capsys):
 def test_config_names_the_bad_field():
     with pytest.raises(ConfigError, match="max_stages"):
         FPVPlannerConfig(max_stages=0)
+    with pytest.raises(ConfigError, match="yaw_offsets_deg"):
+        FPVPlannerConfig(yaw_offsets_deg=())
+
+
+def test_a_drone_facing_a_close_obstacle_turns_until_its_start_blob_is_on_free_floor(one_thread):
+    post = Obstacle(name="post", kind="cylinder", x_m=1.0, y_m=1.75, radius_m=0.15, height_m=2.0)
+    scene = Scenario("post", Arena(3.5, 3.5, 1.0), (post,), (0.6, 1.75), (3.0, 1.75))
+    planner = TwoStageFPVPlanner(_tiny(min_probability=0.0))
+    camera, view, offset, _ = planner._facing_view(
+        ScenarioViewSource(scene), np.array(scene.start_m), np.array(scene.goal_m), 1.0
+    )
+    assert offset != 0.0
+    assert (
+        not ScenarioViewSource(scene)
+        .view(planner.camera_at(np.array(scene.start_m), np.array(scene.goal_m), 1.0))
+        .floor_mask[-1, 8]
+    )
+    assert view.floor_mask[-1, 8]
 
 
 @pytest.mark.skipif(
@@ -225,3 +244,21 @@ def test_shipped_fpv_checkpoint_plans_a_paper_scenario(one_thread):
     scene = load_scenario(PAPER_SCENARIOS / "e1_a.yaml")
     plan = plan_on_scenario(make_planner("fpv"), scene)
     assert plan.valid and plan.info["goal_reached"] and plan.info["num_stages"] <= 4
+
+
+def test_fpv_evaluation_on_a_paper_scenario_reports_stages_and_the_p2_column(tmp_path, one_thread):
+    import shutil
+
+    from impedance_diffusion.evaluation.planner_cases import cases_from_scenarios
+    from impedance_diffusion.evaluation.planner_eval import evaluate_planner, table_iii, table_iii_p1_p2
+
+    shutil.copy(PAPER_SCENARIOS / "e8_a.yaml", tmp_path / "e8_a.yaml")
+    cases = cases_from_scenarios(tmp_path)
+    planner = TwoStageFPVPlanner(_tiny(min_probability=0.0, max_candidates=1))
+    result = evaluate_planner("fpv", cases, planner, progress=False)
+    row = result["per_sample"][0]
+    assert row["num_stages"] >= 1 and len(row["stage_ms"]) == row["num_stages"]
+    assert result["aggregate"]["num_stages_mean"] == row["num_stages"]
+    assert result["aggregate"]["min_clearance_m"] == pytest.approx(row["min_clearance_m"])
+    assert "ours / P2" in table_iii(result)
+    assert "ours P2" in table_iii_p1_p2(result, result)

@@ -5,13 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from impedance_diffusion.errors import CheckpointError
+from impedance_diffusion.errors import CheckpointError, field_error
 from impedance_diffusion.validation import (
     check_fields,
+    check_finite,
     check_int,
     check_non_negative,
     check_positive,
     check_range,
+    check_tuple,
+    set_checked,
 )
 
 #: Folder of the shipped FPV checkpoint (``impedance_diffusion/checkpoints/fpv``); until one is shipped, a
@@ -54,6 +57,12 @@ class FPVPlannerConfig:
             floor edge (where the visible floor meets an obstacle, a wall or an occluded region).
         occupancy_inflate_m: the leg's occupancy estimate blocks non-floor pixels and floor within this
             distance of a visible floor edge (what a leg may not cross).
+        start_free_m: visible floor within this distance of the start blob's floor point is left free in the
+            occupancy estimate (the leg must be able to leave its start; non-floor pixels stay blocked), as the
+            A* policy frees discs around its start and goal.
+        yaw_offsets_deg: headings tried at a stage's start, relative to the goal direction, in order; the first
+            whose start blob (the bottom centre of the view) falls on visible floor away from obstacles is used
+            (facing the goal when that one is clear; a drone facing a close obstacle turns away a little).
         max_waypoint_range_m: waypoints lie at most this far from the drone (far floor is poorly resolved).
         edge_margin_px: waypoints and a visible goal keep this many pixels from the left, right and top
             image edges (the goal blob must fit in the view).
@@ -69,6 +78,8 @@ class FPVPlannerConfig:
     hfov_deg: float = 90.0
     waypoint_clearance_m: float = 0.25
     occupancy_inflate_m: float = 0.10
+    start_free_m: float = 0.15
+    yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0)
     max_waypoint_range_m: float = 2.5
     edge_margin_px: int = 2
     min_progress_m: float = 0.2
@@ -88,9 +99,19 @@ class FPVPlannerConfig:
             (
                 "waypoint_clearance_m",
                 "occupancy_inflate_m",
+                "start_free_m",
                 "min_progress_m",
                 "direct_goal_m",
                 "joint_smooth_m",
             ),
         )
         check_fields(self, check_positive, ("max_waypoint_range_m",))
+        offsets = check_tuple(check_finite, type(self).__name__, "yaw_offsets_deg", self.yaw_offsets_deg)
+        if not offsets or any(abs(v) > 180 for v in offsets):
+            raise field_error(
+                type(self).__name__,
+                "yaw_offsets_deg",
+                self.yaw_offsets_deg,
+                "must be 1+ angles in [-180, 180]",
+            )
+        set_checked(self, "yaw_offsets_deg", offsets)

@@ -84,9 +84,12 @@ class TwoStageFPVPlanner:
         """Side of the FPV views the model plans on, pixels."""
         return self.leg_planner.image_size_px
 
-    def camera_at(self, point_m: np.ndarray, goal_m: np.ndarray, altitude_m: float) -> FPVCamera:
-        """The drone's FPV camera at ``point_m`` (floor metres) and ``altitude_m``, facing ``goal_m``."""
-        yaw = math.atan2(goal_m[1] - point_m[1], goal_m[0] - point_m[0])
+    def camera_at(
+        self, point_m: np.ndarray, goal_m: np.ndarray, altitude_m: float, yaw_offset_deg: float = 0.0
+    ) -> FPVCamera:
+        """The drone's FPV camera at ``point_m`` (floor metres) and ``altitude_m``, facing ``goal_m`` (turned by
+        ``yaw_offset_deg``, counter-clockwise)."""
+        yaw = math.atan2(goal_m[1] - point_m[1], goal_m[0] - point_m[0]) + math.radians(yaw_offset_deg)
         size = self.view_size_px
         return FPVCamera(
             (float(point_m[0]), float(point_m[1]), float(altitude_m)),
@@ -151,14 +154,14 @@ class TwoStageFPVPlanner:
         plan_ms = render_ms = 0.0
         confidence = 1.0
         for k in range(self.config.max_stages):
-            camera = self.camera_at(point, goal, altitude_m)
             t0 = time.perf_counter()
-            view = source.view(camera)
+            camera, view, offset, views_ms = self._facing_view(source, point, goal, altitude_m)
             t1 = time.perf_counter()
-            render_ms += (t1 - t0) * 1000.0
+            render_ms += views_ms
+            plan_ms += (t1 - t0) * 1000.0 - views_ms
             stage, leg, leg_failure, leg_conf = self._stage(k, camera, view, goal)
             plan_ms += (time.perf_counter() - t1) * 1000.0
-            stage["render_ms"] = round((t1 - t0) * 1000.0, 2)
+            stage.update(render_ms=round(views_ms, 2), yaw_offset_deg=offset)
             stages.append(stage)
             if leg is None:
                 failure = f"stage {k + 1}: {leg_failure}"
@@ -207,6 +210,25 @@ class TwoStageFPVPlanner:
             failure_reason=failure,
         )
 
+    def _facing_view(self, source: ViewSource, point: np.ndarray, goal: np.ndarray, altitude_m: float):
+        """``(camera, view, yaw offset deg, rendering ms)``: the first heading of ``yaw_offsets_deg`` whose start
+        blob lies on visible floor at least ``occupancy_inflate_m`` from any visible floor edge (else the first)."""
+        size = self.view_size_px
+        start_px = np.array([[(size - 1) / 2, size - 1.0]])
+        first, views_ms = None, 0.0
+        for offset in self.config.yaw_offsets_deg:
+            camera = self.camera_at(point, goal, altitude_m, offset)
+            t0 = time.perf_counter()
+            view = source.view(camera)
+            views_ms += (time.perf_counter() - t0) * 1000.0
+            first = first or (camera, view, offset)
+            floor = view_floor(camera, view)
+            u, v = int(start_px[0, 0] + 0.5), int(start_px[0, 1])
+            clear = floor.floor[v, u] and floor.edge_clearance_m[v, u] >= self.config.occupancy_inflate_m
+            if clear:
+                return camera, view, offset, views_ms
+        return (*first, views_ms)
+
     def _stage(self, k: int, camera: FPVCamera, view, goal: np.ndarray):
         """One stage: ``(stage info, world leg or None, failure reason or None, leg confidence)``."""
         t0 = time.perf_counter()
@@ -228,7 +250,10 @@ class TwoStageFPVPlanner:
             return stage, np.vstack([here, target.target_m]), None, 1.0
         size = self.view_size_px
         start_px = ((size - 1) / 2, size - 1.0)
-        occupancy = view_occupancy(view_floor(camera, view), self.config.occupancy_inflate_m)
+        start_floor_m = camera.pixels_to_metres(np.array([start_px]))[0]
+        occupancy = view_occupancy(
+            view_floor(camera, view), self.config.occupancy_inflate_m, start_floor_m, self.config.start_free_m
+        )
         leg_plan = self.leg_planner.plan(
             view.image, start_px, tuple(map(float, target.target_px)), occupancy=occupancy
         )

@@ -91,10 +91,20 @@ def view_floor(camera: FPVCamera, view: FPVRender) -> ViewFloor:
     return ViewFloor(floor_m, floor, clearance)
 
 
-def view_occupancy(floor: ViewFloor, inflate_m: float) -> np.ndarray:
-    """(H, W) bool occupancy estimate of a view: not visible floor, or floor within ``inflate_m`` of an edge."""
+def view_occupancy(
+    floor: ViewFloor, inflate_m: float, start_m: np.ndarray | None = None, start_free_m: float = 0.0
+) -> np.ndarray:
+    """(H, W) bool occupancy estimate of a view: not visible floor, or floor within ``inflate_m`` of an edge.
+
+    Floor within ``start_free_m`` of ``start_m`` (the start blob's floor point) is left free, so that a leg can
+    leave a start close to an obstacle; non-floor pixels stay blocked.
+    """
     near = np.zeros_like(floor.floor)
     near[floor.floor] = floor.edge_clearance_m[floor.floor] < inflate_m
+    if start_m is not None and start_free_m > 0:
+        offset = floor.floor_m - np.asarray(start_m, dtype=float)
+        with np.errstate(invalid="ignore"):
+            near &= ~(np.hypot(offset[..., 0], offset[..., 1]) < start_free_m)
     return ~floor.floor | near
 
 
