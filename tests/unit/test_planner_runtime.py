@@ -164,3 +164,19 @@ def test_cli_imports_only_the_named_verb_and_maps_every_verb():
     assert "impedance_diffusion.cli.plan" in loaded
     for other in ("fly", "rag", "demo", "export", "run", "train"):
         assert f"impedance_diffusion.cli.{other}'" not in loaded
+
+
+def test_cached_export_loads_without_building_the_network(model, tmp_path, monkeypatch):
+    pytest.importorskip("onnxruntime")
+    pytest.importorskip("onnx")
+    from impedance_diffusion.planning.diffusion.runtime import OnnxDenoiser
+
+    monkeypatch.setenv("IMPDIFF_CACHE_DIR", str(tmp_path / "cache"))
+    ckpt = _tiny_checkpoint(model, tmp_path)
+    runtime = RuntimeConfig(threads=1, backend="auto")
+    first = DiffusionPlanner.from_pretrained(ckpt, runtime=runtime)  # exports
+    assert isinstance(first.model, TopViewDiffusionModel) and isinstance(first._denoiser, OnnxDenoiser)
+    second = DiffusionPlanner.from_pretrained(ckpt, runtime=runtime)  # from the cache, no torch network
+    assert isinstance(second.model, OnnxDenoiser)
+    a, b = (p.plan(_image(), (2, 8), (13, 8)) for p in (first, second))
+    np.testing.assert_array_equal(a.path_px, b.path_px)

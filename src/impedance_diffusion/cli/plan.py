@@ -14,8 +14,9 @@ from impedance_diffusion.cli.common import (
     add_json_flag,
     add_planner_argument,
     check_start_goal_px,
+    diffusion_sampler,
+    diffusion_validity,
     emit_result,
-    load_diffusion_planner,
     make_cli_planner,
     parse_camera,
     parse_pixel,
@@ -74,6 +75,23 @@ def _runtime(args: argparse.Namespace):
     return runtime
 
 
+def _load_planner(args: argparse.Namespace, camera):
+    """The diffusion planner of ``--checkpoint`` on the ``--threads/--backend`` runtime (a cached ONNX export
+    is loaded without building the torch network), with the sampler and validity options applied."""
+    from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+
+    planner = DiffusionPlanner.from_pretrained(
+        args.checkpoint,
+        sampler=diffusion_sampler(args),
+        pixels_to_metres=camera.pixels_to_metres if camera else None,
+        runtime=_runtime(args),
+    )
+    validity = diffusion_validity(args)
+    if validity is not None:
+        planner.validity = validity
+    return planner
+
+
 def _pairs(args: argparse.Namespace, image) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     starts, goals = args.start or [None], args.goal or [None]
     if len(starts) != len(goals):
@@ -91,8 +109,7 @@ def _plan_many(args: argparse.Namespace, image, pairs, camera) -> int:
     from impedance_diffusion.atomic_io import write_json_atomic
     from impedance_diffusion.planning.outputs import write_plan_outputs
 
-    planner = load_diffusion_planner(args, camera.pixels_to_metres if camera else None)
-    planner.use_runtime(_runtime(args))
+    planner = _load_planner(args, camera)
     results, invalid = [], 0
     for i, (start, goal) in enumerate(pairs):
         plan = planner.plan(image, start, goal)
@@ -189,8 +206,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if len(pairs) > 1:
             return _plan_many(args, image, pairs, camera)
         (start, goal), = pairs
-        planner = load_diffusion_planner(args, camera.pixels_to_metres if camera else None)
-        planner.use_runtime(_runtime(args))
+        planner = _load_planner(args, camera)
         plan = planner.plan(image, start, goal)
         metrics = {}
         altitude = 1.0

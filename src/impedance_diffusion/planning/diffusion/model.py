@@ -18,10 +18,9 @@ import json
 import logging
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
-from diffusers import UNet2DModel
 
 from impedance_diffusion.atomic_io import write_text_atomic
 from impedance_diffusion.checkpoint_io import (
@@ -35,6 +34,9 @@ from impedance_diffusion.checkpoint_io import (
 )
 from impedance_diffusion.errors import CheckpointError, ConfigError, short_repr
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
+
+if TYPE_CHECKING:
+    from diffusers import UNet2DModel
 
 logger = logging.getLogger(__name__)
 
@@ -51,6 +53,8 @@ UNET_WEIGHTS = f"{UNET_SUBFOLDER}/diffusion_pytorch_model.safetensors"
 
 
 def _build_unet(config: DiffusionModelConfig) -> UNet2DModel:
+    from diffusers import UNet2DModel  # imported on first use: reading a checkpoint's config needs none of it
+
     levels = config.attention_levels or (False,) * len(config.block_out_channels)
     down = tuple("AttnDownBlock2D" if a else "DownBlock2D" for a in levels)
     up = tuple("AttnUpBlock2D" if a else "UpBlock2D" for a in reversed(levels))

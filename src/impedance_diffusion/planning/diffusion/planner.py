@@ -27,7 +27,12 @@ from impedance_diffusion.planning.diffusion.extract import (
 )
 from impedance_diffusion.planning.diffusion.masks import TRAJECTORY_CHANNEL, endpoint_blobs
 from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel, sampler_defaults
-from impedance_diffusion.planning.diffusion.runtime import RuntimeConfig, prepare_runtime
+from impedance_diffusion.planning.diffusion.runtime import (
+    RuntimeConfig,
+    cached_onnx_denoiser,
+    checkpoint_key,
+    prepare_runtime,
+)
 from impedance_diffusion.planning.diffusion.sampler import (
     candidate_generators,
     make_scheduler,
@@ -136,10 +141,13 @@ class DiffusionPlanner:
         if runtime is not None:
             self.use_runtime(runtime)
 
-    def use_runtime(self, runtime: RuntimeConfig) -> None:
-        """Run the network as ``runtime`` says from now on (threads, torch or ONNX Runtime backend)."""
+    def use_runtime(self, runtime: RuntimeConfig, cache_key: str | None = None) -> None:
+        """Run the network as ``runtime`` says from now on (threads, torch or ONNX Runtime backend).
+
+        ``cache_key`` names the ONNX export in the cache (see :func:`runtime.onnx_denoiser`).
+        """
         self.runtime = runtime
-        self._denoiser = prepare_runtime(self.model, runtime)
+        self._denoiser = prepare_runtime(self.model, runtime, cache_key)
 
     @property
     def image_size_px(self) -> int:
@@ -158,11 +166,22 @@ class DiffusionPlanner:
     ) -> DiffusionPlanner:
         """Load a checkpoint folder; ``sampler=None`` uses the sampler defaults stored in it.
 
+        With a ``runtime`` on ONNX Runtime whose export of this folder is cached, the torch network is not
+        built at all (``model`` is then the ONNX Runtime denoiser): the fast start of repeated processes.
+
         Raises:
             CheckpointError: missing / corrupt / wrong-type checkpoint.
         """
+        sampler = sampler or sampler_defaults(path)
+        if runtime is not None:
+            cached = cached_onnx_denoiser(path, runtime)
+            if cached is not None:
+                return cls(cached, sampler, extraction, pixels_to_metres, runtime=runtime)
         model = TopViewDiffusionModel.from_pretrained(path, device=device)
-        return cls(model, sampler or sampler_defaults(path), extraction, pixels_to_metres, runtime=runtime)
+        planner = cls(model, sampler, extraction, pixels_to_metres)
+        if runtime is not None:
+            planner.use_runtime(runtime, checkpoint_key(path))
+        return planner
 
     def plan(
         self,

@@ -217,8 +217,63 @@ class OnnxDenoiser(torch.nn.Module):
         return torch.from_numpy(self.session.run(None, feeds)[0])
 
 
-def onnx_denoiser(model: torch.nn.Module, threads: int) -> OnnxDenoiser:
+def checkpoint_key(folder: str | os.PathLike) -> str | None:
+    """SHA-256 (hex, 16 digits) of a checkpoint folder's model configuration and weight file, or None.
+
+    The key of the folder's ONNX export, computed without building the network.
+    """
+    import json
+
+    folder = Path(folder)
+    names = ("unet/diffusion_pytorch_model.safetensors", "model.safetensors")
+    weights = next((folder / name for name in names if (folder / name).is_file()), None)
+    try:
+        meta = json.loads((folder / "config.json").read_text(encoding="utf-8"))
+        digest = hashlib.sha256(json.dumps(meta.get("model"), sort_keys=True).encode())
+        if weights is None:
+            return None
+        with weights.open("rb") as handle:
+            while chunk := handle.read(1 << 20):
+                digest.update(chunk)
+    except (OSError, ValueError, AttributeError):
+        return None
+    digest.update(f"opset{ONNX_OPSET}".encode())
+    return digest.hexdigest()[:16]
+
+
+def _export_path(key: str) -> Path:
+    return cache_dir() / f"topview_{key}.onnx"
+
+
+def cached_onnx_denoiser(folder: str | os.PathLike, runtime: RuntimeConfig) -> OnnxDenoiser | None:
+    """The ONNX Runtime denoiser of a checkpoint folder from an earlier export, without building the network.
+
+    None when ``runtime`` asks for torch, ONNX Runtime is missing or the folder has no export yet.
+    """
+    if runtime.backend == "torch" or not onnx_runtime_available():
+        return None
+    key = checkpoint_key(folder)
+    if key is None or not _export_path(key).is_file():
+        return None
+    from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig
+    from impedance_diffusion.planning.diffusion.model import read_checkpoint_config
+
+    try:
+        config = DiffusionModelConfig.from_dict(read_checkpoint_config(folder).get("model", {}))
+        return OnnxDenoiser(config, _export_path(key), runtime.threads or default_threads())
+    except Exception as exc:  # noqa: BLE001  (a damaged cache entry: the caller exports again)
+        logger.info("cached ONNX export unusable (%s): rebuilding", exc)
+        return None
+
+
+def onnx_denoiser(model: torch.nn.Module, threads: int, cache_key: str | None = None) -> OnnxDenoiser:
     """ONNX Runtime denoiser of ``model``, exporting (and checking) it into :func:`cache_dir` the first time.
+
+    Args:
+        model: the torch network.
+        threads: the session's intra-op threads.
+        cache_key: name of the export in the cache (default :func:`weights_digest`; checkpoints loaded from
+            a folder use :func:`checkpoint_key`, so that a later process finds the export without the network).
 
     Raises:
         ImportError: ``onnxruntime`` missing, or ``onnx`` missing when there is no cached export yet.
@@ -226,7 +281,7 @@ def onnx_denoiser(model: torch.nn.Module, threads: int) -> OnnxDenoiser:
     """
     import onnxruntime  # noqa: F401  (fail before any export work)
 
-    path = cache_dir() / f"topview_{weights_digest(model)}.onnx"
+    path = _export_path(cache_key or weights_digest(model))
     fresh = not path.is_file()
     if fresh:
         logger.info("exporting the denoiser to %s (once per checkpoint)", path)
@@ -242,7 +297,9 @@ def onnx_denoiser(model: torch.nn.Module, threads: int) -> OnnxDenoiser:
     return denoiser
 
 
-def make_denoiser(model: torch.nn.Module, runtime: RuntimeConfig, threads: int) -> torch.nn.Module:
+def make_denoiser(
+    model: torch.nn.Module, runtime: RuntimeConfig, threads: int, cache_key: str | None = None
+) -> torch.nn.Module:
     """The module the sampler calls: the torch model itself, or its ONNX Runtime twin.
 
     With ``backend="auto"`` any failure to use ONNX Runtime falls back to torch (logged at INFO).
@@ -250,9 +307,11 @@ def make_denoiser(model: torch.nn.Module, runtime: RuntimeConfig, threads: int) 
     Raises:
         ConfigError: ``backend="onnx"`` and ONNX Runtime cannot be used (names the reason).
     """
+    if isinstance(model, OnnxDenoiser):
+        return model
     if runtime.backend in ("onnx", "auto"):
         try:
-            return onnx_denoiser(model, threads)
+            return onnx_denoiser(model, threads, cache_key)
         except (ImportError, RuntimeError, OSError) as exc:
             if runtime.backend == "onnx":
                 raise ConfigError(
@@ -265,8 +324,10 @@ def make_denoiser(model: torch.nn.Module, runtime: RuntimeConfig, threads: int) 
     return model
 
 
-def prepare_runtime(model: torch.nn.Module, runtime: RuntimeConfig) -> torch.nn.Module:
+def prepare_runtime(
+    model: torch.nn.Module, runtime: RuntimeConfig, cache_key: str | None = None
+) -> torch.nn.Module:
     """Apply ``runtime``'s threads (``runtime.threads`` or :func:`default_threads`) and build the denoiser."""
     threads = runtime.threads or default_threads()
     apply_threads(threads)
-    return make_denoiser(model, runtime, threads)
+    return make_denoiser(model, runtime, threads, cache_key)
