@@ -163,3 +163,20 @@ def test_hard_mix_samples_map_style_and_solvable() -> None:
     assert grey[sample.occupancy].mean() < grey[~sample.occupancy].mean() - 100
     again = make_topview_sample(np.random.default_rng(1), config)
     assert np.array_equal(sample.image, again.image) and np.array_equal(sample.target, again.target)
+
+
+def test_hard_mix_split_records_its_mix_and_reads_back(tmp_path):
+    from impedance_diffusion.data.generate import GenerateConfig, generate_split
+    from impedance_diffusion.data.sample import TopviewSampleConfig
+    from impedance_diffusion.data.torch_dataset import TopviewTorchDataset
+    from impedance_diffusion.data.verify import verify_data_folder
+
+    sample = TopviewSampleConfig(scene_mix=(("walled_off", 1.0), ("maze", 1.0)), map_style_fraction=0.5)
+    manifest = generate_split(tmp_path, GenerateConfig("val", 6, shard_size=6, sample=sample), progress=False)
+    assert manifest["sample_config"]["scene_mix"] == [["walled_off", 1.0], ["maze", 1.0]]
+    assert set(k.removesuffix("+map") for k in manifest["scene_mix"]) <= {"walled_off", "maze"}
+    assert sum(manifest["scene_mix"].values()) == 6
+    report = verify_data_folder(tmp_path)
+    assert report.ok, report
+    items = [TopviewTorchDataset(tmp_path, "val")[i] for i in range(6)]
+    assert all(tuple(item["target"].shape) == (3, 64, 64) for item in items)

@@ -249,9 +249,9 @@ def open_shard(shard_dir: Path, resolution_px: int) -> tuple[int, dict[str, np.n
             raise InputError(f"{path}: dtype {array.dtype}, expected a numeric array")
         arrays[name] = array
     lengths = np.asarray(arrays["path_len"])
-    if lengths.min() < 1 or lengths.max() > arrays["paths_px"].shape[1]:
+    if lengths.min() < 0 or lengths.max() > arrays["paths_px"].shape[1]:  # 0: no path (a walled-off goal)
         raise InputError(
-            f"{shard_dir / 'path_len.npy'}: path lengths outside [1, {arrays['paths_px'].shape[1]}]"
+            f"{shard_dir / 'path_len.npy'}: path lengths outside [0, {arrays['paths_px'].shape[1]}]"
         )
     return n, arrays
 
