@@ -143,10 +143,19 @@ def path_collides(path_px: np.ndarray, occupied: np.ndarray) -> bool:
     return bool(occ[cells[:, 0], cells[:, 1]].any())
 
 
-def route_min_probability(probability: np.ndarray, route_px: np.ndarray) -> float:
-    """Smallest value of an (H, W) probability map over an (M, 2) integer pixel route ``(u, v)``."""
+def route_min_probability(probability: np.ndarray, route_px: np.ndarray, reach_px: int = 1) -> float:
+    """Smallest model support along an (M, 2) integer pixel route ``(u, v)`` on an (H, W) probability map.
+
+    The support at a route pixel is the largest probability within ``reach_px`` pixels of it (a square
+    window): a route pushed one pixel off the model's thin line (round an occupied cell) keeps its support,
+    a route across a gap in the line (a wall the model found no way round) does not.
+    """
+    from scipy.ndimage import maximum_filter
+
     route = np.asarray(route_px, dtype=np.int64).reshape(-1, 2)
-    return float(np.min(np.asarray(probability)[route[:, 1], route[:, 0]]))
+    p = np.asarray(probability, dtype=np.float64)
+    support = maximum_filter(p, size=2 * int(reach_px) + 1, mode="nearest") if reach_px > 0 else p
+    return float(np.min(support[route[:, 1], route[:, 0]]))
 
 
 def judge(
