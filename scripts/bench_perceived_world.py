@@ -209,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
                     truth_runs.append({"success": result.success, "collisions": len(result.collisions)})
                 row["truth_runs"] = truth_runs
             rows.append(row)
+            runs = row["runs"]
             ok = sum(r["success"] for r in runs)
             worst = max((e["centre_error_m"] or 0.0) for e in errors) if errors else 0.0
             print(
