@@ -32,9 +32,10 @@ DEFAULT_MIN_PROBABILITY = 0.1
 
 #: Confidence calibration, fitted on the first 400 samples of the validation split (selected plans planned
 #: without an occupancy estimate): minimum route probability (bin medians) -> share of those plans with no
-#: sample within 0.10 m of an obstacle, made monotone (pool adjacent violators); linear in between.
-CONFIDENCE_KNOTS_MIN_P = (0.0076, 0.382, 0.771, 0.824, 0.868)
-CONFIDENCE_KNOTS_FREE = (0.143, 0.500, 0.798, 0.833, 0.902)
+#: sample within 0.10 m of an obstacle, made monotone (pool adjacent violators); linear in between, anchored at
+#: (1, 1): a route the model rates 1 everywhere is taken as certain.
+CONFIDENCE_KNOTS_MIN_P = (0.0076, 0.382, 0.771, 0.824, 0.868, 1.0)
+CONFIDENCE_KNOTS_FREE = (0.143, 0.500, 0.798, 0.833, 0.902, 1.0)
 
 
 def calibrated_confidence(min_probability: float) -> float:
