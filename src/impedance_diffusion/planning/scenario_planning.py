@@ -24,6 +24,7 @@ from impedance_diffusion.world.camera import OrthoTopCamera, pixel_grid
 from impedance_diffusion.world.palette import FLOOR_RGB
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera  # noqa: F401  (re-exported: the one owner)
 
 if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
@@ -46,11 +47,6 @@ class GeometryPlanner(Protocol):
     def plan_scenario(self, scenario: Scenario) -> Plan:
         """Plan on ``scenario``; ``path_px`` in :func:`scenario_camera` ``(scenario, image_size_px)`` pixels."""
         ...
-
-
-def scenario_camera(scenario: Scenario, size_px: int) -> OrthoTopCamera:
-    """The orthographic top-view camera of a scenario's arena, ``size_px`` pixels on each side."""
-    return OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, size_px, size_px)
 
 
 def start_goal_px(scenario: Scenario, camera: OrthoTopCamera) -> tuple[np.ndarray, np.ndarray]:

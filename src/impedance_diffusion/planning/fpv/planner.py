@@ -36,6 +36,7 @@ from impedance_diffusion.planning.fpv.waypoint import (
 )
 from impedance_diffusion.world.fpv_camera import FPVCamera
 from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera
 
 MetresToPixels = Callable[[np.ndarray], np.ndarray]
 
@@ -106,7 +107,6 @@ class TwoStageFPVPlanner:
         Returns:
             The plan; ``path_m`` metres, ``path_px`` in the scenario's ``top_view_px`` top-view pixels.
         """
-        from impedance_diffusion.planning.scenario_planning import scenario_camera
 
         camera = scenario_camera(scenario, self.image_size_px)
         return self.plan_views(
