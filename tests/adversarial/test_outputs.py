@@ -484,3 +484,13 @@ def test_full_disk_while_writing_a_data_shard_is_one_line(tmp_path, capsys, monk
     err = capsys.readouterr().err
     assert_one_line_error(err, out)
     assert os.strerror(errno.ENOSPC) in err and not (out / "val" / "manifest.json").exists()
+
+
+@pytest.mark.parametrize("entry", ["../../../../../../../../etc/passwd", "/etc/passwd", "link.yaml"])
+def test_eval_planner_index_entry_outside_its_folder_is_refused(entry, tmp_path, capsys):
+    index = _index(tmp_path / "idx", entry)
+    (tmp_path / "idx" / "link.yaml").symlink_to("/etc/passwd")
+    code = main(["eval", "planner", "--planner", "astar", "--scenarios", str(index.parent)])
+    err = capsys.readouterr().err
+    assert code == 2 and "outside the index's folder" in err and "--allow-outside-index" in err
+    assert "root:" not in err and len(err.strip().splitlines()) == 1

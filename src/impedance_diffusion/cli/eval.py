@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_planner_argument(planner, PLANNERS_WITH_FPV)
     planner.add_argument("--data", help="generated data folder (with --split)")
     planner.add_argument("--split", default="test", help="split of --data")
+    planner.add_argument(
+        "--allow-outside-index", action="store_true", help="accept index entries outside the index's folder"
+    )
     planner.add_argument("--n", type=int, default=None, help="first N samples of the split (default: all)")
     planner.add_argument("--scenarios", help="scenario folder (e.g. scenarios/paper): prints Table III")
     planner.add_argument(
@@ -132,7 +135,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
     if args.data:
         cases = cases_from_split(args.data, args.split, args.n)
     elif args.scenarios:
-        cases = cases_from_scenarios(args.scenarios)
+        cases = cases_from_scenarios(args.scenarios, args.allow_outside_index)
     else:
         seed = 0 if args.sampler_seed is None else args.sampler_seed  # --seed also draws the pairs
         cases = cases_from_movingai(

@@ -16,6 +16,7 @@ from scipy.ndimage import distance_transform_edt, label
 from impedance_diffusion.data.sample import TopviewSampleConfig
 from impedance_diffusion.data.shards import ShardReader
 from impedance_diffusion.errors import InputError
+from impedance_diffusion.evaluation.index_paths import resolve_index_entry
 from impedance_diffusion.planning.astar import astar_grid, cells_rc_to_px
 from impedance_diffusion.planning.benchmarks import list_movingai_maps, read_movingai_map, read_movingai_scen
 from impedance_diffusion.planning.metrics import DEFAULT_SPACING_M
@@ -114,12 +115,19 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
     return cases
 
 
-def cases_from_scenarios(scenarios_dir: str | Path) -> list[PlannerCase]:
-    """The scenarios listed in ``index.yaml`` (or every ``*.yaml``), grouped by their type."""
+def cases_from_scenarios(scenarios_dir: str | Path, allow_outside_index: bool = False) -> list[PlannerCase]:
+    """The scenarios listed in ``index.yaml`` (or every ``*.yaml``), grouped by their type.
+
+    Index entries are resolved relative to the index and must stay inside its folder unless
+    ``allow_outside_index``.
+    """
     folder = Path(scenarios_dir)
     index_path = folder / "index.yaml"
     if index_path.is_file():
-        listed = [(folder / file, kind) for file, kind in read_scenario_index(index_path)]
+        listed = [
+            (resolve_index_entry(index_path, file, f"configurations[{i}].file", allow_outside_index), kind)
+            for i, (file, kind) in enumerate(read_scenario_index(index_path))
+        ]
     else:
         listed = [(p, p.stem) for p in sorted(folder.glob("*.yaml"))]
     if not listed:
