@@ -14,6 +14,7 @@ import numpy as np
 from impedance_diffusion.errors import InputError, short_repr
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+from impedance_diffusion.planning.fpv.legs import LegPlannerSettings
 from impedance_diffusion.world.polyline import chaikin_smooth
 
 DISTRIBUTION_SHIFT_NOTE = (
@@ -21,7 +22,7 @@ DISTRIBUTION_SHIFT_NOTE = (
 )
 
 
-class CrossModalFPVPlanner:
+class CrossModalFPVPlanner(LegPlannerSettings):
     """Two FPV-model inferences on one top-view image, start -> ``via_px`` -> goal, joined at the midpoint.
 
     Args:
@@ -42,20 +43,6 @@ class CrossModalFPVPlanner:
         self.leg_planner = leg_planner
         self.via_px = (float(via[0]), float(via[1]))
         self.joint_smooth_px = float(joint_smooth_px)
-
-    @property
-    def validity(self):
-        """The legs' validity settings."""
-        return self.leg_planner.validity
-
-    @validity.setter
-    def validity(self, value) -> None:
-        self.leg_planner.validity = value
-
-    @property
-    def sampler(self):
-        """The legs' sampler settings."""
-        return self.leg_planner.sampler
 
     @property
     def image_size_px(self) -> int:

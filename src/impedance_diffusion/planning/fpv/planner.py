@@ -26,6 +26,7 @@ from impedance_diffusion.errors import InputError
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 from impedance_diffusion.planning.fpv.config import FPVPlannerConfig
+from impedance_diffusion.planning.fpv.legs import LegPlannerSettings
 from impedance_diffusion.planning.fpv.stitch import back_project_leg, stitch_legs
 from impedance_diffusion.planning.fpv.views import ScenarioViewSource, ViewSource
 from impedance_diffusion.planning.fpv.waypoint import (
@@ -45,7 +46,7 @@ def _r(values, digits: int = 4) -> list[float]:
     return [round(float(v), digits) for v in np.asarray(values, dtype=float).ravel()]
 
 
-class TwoStageFPVPlanner:
+class TwoStageFPVPlanner(LegPlannerSettings):
     """FPV diffusion planner chained over automatically chosen waypoints (scenario-level planner).
 
     Args:
@@ -60,20 +61,6 @@ class TwoStageFPVPlanner:
     def __init__(self, leg_planner: DiffusionPlanner, config: FPVPlannerConfig | None = None) -> None:
         self.leg_planner = leg_planner
         self.config = config if config is not None else FPVPlannerConfig()
-
-    @property
-    def validity(self):
-        """The legs' validity settings."""
-        return self.leg_planner.validity
-
-    @validity.setter
-    def validity(self, value) -> None:
-        self.leg_planner.validity = value
-
-    @property
-    def sampler(self):
-        """The legs' sampler settings."""
-        return self.leg_planner.sampler
 
     @property
     def image_size_px(self) -> int:
