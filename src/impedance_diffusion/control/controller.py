@@ -56,6 +56,7 @@ from impedance_diffusion.control.formation import (
     formation_offsets_m,
     min_formation_radius_m,
 )
+from impedance_diffusion.control.goal_slots import GoalSlotConfig, GoalSlots, rest_deflection_m
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
 from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedance,
@@ -115,6 +116,8 @@ class ControllerConfig:
             (:mod:`~impedance_diffusion.control.escape`; needs the arena).
         people: the layer for people who move and the per-class speed limits
             (:mod:`~impedance_diffusion.control.people`).
+        goal_slots: free goal slots assigned to the followers jointly once the leader is at the goal
+            (:mod:`~impedance_diffusion.control.goal_slots`; needs the arena).
     """
 
     control_rate_hz: float = 24.0
@@ -133,6 +136,7 @@ class ControllerConfig:
     safety_rounds: int = 2
     people: PeopleConfig = field(default_factory=PeopleConfig)
     escape: EscapeConfig = field(default_factory=EscapeConfig)
+    goal_slots: GoalSlotConfig = field(default_factory=GoalSlotConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_range, ("control_rate_hz",), 0.0, MAX_CONTROL_RATE_HZ, low_open=True)
@@ -142,6 +146,7 @@ class ControllerConfig:
         check_fields(self, check_instance, ("human_hysteresis",), HysteresisConfig)
         check_fields(self, check_instance, ("people",), PeopleConfig)
         check_fields(self, check_instance, ("escape",), EscapeConfig)
+        check_fields(self, check_instance, ("goal_slots",), GoalSlotConfig)
         check_fields(self, check_int, ("safety_rounds",), 1, 20)
         check_fields(self, check_str, ("hard_class", "default_class"))
 
@@ -235,6 +240,7 @@ class SwarmController:
             if arena is not None
             else None
         )
+        self.goal_slots = GoalSlots(field_, arena, self.config.goal_slots) if arena is not None else None
         self._prev_leader: np.ndarray | None = None
         self._prev_t: float | None = None
         self._leader_vel = np.zeros(3)
@@ -272,6 +278,8 @@ class SwarmController:
         self.obstacle_impedance.reset()
         if self.escape is not None:
             self.escape.reset()
+        if self.goal_slots is not None:
+            self.goal_slots.reset()
         self.separation.value_m = self.initial_separation_m(state.pos_m[0, :2])
         self.leader.reset(state.pos_m[0, :2])
         self._prev_leader = None
@@ -356,6 +364,33 @@ class SwarmController:
                 slide_cap_m=cfg.obstacle_impedance.escape_slide_m,
             )
         return xy
+
+    def _goal_slot_targets(self, pos: np.ndarray, centres: np.ndarray, sep: float):
+        """Each follower's goal slot (F, 2), its offset from the formation circle point around the measured
+        leader (F, 2, reported as the slot's displacement, so the success rule measures this slot) and the
+        (F, F) pair separations of the slots (latched at the first call, see ``goal_slots``)."""
+        unit = formation_offsets_m(self.angles_rad, 1.0)[:, :2]
+        if not self.goal_slots.latched:
+            goal = self.tracker.goal_m
+            circle = goal[None, :] + sep * unit
+            dist, normal = self.field.query(circle, centres) if self.field.num_obstacles else (None, None)
+            wanted = circle
+            if dist is not None:
+                imp = self.obstacle_impedance
+                wanted = circle + rest_deflection_m(
+                    dist,
+                    normal,
+                    imp.d_def,
+                    imp.m,
+                    imp.k,
+                    imp.config.horizon_s or self.config.dt_s,
+                    imp.config.cap_at_penetration,
+                )
+            self.goal_slots.latch(goal, wanted, pos[1:, :2], centres)
+        slots = self.goal_slots.slots_xy_m.copy()
+        gap = np.linalg.norm(slots[:, None, :] - slots[None, :, :], axis=2)
+        pair_sep = np.minimum(self.config.formation.min_separation_m, 0.8 * gap)
+        return slots, slots - (pos[0, :2][None, :] + sep * unit), pair_sep
 
     def _slidable(self, targets_xy_m: np.ndarray, centres: np.ndarray, num_constraints: int) -> np.ndarray:
         """(F, K) bool: follower j may go around obstacle k, as its target is clear of that obstacle.
@@ -530,6 +565,9 @@ class SwarmController:
         if self.arena is not None:
             f_dist, f_normal = self._with_walls(pos[1:, :2], f_dist, f_normal)
         pair_sep = np.minimum(cfg.formation.min_separation_m, 0.8 * sep * self._slot_gap)
+        slot_offset = deflection.displacement_m
+        if self.goal_slots is not None and self.goal_slots.active and (goal_reached or self.goal_slots.latched):
+            xy, slot_offset, pair_sep = self._goal_slot_targets(pos, centres, sep)
         wanted = xy
         xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
         if self.escape is not None:  # a follower blocked for a while takes a grid path around
@@ -553,7 +591,7 @@ class SwarmController:
             active_class=active_class,
             separation_m=sep,
             human_mode=human,
-            deflection_m=deflection.displacement_m,
+            deflection_m=slot_offset,
             pair_deflection_m=deflection.pair_displacement_m,
             goal_reached=goal_reached,
         )

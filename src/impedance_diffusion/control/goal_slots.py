@@ -1,0 +1,239 @@
+"""Formation slots at the goal that keep clear of people's lanes: the swarm reconfigures before it settles.
+
+The paper's formation puts follower ``j`` at ``x_L + R (cos theta_j, sin theta_j)`` with world-fixed angles;
+with the default angles (120 and 240 degrees for two followers) the followers trail the leader, about
+``R / 2`` before the goal. Where a person's walk passes near the goal those slots lie in the person's way,
+and followers that yield to the person never settle. Near the goal the swarm therefore chooses the
+orientation of its formation at the goal:
+
+* **lanes** (:class:`LaneMemory`): each walker's lane is the line through its latest tracked centre along its
+  latest tracked heading (both ways: a walker may turn back). Only the tracked history is used (positions
+  and finite-difference velocities); a lane is remembered for ``lane_memory_s`` after the walker last moved,
+  so it outlives a turn or a pause;
+* **candidates** (:func:`candidate_angles`): the paper's angle set rotated by every multiple of
+  ``rotation_step_deg`` and mirrored then rotated, so the slots keep their spacing; each follower goes to
+  its slot of the candidate along the shorter arc around the leader, and a candidate whose arcs make two
+  followers meet on the way is dropped;
+* **margin** (:func:`slot_margin_m`): every slot around the goal must keep ``lane_clearance_m`` from each
+  lane (surface distance of the walker's footprint swept along its lane), ``static_clearance_m`` from every
+  other obstacle surface and ``wall_clearance_m`` from the arena walls;
+* **choice** (:class:`GoalSlots`): once the leader is on its last waypoint within ``trigger_distance_m`` of the
+  goal and a lane is known, the current angles are kept while their margin holds; otherwise the feasible
+  candidate with the least arc travel is taken (none feasible: the largest margin, if it beats the current
+  one by ``switch_gain_m``). The angles then move towards it at ``arc_speed_m_s / R`` rad/s.
+
+Without a known lane nothing changes (static scenes fly the paper's formation). The flight's success rule
+reads the angles in use (:attr:`GoalSlots.angles_rad`): a follower must be in the slot its formation has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from impedance_diffusion.validation import check_bool, check_fields, check_positive
+
+
+@dataclass(frozen=True)
+class GoalSlotConfig:
+    """Settings of the goal-slot choice.
+
+    Attributes:
+        enabled: choose the formation's orientation at the goal (False: the paper's fixed angles).
+        trigger_distance_m: the choice starts when the leader is on its last waypoint this close to the goal.
+        lane_clearance_m: surface distance a slot keeps from each walker's lane.
+        static_clearance_m: surface distance a slot keeps from every obstacle without a lane.
+        wall_clearance_m: distance a slot keeps from the arena walls.
+        lane_memory_s: a lane is remembered this long after its walker last moved.
+        arc_speed_m_s: speed of a slot along its arc while the formation turns.
+        rotation_step_deg: angle between two candidate orientations.
+        switch_gain_m: with no feasible candidate, a candidate replaces the current angles only when its margin
+            is larger by this much.
+    """
+
+    enabled: bool = True
+    trigger_distance_m: float = 1.5
+    lane_clearance_m: float = 0.45
+    static_clearance_m: float = 0.25
+    wall_clearance_m: float = 0.25
+    lane_memory_s: float = 10.0
+    arc_speed_m_s: float = 0.4
+    rotation_step_deg: float = 15.0
+    switch_gain_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        check_fields(self, check_bool, ("enabled",))
+        positive = (
+            "trigger_distance_m",
+            "lane_clearance_m",
+            "static_clearance_m",
+            "wall_clearance_m",
+            "lane_memory_s",
+            "arc_speed_m_s",
+            "rotation_step_deg",
+            "switch_gain_m",
+        )
+        check_fields(self, check_positive, positive)
+
+
+def wrap_rad(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to ``[-pi, pi)``."""
+    return (np.asarray(a, float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class LaneMemory:
+    """The lane of each of O obstacles, from its tracked centre and velocity (no knowledge of its route).
+
+    Args:
+        num_obstacles: O.
+    """
+
+    def __init__(self, num_obstacles: int) -> None:
+        self.point_m = np.zeros((num_obstacles, 2))
+        self.direction = np.zeros((num_obstacles, 2))
+        self.last_moving_s = np.full(num_obstacles, -np.inf)
+
+    def reset(self) -> None:
+        self.point_m[:] = 0.0
+        self.direction[:] = 0.0
+        self.last_moving_s[:] = -np.inf
+
+    def update(self, centres_m: np.ndarray, velocity_m_s: np.ndarray, moving: np.ndarray, t_s: float) -> None:
+        """Feed the (O, 2) centres and tracked velocities and the (O,) walker flags at time ``t_s``."""
+        m = np.asarray(moving, bool).reshape(-1)
+        if not m.any():
+            return
+        v = np.asarray(velocity_m_s, float).reshape(-1, 2)[m]
+        self.point_m[m] = np.asarray(centres_m, float).reshape(-1, 2)[m]
+        self.direction[m] = v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)[:, None]
+        self.last_moving_s[m] = float(t_s)
+
+    def known(self, t_s: float, memory_s: float) -> np.ndarray:
+        """(O,) bool: the obstacle has a lane (it moved within ``memory_s``)."""
+        return (float(t_s) - self.last_moving_s) <= memory_s
+
+    def distance_m(self, points_m: np.ndarray, which: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
+        """(S, L) surface distance of (S, 2) points from the L lanes ``which`` (footprint radius (L,))."""
+        p = np.asarray(points_m, float).reshape(-1, 2)[:, None, :] - self.point_m[which][None]
+        d = self.direction[which][None]
+        across = np.abs(p[..., 0] * d[..., 1] - p[..., 1] * d[..., 0])
+        return across - np.asarray(radius_m, float).reshape(1, -1)
+
+
+def candidate_angles(base_rad: np.ndarray, step_deg: float) -> np.ndarray:
+    """(K, F) angle sets: ``base + phi`` and ``phi - base`` for ``phi`` in multiples of ``step_deg``.
+
+    The first row is ``base`` itself.
+    """
+    b = np.asarray(base_rad, float).reshape(-1)
+    phi = np.deg2rad(np.arange(0.0, 360.0, step_deg))
+    out = np.concatenate([b[None] + phi[:, None], phi[:, None] - b[None]], axis=0)
+    return wrap_rad(out)
+
+
+def arcs_keep_apart(current_rad: np.ndarray, target_rad: np.ndarray, min_gap_rad: float) -> bool:
+    """Whether followers moving along their shorter arcs from ``current`` to ``target`` (F,) stay apart.
+
+    The arcs are sampled at 21 fractions; at each, every two followers' angles must differ by at least
+    ``min_gap_rad``.
+    """
+    c = np.asarray(current_rad, float).reshape(-1)
+    if c.size < 2:
+        return True
+    travel = wrap_rad(np.asarray(target_rad, float).reshape(-1) - c)
+    s = np.linspace(0.0, 1.0, 21)[:, None]
+    a = c[None] + s * travel[None]  # (21, F)
+    gap = np.abs(wrap_rad(a[:, :, None] - a[:, None, :]))
+    iu = np.triu_indices(c.size, 1)
+    return bool(gap[:, iu[0], iu[1]].min() >= min_gap_rad)
+
+
+def slot_margin_m(
+    slots_m: np.ndarray,
+    lane_dist_m: np.ndarray | None,
+    static_dist_m: np.ndarray | None,
+    arena_size_m: tuple[float, float] | None,
+    config: GoalSlotConfig,
+) -> np.ndarray:
+    """(K,) smallest clearance excess of each candidate's slots (>= 0: every slot keeps every clearance).
+
+    Args:
+        slots_m: (K, F, 2) slot positions.
+        lane_dist_m: (K, F, L) surface distances from the lanes (None: no lane).
+        static_dist_m: (K, F, S) surface distances from the obstacles without a lane (None: none).
+        arena_size_m: (width, height) of the arena (None: no walls).
+        config: clearances.
+    """
+    k = slots_m.shape[0]
+    margin = np.full(k, np.inf)
+    if lane_dist_m is not None and lane_dist_m.size:
+        margin = np.minimum(margin, (lane_dist_m - config.lane_clearance_m).min(axis=(1, 2)))
+    if static_dist_m is not None and static_dist_m.size:
+        margin = np.minimum(margin, (static_dist_m - config.static_clearance_m).min(axis=(1, 2)))
+    if arena_size_m is not None:
+        w, h = arena_size_m
+        x, y = slots_m[..., 0], slots_m[..., 1]
+        walls = np.minimum(np.minimum(x, w - x), np.minimum(y, h - y))
+        margin = np.minimum(margin, (walls - config.wall_clearance_m).min(axis=1))
+    return margin
+
+
+class GoalSlots:
+    """The formation angles in use: the paper's, or near the goal an orientation clear of people's lanes.
+
+    Args:
+        base_angles_rad: (F,) the scenario's formation angles.
+        config: settings.
+    """
+
+    def __init__(self, base_angles_rad: np.ndarray, config: GoalSlotConfig) -> None:
+        self.config = config
+        self.base_rad = np.asarray(base_angles_rad, float).reshape(-1).copy()
+        self.angles_rad = self.base_rad.copy()
+        self.target_rad = self.base_rad.copy()
+        self.active = False
+        self._candidates = candidate_angles(self.base_rad, config.rotation_step_deg)
+        b = self.base_rad
+        gaps = np.abs(wrap_rad(b[:, None] - b[None, :]))[np.triu_indices(b.size, 1)] if b.size > 1 else []
+        self._min_gap_rad = 0.5 * float(np.min(gaps)) if len(gaps) else 0.0
+
+    def reset(self) -> None:
+        self.angles_rad = self.base_rad.copy()
+        self.target_rad = self.base_rad.copy()
+        self.active = False
+
+    def choose(self, margins_m: np.ndarray) -> None:
+        """Pick the target angles from the (K,) margins of :attr:`candidates` (see the module docstring)."""
+        cands = self._candidates
+        current = self._margin_of(self.target_rad, margins_m)
+        if current is not None and current >= 0.0:
+            return
+        ok = np.array([arcs_keep_apart(self.angles_rad, c, self._min_gap_rad) for c in cands])
+        travel = np.abs(wrap_rad(cands - self.angles_rad[None])).sum(axis=1)
+        feasible = ok & (margins_m >= 0.0)
+        if feasible.any():
+            k = int(np.argmin(np.where(feasible, travel, np.inf)))
+        elif ok.any():
+            k = int(np.argmax(np.where(ok, margins_m, -np.inf)))
+            if current is not None and margins_m[k] < current + self.config.switch_gain_m:
+                return
+        else:
+            return
+        self.target_rad = cands[k].copy()
+
+    def _margin_of(self, angles_rad: np.ndarray, margins_m: np.ndarray) -> float | None:
+        match = np.abs(wrap_rad(self._candidates - angles_rad[None])).max(axis=1) < 1e-6
+        return float(margins_m[match][0]) if match.any() else None
+
+    @property
+    def candidates(self) -> np.ndarray:
+        """(K, F) candidate angle sets."""
+        return self._candidates
+
+    def advance(self, radius_m: float, dt_s: float) -> np.ndarray:
+        """Move the angles in use towards the target along the shorter arcs; return them (F,)."""
+        step = self.config.arc_speed_m_s / max(float(radius_m), 1e-3) * dt_s
+        travel = wrap_rad(self.target_rad - self.angles_rad)
+        self.angles_rad = wrap_rad(self.angles_rad + np.clip(travel, -step, step))
+        return self.angles_rad.copy()
