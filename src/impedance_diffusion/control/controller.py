@@ -56,7 +56,6 @@ from impedance_diffusion.control.formation import (
     formation_offsets_m,
     min_formation_radius_m,
 )
-from impedance_diffusion.control.goal_slots import GoalSlotConfig, GoalSlots, rest_deflection_m
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
 from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedance,
@@ -71,6 +70,11 @@ from impedance_diffusion.control.people import (
     clamp_steps,
     speed_cap_m_s,
     ttc_repulsion,
+)
+from impedance_diffusion.control.slot_assignment import (
+    SlotAssignment,
+    SlotAssignmentConfig,
+    rest_deflection_m,
 )
 from impedance_diffusion.control.state import ControlOutput
 from impedance_diffusion.swarm_state import SwarmState
@@ -116,8 +120,8 @@ class ControllerConfig:
             (:mod:`~impedance_diffusion.control.escape`; needs the arena).
         people: the layer for people who move and the per-class speed limits
             (:mod:`~impedance_diffusion.control.people`).
-        goal_slots: free goal slots assigned to the followers jointly once the leader is at the goal
-            (:mod:`~impedance_diffusion.control.goal_slots`; needs the arena).
+        slot_assignment: free slots at the goal assigned to the followers jointly once the leader is there
+            (:mod:`~impedance_diffusion.control.slot_assignment`; needs the arena).
     """
 
     control_rate_hz: float = 24.0
@@ -136,7 +140,7 @@ class ControllerConfig:
     safety_rounds: int = 2
     people: PeopleConfig = field(default_factory=PeopleConfig)
     escape: EscapeConfig = field(default_factory=EscapeConfig)
-    goal_slots: GoalSlotConfig = field(default_factory=GoalSlotConfig)
+    slot_assignment: SlotAssignmentConfig = field(default_factory=SlotAssignmentConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_range, ("control_rate_hz",), 0.0, MAX_CONTROL_RATE_HZ, low_open=True)
@@ -146,7 +150,7 @@ class ControllerConfig:
         check_fields(self, check_instance, ("human_hysteresis",), HysteresisConfig)
         check_fields(self, check_instance, ("people",), PeopleConfig)
         check_fields(self, check_instance, ("escape",), EscapeConfig)
-        check_fields(self, check_instance, ("goal_slots",), GoalSlotConfig)
+        check_fields(self, check_instance, ("slot_assignment",), SlotAssignmentConfig)
         check_fields(self, check_int, ("safety_rounds",), 1, 20)
         check_fields(self, check_str, ("hard_class", "default_class"))
 
@@ -240,7 +244,9 @@ class SwarmController:
             if arena is not None
             else None
         )
-        self.goal_slots = GoalSlots(field_, arena, self.config.goal_slots) if arena is not None else None
+        self.slot_assignment = (
+            SlotAssignment(field_, arena, self.config.slot_assignment) if arena is not None else None
+        )
         self._prev_leader: np.ndarray | None = None
         self._prev_t: float | None = None
         self._leader_vel = np.zeros(3)
@@ -278,8 +284,8 @@ class SwarmController:
         self.obstacle_impedance.reset()
         if self.escape is not None:
             self.escape.reset()
-        if self.goal_slots is not None:
-            self.goal_slots.reset()
+        if self.slot_assignment is not None:
+            self.slot_assignment.reset()
         self.separation.value_m = self.initial_separation_m(state.pos_m[0, :2])
         self.leader.reset(state.pos_m[0, :2])
         self._prev_leader = None
@@ -365,12 +371,12 @@ class SwarmController:
             )
         return xy
 
-    def _goal_slot_targets(self, pos: np.ndarray, centres: np.ndarray, sep: float):
+    def _assigned_slot_targets(self, pos: np.ndarray, centres: np.ndarray, sep: float):
         """Each follower's goal slot (F, 2), its offset from the formation circle point around the measured
         leader (F, 2, reported as the slot's displacement, so the success rule measures this slot) and the
-        (F, F) pair separations of the slots (latched at the first call, see ``goal_slots``)."""
+        (F, F) pair separations of the slots (latched at the first call, see ``slot_assignment``)."""
         unit = formation_offsets_m(self.angles_rad, 1.0)[:, :2]
-        if not self.goal_slots.latched:
+        if not self.slot_assignment.latched:
             goal = self.tracker.goal_m
             circle = goal[None, :] + sep * unit
             dist, normal = self.field.query(circle, centres) if self.field.num_obstacles else (None, None)
@@ -386,8 +392,8 @@ class SwarmController:
                     imp.config.horizon_s or self.config.dt_s,
                     imp.config.cap_at_penetration,
                 )
-            self.goal_slots.latch(goal, wanted, pos[1:, :2], centres)
-        slots = self.goal_slots.slots_xy_m.copy()
+            self.slot_assignment.latch(goal, wanted, pos[1:, :2], centres)
+        slots = self.slot_assignment.slots_xy_m.copy()
         gap = np.linalg.norm(slots[:, None, :] - slots[None, :, :], axis=2)
         pair_sep = np.minimum(self.config.formation.min_separation_m, 0.8 * gap)
         return slots, slots - (pos[0, :2][None, :] + sep * unit), pair_sep
@@ -566,8 +572,9 @@ class SwarmController:
             f_dist, f_normal = self._with_walls(pos[1:, :2], f_dist, f_normal)
         pair_sep = np.minimum(cfg.formation.min_separation_m, 0.8 * sep * self._slot_gap)
         slot_offset = deflection.displacement_m
-        if self.goal_slots is not None and self.goal_slots.active and (goal_reached or self.goal_slots.latched):
-            xy, slot_offset, pair_sep = self._goal_slot_targets(pos, centres, sep)
+        assignment = self.slot_assignment
+        if assignment is not None and assignment.active and (goal_reached or assignment.latched):
+            xy, slot_offset, pair_sep = self._assigned_slot_targets(pos, centres, sep)
         wanted = xy
         xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
         if self.escape is not None:  # a follower blocked for a while takes a grid path around

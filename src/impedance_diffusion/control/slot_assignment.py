@@ -1,0 +1,231 @@
+"""Slots for the whole swarm at the goal: free slots, assigned to the followers jointly.
+
+Beyond the paper. While the leader flies, each follower aims at its own slot on the formation circle, moved by
+the drone--obstacle impedance. At the goal that is not enough for a large swarm: with 8 or 16 followers
+several slots lie behind poles, inside an obstacle's clearance band (where the safety projections never let a
+follower reach them) or on top of each other once deflected, and the followers, having come round the
+obstacles on different sides, would have to cross each other to reach the slots of their own angle.
+
+:class:`SlotAssignment` fixes the slots once, when the leader first reaches the goal (:meth:`latch`):
+
+1. each slot is its circle point around the goal moved by the impedance at rest (:func:`rest_deflection_m`:
+   the paper's ``u`` with ``delta' = delta'' = 0``), i.e. where the formation itself would put it;
+2. slots closer than ``clearance_m`` to an obstacle surface, ``wall_clearance_m`` to a wall,
+   ``leader_clearance_m`` to the goal (the leader parks there) or ``spacing_m`` to a slot kept before them move
+   to the nearest grid point that is none of these and that a follower can reach from the goal area on the
+   grid (:func:`free_slots`);
+3. the followers are assigned to the slots by the Hungarian method on the squared grid path length from each
+   follower to each slot (:func:`assign_slots`; squared: long detours of a few cost more than short ones of
+   many, which also keeps the followers' ways from crossing).
+
+From then on the controller aims each follower at its assigned slot, fixed in the world frame, and reports it
+as the follower's slot (the formation circle point plus an offset), so the success rule measures the slot the
+follower was sent to. With ``static_only`` the assignment stays off in scenes with moving obstacles, where a
+slot fixed at the leader's arrival would not stay free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
+from impedance_diffusion.world.obstacle_field import ObstacleField
+from impedance_diffusion.world.scenario import Arena
+
+#: Assignment cost of a slot no grid path reaches (squared metres; larger than any real path).
+UNREACHABLE_COST_M2 = 1e6
+
+
+@dataclass(frozen=True)
+class SlotAssignmentConfig:
+    """Settings of :class:`SlotAssignment`.
+
+    Attributes:
+        enabled: False keeps every follower on its own impedance-moved slot at the goal.
+        static_only: the assignment is off when any obstacle of the scene moves.
+        clearance_m: a free slot is this far from every obstacle surface (above the targets' safety clearance,
+            so the projections leave it where it is).
+        wall_clearance_m: and this far from the arena walls.
+        leader_clearance_m: and this far from the goal (above the drones' separation from the leader).
+        spacing_m: and this far from every other slot.
+        cell_m: grid of the candidate spots and of the path lengths.
+        path_margin_m: grid cells closer than this to an obstacle are impassable for the path lengths.
+    """
+
+    enabled: bool = True
+    static_only: bool = True
+    clearance_m: float = 0.20
+    wall_clearance_m: float = 0.15
+    leader_clearance_m: float = 0.36
+    spacing_m: float = 0.25
+    cell_m: float = 0.025
+    path_margin_m: float = 0.10
+
+    def __post_init__(self) -> None:
+        check_bool("SlotAssignmentConfig", "enabled", self.enabled)
+        check_bool("SlotAssignmentConfig", "static_only", self.static_only)
+        check_fields(self, check_positive, ("cell_m",))
+        non_negative = ("clearance_m", "wall_clearance_m", "leader_clearance_m", "spacing_m", "path_margin_m")
+        check_fields(self, check_non_negative, non_negative)
+
+
+def rest_deflection_m(
+    dist_m: np.ndarray,
+    normal: np.ndarray,
+    deflection_radius_m: np.ndarray,
+    mass_kg: np.ndarray,
+    stiffness_n_per_m: np.ndarray,
+    horizon_s: float,
+    cap_at_penetration: bool = True,
+) -> np.ndarray:
+    """(F, 2) drone--obstacle impedance displacement of points at rest (``delta' = delta'' = 0``).
+
+    Args:
+        dist_m: (F, O) surface distances of the points.
+        normal: (F, O, 2) outward normals there.
+        deflection_radius_m, mass_kg, stiffness_n_per_m: (O,) or (1, O) per obstacle.
+        horizon_s: ``h`` of ``u = 0.5 F_n / m h^2`` in seconds.
+        cap_at_penetration: limit each pair's displacement to its penetration.
+    """
+    d_def = np.asarray(deflection_radius_m, float).reshape(1, -1)
+    delta = np.where(dist_m < d_def, d_def - dist_m, 0.0)
+    k = np.asarray(stiffness_n_per_m, float).reshape(1, -1)
+    m = np.asarray(mass_kg, float).reshape(1, -1)
+    magnitude = 0.5 * k * delta / m * horizon_s**2
+    if cap_at_penetration:
+        magnitude = np.minimum(magnitude, delta)
+    return (magnitude[..., None] * normal).sum(axis=1)
+
+
+class SlotGrid:
+    """Cell centres of the arena and their distance to the nearest obstacle surface and wall.
+
+    Args:
+        field_: obstacle geometry.
+        centres: (O, 2) obstacle centres.
+        arena: the floor the grid covers.
+        cell_m: cell size.
+    """
+
+    def __init__(self, field_: ObstacleField, centres: np.ndarray, arena: Arena, cell_m: float) -> None:
+        self.cell_m = cell_m
+        self.shape = (max(1, int(np.ceil(arena.height_m / cell_m))), max(1, int(np.ceil(arena.width_m / cell_m))))
+        rows, cols = np.indices(self.shape)
+        self.xy = np.stack([(cols.ravel() + 0.5) * cell_m, (rows.ravel() + 0.5) * cell_m], axis=1)  # (H*W, 2)
+        if field_.num_obstacles:
+            self.obstacle_m = field_.query(self.xy, np.asarray(centres, float))[0].min(axis=1)
+        else:
+            self.obstacle_m = np.full(self.xy.shape[0], np.inf)
+        x, y = self.xy.T
+        self.wall_m = np.minimum.reduce([x, arena.width_m - x, y, arena.height_m - y])
+
+    def index(self, xy: np.ndarray) -> np.ndarray:
+        """(K,) flat cell index of (K, 2) points (clipped into the grid)."""
+        p = np.asarray(xy, float).reshape(-1, 2)
+        col = np.clip((p[:, 0] // self.cell_m).astype(int), 0, self.shape[1] - 1)
+        row = np.clip((p[:, 1] // self.cell_m).astype(int), 0, self.shape[0] - 1)
+        return row * self.shape[1] + col
+
+    def path_lengths_m(self, source_xy: np.ndarray, passable: np.ndarray) -> np.ndarray:
+        """(H*W,) 8-connected grid path length from ``source_xy`` over the ``passable`` cells (inf: none)."""
+        from skimage.graph import MCP_Geometric
+
+        costs = np.where(passable, 1.0, np.inf).reshape(self.shape)
+        start = np.unravel_index(int(self.index(source_xy)[0]), self.shape)
+        costs[start] = 1.0
+        cumulative, _ = MCP_Geometric(costs, fully_connected=True).find_costs([start])
+        return cumulative.ravel() * self.cell_m
+
+
+def free_slots(
+    wanted_xy_m: np.ndarray, goal_xy_m: np.ndarray, grid: SlotGrid, config: SlotAssignmentConfig
+) -> np.ndarray:
+    """(F, 2) slots: the wanted ones where they are free, the others moved to the nearest free grid point.
+
+    A point is free when it is ``clearance_m`` from obstacles, ``wall_clearance_m`` from walls,
+    ``leader_clearance_m`` from the goal, ``spacing_m`` from every slot placed before it and reachable on the
+    grid from the goal. The free wanted slots are placed first (in follower order), then the others, each at
+    the free point nearest to where it was wanted; a slot with no free point left stays where it was wanted.
+    """
+    wanted = np.asarray(wanted_xy_m, float).reshape(-1, 2)
+    goal = np.asarray(goal_xy_m, float).reshape(2)
+    reach = np.isfinite(grid.path_lengths_m(goal, grid.obstacle_m >= config.path_margin_m))
+    static_ok = (
+        (grid.obstacle_m >= config.clearance_m)
+        & (grid.wall_m >= config.wall_clearance_m)
+        & (np.hypot(*(grid.xy - goal).T) >= config.leader_clearance_m)
+        & reach
+    )
+    spot_ok = static_ok[grid.index(wanted)] & (np.hypot(*(wanted - goal).T) >= config.leader_clearance_m)
+    out = wanted.copy()
+    placed: list[np.ndarray] = []
+    order = [j for j in range(len(wanted)) if spot_ok[j]] + [j for j in range(len(wanted)) if not spot_ok[j]]
+    for j in order:
+        far = all(np.hypot(*(wanted[j] - p)) >= config.spacing_m for p in placed)
+        if not (spot_ok[j] and far):
+            ok = static_ok.copy()
+            for p in placed:
+                ok &= np.hypot(*(grid.xy - p).T) >= config.spacing_m
+            candidates = np.flatnonzero(ok)
+            if candidates.size:
+                out[j] = grid.xy[candidates[int(np.argmin(np.hypot(*(grid.xy[candidates] - wanted[j]).T)))]]
+        placed.append(out[j])
+    return out
+
+
+def assign_slots(
+    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, path_margin_m: float
+) -> np.ndarray:
+    """(F,) slot index of each follower: Hungarian method on squared grid path lengths (module docstring)."""
+    x = np.asarray(followers_xy_m, float).reshape(-1, 2)
+    slots = np.asarray(slots_xy_m, float).reshape(-1, 2)
+    cells = grid.index(x)
+    passable = grid.obstacle_m >= path_margin_m
+    passable[cells] = True  # a follower stands where it is
+    cost = np.empty((x.shape[0], slots.shape[0]))
+    for k, slot in enumerate(slots):
+        length = grid.path_lengths_m(slot, passable)[cells]
+        straight = np.hypot(*(x - slot).T)
+        cost[:, k] = np.where(np.isfinite(length), np.maximum(length, straight) ** 2, UNREACHABLE_COST_M2)
+    rows, cols = linear_sum_assignment(cost)
+    out = np.empty(x.shape[0], int)
+    out[rows] = cols
+    return out
+
+
+class SlotAssignment:
+    """The goal layout and its assignment, fixed when the leader first reaches the goal (module docstring).
+
+    Args:
+        field_: obstacle geometry.
+        arena: the floor.
+        config: settings.
+    """
+
+    def __init__(self, field_: ObstacleField, arena: Arena, config: SlotAssignmentConfig) -> None:
+        self.field = field_
+        self.arena = arena
+        self.config = config
+        self.active = config.enabled and not (config.static_only and field_.is_dynamic)
+        self.slots_xy_m: np.ndarray | None = None  # (F, 2) each follower's assigned slot once latched
+
+    @property
+    def latched(self) -> bool:
+        """The layout is fixed."""
+        return self.slots_xy_m is not None
+
+    def reset(self) -> None:
+        self.slots_xy_m = None
+
+    def latch(
+        self, goal_xy_m: np.ndarray, wanted_xy_m: np.ndarray, followers_xy_m: np.ndarray, centres: np.ndarray
+    ) -> np.ndarray:
+        """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot."""
+        grid = SlotGrid(self.field, centres, self.arena, self.config.cell_m)
+        slots = free_slots(wanted_xy_m, goal_xy_m, grid, self.config)
+        assignment = assign_slots(followers_xy_m, slots, grid, self.config.path_margin_m)
+        self.slots_xy_m = slots[assignment]
+        return self.slots_xy_m.copy()
