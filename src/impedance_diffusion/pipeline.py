@@ -29,6 +29,7 @@ import math
 import os
 from dataclasses import dataclass, replace
 from pathlib import Path
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -53,7 +54,7 @@ from impedance_diffusion.planning.validity import (
 )
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.sim.simulator import SimulatedBackend
-from impedance_diffusion.validation import check_bool, check_choice, check_int
+from impedance_diffusion.validation import check_bool, check_choice, check_int, check_range
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
 from impedance_diffusion.world.rectify import RectifiedView, check_camera_covers, rectify_to_topview
 from impedance_diffusion.world.render import render_topview
@@ -65,7 +66,8 @@ if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
     from impedance_diffusion.retrieval.retriever import Retriever
     from impedance_diffusion.semantics.perceive import Perception
-    from impedance_diffusion.semantics.world import PerceivedWorld
+    from impedance_diffusion.semantics.tracker import PerceivedWorldTracker
+    from impedance_diffusion.semantics.world import PerceivedWorld, PerceptionConfig
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +77,8 @@ DEFAULT_PERCEPTION_IMAGE_PX = 128
 SCENE_IMAGE_PX = 512
 #: Side of the orthographic ceiling image :func:`run_scenario_mission` renders of a scenario, pixels.
 SCENARIO_IMAGE_PX = 512
+#: Resolution of the simulator's ceiling-camera video that tracks perceived humans, pixels per metre.
+SIMULATED_VIDEO_PX_PER_M = 50.0
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,8 @@ class MissionConfig:
         perception_image_px: side of the square top view given to the scene reader, pixels.
         validity: the diffusion planner's validity settings (``fallback="astar"``); None = its defaults.
         allow_invalid: fly a plan the planner marked invalid (by default such a mission stops before flying).
+        pose_stream_period_s: with ``"perceive"``, the time between two frames of the camera video that track
+            the perceived humans during the flight, seconds.
     """
 
     planner: str = "diffusion"
@@ -103,6 +109,7 @@ class MissionConfig:
     perception_image_px: int = DEFAULT_PERCEPTION_IMAGE_PX
     validity: ValidityConfig | None = None
     allow_invalid: bool = False
+    pose_stream_period_s: float = 0.25
 
     def __post_init__(self) -> None:
         src = "mission"
@@ -125,6 +132,7 @@ class MissionConfig:
             )
         check_int(src, "perception_image_px", self.perception_image_px, 8, 4096)
         check_bool(src, "allow_invalid", self.allow_invalid)
+        check_range(src, "pose_stream_period_s", self.pose_stream_period_s, 0.01, 10.0)
         if self.validity is not None and not isinstance(self.validity, ValidityConfig):
             raise field_error(src, "validity", self.validity, "must be a ValidityConfig or None")
 
@@ -234,35 +242,91 @@ def _mission_arena(arena: Arena | None, camera: Camera, ground_truth: Scenario |
     )
 
 
-def _perceive_world(
-    image: np.ndarray,
-    camera: Camera,
-    arena: Arena,
-    config: MissionConfig,
-    reader: SceneReader | None,
-    retriever: Retriever | None,
-) -> PerceivedWorld:
-    """The perceived world of ``image`` (every obstacle's class, footprint and parameters)."""
+def _perception_parts(
+    config: MissionConfig, reader: SceneReader | None, retriever: Retriever | None
+) -> tuple[SceneReader, Retriever, PerceptionConfig]:
+    """The reader, retriever and perception settings of a ``semantics="perceive"`` mission, built once."""
     from impedance_diffusion.retrieval.retriever import Retriever
-    from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
+    from impedance_diffusion.semantics.world import PerceptionConfig
 
     if reader is None:
         from impedance_diffusion.perception.readers import make_reader
 
         reader = make_reader(config.reader)
-    perceived = perceive_world(
-        image,
-        camera,
-        reader,
-        retriever or Retriever(),
-        arena,
-        PerceptionConfig(reader_image_px=config.perception_image_px),
-    )
+    return reader, retriever or Retriever(), PerceptionConfig(reader_image_px=config.perception_image_px)
+
+
+def _perceive_world(
+    image: np.ndarray,
+    camera: Camera,
+    arena: Arena,
+    parts: tuple[SceneReader, Retriever, PerceptionConfig],
+    tracker: PerceivedWorldTracker,
+) -> PerceivedWorld:
+    """The perceived world of ``image`` at time 0 (every obstacle's class, footprint and parameters).
+
+    Humans are named after their tracks in ``tracker`` (the names a pose stream then keeps up to date).
+    """
+    from impedance_diffusion.semantics.world import perceive_world
+
+    reader, retriever, perception = parts
+    perceived = tracker.update(perceive_world(image, camera, reader, retriever, arena, perception), 0.0)
     logger.info(
         "perceived: %s",
         ", ".join(f"{o.name} at ({o.x_m:.2f}, {o.y_m:.2f})" for o in perceived.obstacles) or "no obstacles",
     )
     return perceived
+
+
+def simulated_ceiling_video(
+    scenario: Scenario, px_per_m: float = SIMULATED_VIDEO_PX_PER_M
+) -> tuple[Callable[[float], np.ndarray], OrthoTopCamera]:
+    """The simulator's ceiling-camera video of ``scenario``: an orthographic top view of its arena.
+
+    Args:
+        scenario: the true scene (its walking humans move with time).
+        px_per_m: image resolution, pixels per metre of floor.
+
+    Returns:
+        ``(frames, camera)``: ``frames(t_s)`` is the (H, W, 3) uint8 image at ``t_s`` seconds, taken by ``camera``.
+    """
+    camera = OrthoTopCamera(
+        scenario.arena.width_m,
+        scenario.arena.height_m,
+        max(16, round(scenario.arena.width_m * px_per_m)),
+        max(16, round(scenario.arena.height_m * px_per_m)),
+    )
+
+    def frames(t_s: float) -> np.ndarray:
+        return render_topview(scenario, camera, t_s=t_s)
+
+    return frames, camera
+
+
+def _pose_stream(
+    world: PerceivedWorld,
+    video: tuple[Callable[[float], np.ndarray], Camera] | None,
+    arena: Arena,
+    parts: tuple[SceneReader, Retriever, PerceptionConfig],
+    tracker: PerceivedWorldTracker,
+    period_s: float,
+) -> Callable[[float], np.ndarray] | None:
+    """The perceived obstacles' centres over time (``t_s -> (O, 2)`` metres), or None when nothing is tracked."""
+    from impedance_diffusion.semantics.tracker import PerceivedPoseStream
+
+    if not any(item.class_name in tracker.config.tracked_classes for item in world.items):
+        return None
+    if video is None:
+        logger.warning(
+            "perceived %s but no camera video or pose stream: they are flown around as standing still",
+            ", ".join(sorted(tracker.config.tracked_classes)),
+        )
+        return None
+    frames, frames_camera = video
+    reader, retriever, perception = parts
+    return PerceivedPoseStream(
+        world, frames, frames_camera, reader, retriever, arena, tracker, period_s, perception
+    )
 
 
 def _plan_on_view(
@@ -302,6 +366,7 @@ def run_mission(
     backend: Backend | None = None,
     swarm: SwarmSettings | None = None,
     ground_truth: Scenario | None = None,
+    video: tuple[Callable[[float], np.ndarray], Camera] | None = None,
     out_dir: str | Path | None = None,
     rng: np.random.Generator | None = None,
 ) -> MissionResult:
@@ -322,6 +387,11 @@ def run_mission(
         ground_truth: the true scenario, when there is one (the simulator's physics; with
             ``semantics="table"`` also the controller's obstacles); None: the perceived world is also the
             simulated one.
+        video: with ``semantics="perceive"``, the camera's video during the flight, ``(frames, camera)`` with
+            ``frames(t_s)`` the (H, W, 3) uint8 image ``camera`` takes at ``t_s`` seconds: the perceived
+            humans are tracked in it every ``config.pose_stream_period_s``. None: the simulator's ceiling video
+            of the ground truth (:func:`simulated_ceiling_video`) when there is one; without either, perceived
+            humans are flown around where the image shows them (a warning says so).
         out_dir: output folder (``scene.png``, ``perception.json``, the plan files, the flight files,
             ``mission.json``); nothing is written when None.
         rng: generator for the start jitter and the simulator's noise.
@@ -358,12 +428,20 @@ def run_mission(
         truth_world = replace(ground_truth, arena=arena, start_m=start, goal_m=goal, swarm=swarm)
     perception_dict = None
     controller_obstacles = None
+    positions = None
     if config.semantics == "table":
         # the tracked world (e.g. motion-capture names) is what the controller and the planner know
         world = plan_world = truth_world
         parameters = default_parameter_table()
     else:
-        perceived = _perceive_world(image, camera, arena, config, reader, retriever)
+        from impedance_diffusion.semantics.tracker import PerceivedWorldTracker
+
+        parts = _perception_parts(config, reader, retriever)
+        tracker = PerceivedWorldTracker(arena)
+        perceived = _perceive_world(image, camera, arena, parts, tracker)
+        if video is None and truth_world is not None:
+            video = simulated_ceiling_video(truth_world)
+        positions = _pose_stream(perceived, video, arena, parts, tracker, config.pose_stream_period_s)
         plan_world = perceived.to_scenario(arena, start, goal, swarm)
         parameters = perceived.parameters
         perception_dict = perceived.to_dict()
@@ -394,6 +472,7 @@ def run_mission(
         rng,
         backend,
         perceived_obstacles=controller_obstacles,
+        perceived_positions=positions,
     )
     if out_dir is not None:
         write_json_atomic(

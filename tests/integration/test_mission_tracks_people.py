@@ -1,0 +1,89 @@
+"""An image-first mission tracks the humans it perceived: the controller sees a walker walk, not stand still."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import numpy as np
+
+from impedance_diffusion.flight.loop import FlightConfig
+from impedance_diffusion.perception.embedded import EmbeddedReader
+from impedance_diffusion.pipeline import MissionConfig, run_mission, run_scenario_mission, simulated_ceiling_video
+from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.semantics.world import ClassNameResolver
+from impedance_diffusion.world.render import render_topview
+from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings
+from impedance_diffusion.world.scenario_camera import scenario_camera
+
+# a person who walks across the straight way from start to goal, reaching it when the swarm does
+WALKER = Obstacle(
+    "walker",
+    "human",
+    1.9,
+    3.2,
+    radius_m=0.25,
+    height_m=1.75,
+    motion=Motion(waypoints_m=((1.9, 0.3),), speed_m_s=0.5, loop=False),
+)
+CROSSING = Scenario("crossing", Arena(3.5, 3.5, 1.0), (WALKER,), (0.6, 1.75), (3.0, 1.75), SwarmSettings(2))
+CONFIG = MissionConfig(
+    planner="astar",
+    flight=FlightConfig(write_plots=False, write_animation=False, max_time_s=40.0),
+)
+
+
+def _parts():
+    return {
+        "reader": EmbeddedReader.from_pretrained(),
+        "retriever": ClassNameResolver(default_parameter_table()),
+    }
+
+
+def test_the_simulated_ceiling_video_shows_the_walker_where_the_truth_has_it():
+    frames, camera = simulated_ceiling_video(CROSSING)
+    first, later = frames(0.0), frames(4.0)
+    assert first.shape == (camera.height_px, camera.width_px, 3) and first.dtype == np.uint8
+    assert not np.array_equal(first, later)  # the walker moved 2 m
+    np.testing.assert_array_equal(later, render_topview(CROSSING, camera, t_s=4.0))
+
+
+def test_a_walker_crossing_the_way_is_tracked_and_never_touched():
+    result = run_scenario_mission(CROSSING, CONFIG, **_parts())
+    assert result.world.name == "crossing"  # the simulator flew the truth
+    assert '"human"' in json.dumps(result.perception)
+    assert result.flight.collisions == []
+    assert result.flight.metrics["leader_time_to_goal_s"] is not None
+
+def test_a_frozen_video_leaves_the_walker_standing_and_the_swarm_walks_into_it():
+    """The same mission with a video stuck at the first frame: the controller's walker never moves."""
+    image = render_topview(CROSSING, scenario_camera(CROSSING, 512))
+    frames, camera = simulated_ceiling_video(CROSSING)
+    still = frames(0.0)
+    result = run_mission(
+        image,
+        scenario_camera(CROSSING, 512),
+        CROSSING.start_m,
+        CROSSING.goal_m,
+        CONFIG,
+        ground_truth=CROSSING,
+        video=(lambda t_s: still, camera),
+        **_parts(),
+    )
+    assert result.flight.collisions, "a walker perceived as standing still must be hit (else the test is void)"
+    assert {c.other for c in result.flight.collisions} == {"walker"}
+
+
+def test_without_a_video_or_a_truth_the_mission_says_humans_are_flown_as_standing(caplog):
+    image = render_topview(CROSSING, scenario_camera(CROSSING, 512))
+    with caplog.at_level(logging.WARNING, logger="impedance_diffusion.pipeline"):
+        run_mission(
+            image,
+            scenario_camera(CROSSING, 512),
+            CROSSING.start_m,
+            CROSSING.goal_m,
+            CONFIG,
+            arena=CROSSING.arena,
+            **_parts(),
+        )
+    assert any("standing still" in r.getMessage() for r in caplog.records)
