@@ -9,7 +9,12 @@ import numpy as np
 
 from impedance_diffusion.flight.loop import FlightConfig
 from impedance_diffusion.perception.embedded import EmbeddedReader
-from impedance_diffusion.pipeline import MissionConfig, run_mission, run_scenario_mission, simulated_ceiling_video
+from impedance_diffusion.pipeline import (
+    MissionConfig,
+    run_mission,
+    run_scenario_mission,
+    simulated_ceiling_video,
+)
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.semantics.world import ClassNameResolver
 from impedance_diffusion.world.render import render_topview
@@ -55,6 +60,7 @@ def test_a_walker_crossing_the_way_is_tracked_and_never_touched():
     assert result.flight.collisions == []
     assert result.flight.metrics["leader_time_to_goal_s"] is not None
 
+
 def test_a_frozen_video_leaves_the_walker_standing_and_the_swarm_walks_into_it():
     """The same mission with a video stuck at the first frame: the controller's walker never moves."""
     image = render_topview(CROSSING, scenario_camera(CROSSING, 512))
@@ -70,7 +76,9 @@ def test_a_frozen_video_leaves_the_walker_standing_and_the_swarm_walks_into_it()
         video=(lambda t_s: still, camera),
         **_parts(),
     )
-    assert result.flight.collisions, "a walker perceived as standing still must be hit (else the test is void)"
+    assert result.flight.collisions, (
+        "a walker perceived as standing still must be hit (else the test is void)"
+    )
     assert {c.other for c in result.flight.collisions} == {"walker"}
 
 
