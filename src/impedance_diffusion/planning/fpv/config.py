@@ -60,6 +60,10 @@ class FPVPlannerConfig:
         start_free_m: visible floor within this distance of the start blob's floor point is left free in the
             occupancy estimate (the leg must be able to leave its start; non-floor pixels stay blocked), as the
             A* policy frees discs around its start and goal.
+        goal_free_m: when the leg ends at the visible goal, visible floor within this distance of the goal is
+            left free in the occupancy estimate (non-floor pixels stay blocked): a mission goal keeps
+            ``START_GOAL_CLEARANCE_M`` (0.10 m) from every obstacle, so floor next to it that only borders an
+            occlusion edge (floor hidden behind a nearer obstacle) does not make the goal unreachable.
         yaw_offsets_deg: headings tried at a stage's start, relative to the goal direction, in order; the first
             whose start blob (the bottom centre of the view) falls on visible floor away from obstacles is used
             (facing the goal when that one is clear; a drone facing a close obstacle turns away a little).
@@ -79,6 +83,7 @@ class FPVPlannerConfig:
     waypoint_clearance_m: float = 0.25
     occupancy_inflate_m: float = 0.10
     start_free_m: float = 0.15
+    goal_free_m: float = 0.15
     yaw_offsets_deg: tuple[float, ...] = (0.0, 20.0, -20.0, 40.0, -40.0, 60.0, -60.0)
     max_waypoint_range_m: float = 2.5
     edge_margin_px: int = 2
@@ -100,6 +105,7 @@ class FPVPlannerConfig:
                 "waypoint_clearance_m",
                 "occupancy_inflate_m",
                 "start_free_m",
+                "goal_free_m",
                 "min_progress_m",
                 "direct_goal_m",
                 "joint_smooth_m",

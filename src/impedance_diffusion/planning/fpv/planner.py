@@ -31,6 +31,7 @@ from impedance_diffusion.planning.fpv.stitch import back_project_leg, stitch_leg
 from impedance_diffusion.planning.fpv.views import ScenarioViewSource, ViewSource
 from impedance_diffusion.planning.fpv.waypoint import (
     NoWaypointError,
+    ViewFloor,
     choose_target,
     view_floor,
     view_occupancy,
@@ -142,11 +143,11 @@ class TwoStageFPVPlanner(LegPlannerSettings):
         confidence = 1.0
         for k in range(self.config.max_stages):
             t0 = time.perf_counter()
-            camera, view, offset, views_ms = self._facing_view(source, point, goal, altitude_m)
+            camera, view, floor, offset, views_ms = self._facing_view(source, point, goal, altitude_m)
             t1 = time.perf_counter()
             render_ms += views_ms
             plan_ms += (t1 - t0) * 1000.0 - views_ms
-            stage, leg, leg_failure, leg_conf = self._stage(k, camera, view, goal)
+            stage, leg, leg_failure, leg_conf = self._stage(k, camera, view, floor, goal)
             plan_ms += (time.perf_counter() - t1) * 1000.0
             stage.update(render_ms=round(views_ms, 2), yaw_offset_deg=offset)
             stages.append(stage)
@@ -198,8 +199,9 @@ class TwoStageFPVPlanner(LegPlannerSettings):
         )
 
     def _facing_view(self, source: ViewSource, point: np.ndarray, goal: np.ndarray, altitude_m: float):
-        """``(camera, view, yaw offset deg, rendering ms)``: the first heading of ``yaw_offsets_deg`` whose start
-        blob lies on visible floor at least ``occupancy_inflate_m`` from any visible floor edge (else the first)."""
+        """``(camera, view, view floor, yaw offset deg, rendering ms)``: the first heading of ``yaw_offsets_deg``
+        whose start blob lies on visible floor at least ``occupancy_inflate_m`` from any visible floor edge (else
+        the first)."""
         size = self.view_size_px
         start_px = np.array([[(size - 1) / 2, size - 1.0]])
         first, views_ms = None, 0.0
@@ -208,21 +210,21 @@ class TwoStageFPVPlanner(LegPlannerSettings):
             t0 = time.perf_counter()
             view = source.view(camera)
             views_ms += (time.perf_counter() - t0) * 1000.0
-            first = first or (camera, view, offset)
             floor = view_floor(camera, view)
+            first = first or (camera, view, floor, offset)
             u, v = int(start_px[0, 0] + 0.5), int(start_px[0, 1])
             clear = floor.floor[v, u] and floor.edge_clearance_m[v, u] >= self.config.occupancy_inflate_m
             if clear:
-                return camera, view, offset, views_ms
+                return camera, view, floor, offset, views_ms
         return (*first, views_ms)
 
-    def _stage(self, k: int, camera: FPVCamera, view, goal: np.ndarray):
+    def _stage(self, k: int, camera: FPVCamera, view, floor: ViewFloor, goal: np.ndarray):
         """One stage: ``(stage info, world leg or None, failure reason or None, leg confidence)``."""
         t0 = time.perf_counter()
         here = np.asarray(camera.floor_point_below_m)
         stage: dict = {"stage": k + 1, "start_m": _r(here), "yaw_rad": round(camera.yaw_rad, 5)}
         try:
-            target = choose_target(camera, view, goal, self.config)
+            target = choose_target(camera, view, goal, self.config, floor)
         except NoWaypointError as exc:
             stage.update(rule="none", target_m=None, valid=False, failure_reason=str(exc))
             stage["plan_ms"] = round((time.perf_counter() - t0) * 1000.0, 2)
@@ -239,7 +241,12 @@ class TwoStageFPVPlanner(LegPlannerSettings):
         start_px = ((size - 1) / 2, size - 1.0)
         start_floor_m = camera.pixels_to_metres(np.array([start_px]))[0]
         occupancy = view_occupancy(
-            view_floor(camera, view), self.config.occupancy_inflate_m, start_floor_m, self.config.start_free_m
+            floor,
+            self.config.occupancy_inflate_m,
+            start_floor_m,
+            self.config.start_free_m,
+            target.target_m if target.rule == "goal" else None,
+            self.config.goal_free_m,
         )
         leg_plan = self.leg_planner.plan(
             view.image, start_px, tuple(map(float, target.target_px)), occupancy=occupancy

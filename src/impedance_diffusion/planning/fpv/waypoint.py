@@ -92,19 +92,27 @@ def view_floor(camera: FPVCamera, view: FPVRender) -> ViewFloor:
 
 
 def view_occupancy(
-    floor: ViewFloor, inflate_m: float, start_m: np.ndarray | None = None, start_free_m: float = 0.0
+    floor: ViewFloor,
+    inflate_m: float,
+    start_m: np.ndarray | None = None,
+    start_free_m: float = 0.0,
+    goal_m: np.ndarray | None = None,
+    goal_free_m: float = 0.0,
 ) -> np.ndarray:
     """(H, W) bool occupancy estimate of a view: not visible floor, or floor within ``inflate_m`` of an edge.
 
     Floor within ``start_free_m`` of ``start_m`` (the start blob's floor point) is left free, so that a leg can
-    leave a start close to an obstacle; non-floor pixels stay blocked.
+    leave a start close to an obstacle, and floor within ``goal_free_m`` of ``goal_m`` (a visible mission
+    goal, whose clearance the mission guarantees) so that a leg can reach a goal next to an occlusion edge;
+    non-floor pixels stay blocked.
     """
     near = np.zeros_like(floor.floor)
     near[floor.floor] = floor.edge_clearance_m[floor.floor] < inflate_m
-    if start_m is not None and start_free_m > 0:
-        offset = floor.floor_m - np.asarray(start_m, dtype=float)
-        with np.errstate(invalid="ignore"):
-            near &= ~(np.hypot(offset[..., 0], offset[..., 1]) < start_free_m)
+    for point_m, radius_m in ((start_m, start_free_m), (goal_m, goal_free_m)):
+        if point_m is not None and radius_m > 0:
+            offset = floor.floor_m - np.asarray(point_m, dtype=float)
+            with np.errstate(invalid="ignore"):
+                near &= ~(np.hypot(offset[..., 0], offset[..., 1]) < radius_m)
     return ~floor.floor | near
 
 
@@ -161,9 +169,15 @@ def _candidates(
 
 
 def choose_target(
-    camera: FPVCamera, view: FPVRender, goal_m: np.ndarray, config: FPVPlannerConfig
+    camera: FPVCamera,
+    view: FPVRender,
+    goal_m: np.ndarray,
+    config: FPVPlannerConfig,
+    floor: ViewFloor | None = None,
 ) -> StageTarget:
     """The end of the next leg: the goal when visible, else the waypoint rule's point (module docstring).
+
+    ``floor`` is :func:`view_floor` of the view when already computed (it is then not recomputed).
 
     Raises:
         NoWaypointError: the goal is not visible and no free visible floor point makes progress.
@@ -176,7 +190,7 @@ def choose_target(
     uv = goal_visible(camera, view, goal, config.edge_margin_px)
     if uv is not None:
         return StageTarget(goal.copy(), uv, "goal", 0.0)
-    floor = view_floor(camera, view)
+    floor = view_floor(camera, view) if floor is None else floor
     grid = pixel_grid(camera.width_px, camera.height_px)
     pts = floor.floor_m.reshape(-1, 2)
     for clearance_m in _clearance_ladder(config):
