@@ -95,3 +95,25 @@ def test_without_a_video_or_a_truth_the_mission_says_humans_are_flown_as_standin
             **_parts(),
         )
     assert any("standing still" in r.getMessage() for r in caplog.records)
+
+
+def test_run_tracks_the_walker_in_the_given_video_folder(tmp_path):
+    """`impdiff run --video`: a video whose every frame is the first leaves the walker standing: a contact."""
+    from PIL import Image
+
+    from impedance_diffusion.cli.main import main
+    from impedance_diffusion.world.scenario_io import save_scenario
+
+    camera = scenario_camera(CROSSING, 256)
+    image = render_topview(CROSSING, camera)
+    Image.fromarray(image).save(tmp_path / "ceiling.png")
+    save_scenario(CROSSING, tmp_path / "crossing.yaml")
+    video = tmp_path / "video"
+    video.mkdir()
+    Image.fromarray(image).save(video / "frame_0000.png")  # the walker never moves in this video
+    args = ["-q", "run", "--image", str(tmp_path / "ceiling.png"), "--camera", "ortho:3.5,3.5"]
+    args += ["--start", "0.6,1.75", "--goal", "3.0,1.75", "--planner", "astar", "--no-animation"]
+    args += ["--ground-truth", str(tmp_path / "crossing.yaml"), "--video", str(video)]
+    assert main([*args, "--out", str(tmp_path / "frozen")]) == 1
+    metrics = json.loads((tmp_path / "frozen" / "metrics.json").read_text())
+    assert metrics["failure_reason"] == "collision"

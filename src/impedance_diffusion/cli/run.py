@@ -54,6 +54,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="scenario YAML the simulator takes as the true world (default: the perceived world is simulated)",
     )
+    run.add_argument(
+        "--video",
+        default=None,
+        help="folder of the same camera's frames during the flight (PNG/JPEG in name order, frame 0 at the "
+        "start): the perceived humans are tracked in it (default: the --ground-truth's simulated video; "
+        "neither: humans are flown around where the image shows them)",
+    )
+    run.add_argument(
+        "--video-fps", type=float, default=4.0, help="frames per second of --video (default: 4.0)"
+    )
     add_reader_arguments(run)
     add_database_arguments(run)
     add_json_flag(run)
@@ -148,7 +158,9 @@ def _backend(args: argparse.Namespace, swarm_file, ground_truth=None, swarm=None
         if args.dry_run or swarm_file is not None:
             raise ConfigError("--swarm and --dry-run need --backend crazyflie")
         if ground_truth is None:
-            raise ConfigError("--backend crazyflow needs --ground-truth SCENARIO.yaml (the world it simulates)")
+            raise ConfigError(
+                "--backend crazyflow needs --ground-truth SCENARIO.yaml (the world it simulates)"
+            )
         from dataclasses import replace
 
         from impedance_diffusion.backends.crazyflow_backend import CrazyflowBackend
@@ -196,6 +208,11 @@ def run_image_mission(
         sampler=sampler,
         **mission_validity_options(args),
     )
+    video = None
+    if getattr(args, "video", None) is not None:
+        from impedance_diffusion.world.image_sequence import ImageSequence
+
+        video = (ImageSequence(args.video, args.video_fps, (image.shape[1], image.shape[0])), camera)
     reader = make_scene_reader(args) if hasattr(args, "model_id") else None
     retriever = make_retriever(args) if hasattr(args, "database") else None
     result = run_mission(
@@ -210,6 +227,7 @@ def run_image_mission(
         backend=backend,
         swarm=swarm,
         ground_truth=ground_truth,
+        video=video,
         out_dir=args.out,
         rng=rng,
     )
