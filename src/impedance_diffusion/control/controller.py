@@ -245,7 +245,9 @@ class SwarmController:
             else None
         )
         self.slot_assignment = (
-            SlotAssignment(field_, arena, self.config.slot_assignment) if arena is not None else None
+            SlotAssignment(field_, arena, self.config.slot_assignment, self.config.dt_s)
+            if arena is not None
+            else None
         )
         self._prev_leader: np.ndarray | None = None
         self._prev_t: float | None = None
@@ -392,8 +394,9 @@ class SwarmController:
                     imp.config.horizon_s or self.config.dt_s,
                     imp.config.cap_at_penetration,
                 )
-            self.slot_assignment.latch(goal, wanted, pos[1:, :2], centres)
-        slots = self.slot_assignment.slots_xy_m.copy()
+            slots = self.slot_assignment.latch(goal, wanted, pos[1:, :2], centres)
+        else:
+            slots = self.slot_assignment.update(pos[1:, :2])
         gap = np.linalg.norm(slots[:, None, :] - slots[None, :, :], axis=2)
         pair_sep = np.minimum(self.config.formation.min_separation_m, 0.8 * gap)
         return slots, slots - (pos[0, :2][None, :] + sep * unit), pair_sep

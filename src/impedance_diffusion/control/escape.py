@@ -12,7 +12,10 @@ wanted target for ``blocked_steps`` control steps is *escaping*. Its wanted targ
 ``carrot_m`` along the shortest 8-connected grid path (cells of ``cell_m``) from the follower to the wanted
 target, around every obstacle footprint grown by ``hard_margin_m`` (impassable) and, at a cost of
 ``band_cost`` per cell, through the band out to ``inflate_m`` (so a follower held in that band finds its way
-out of it, and the path keeps the clearance wherever there is room), and around the leader; the safety
+out of it, and the path keeps the clearance wherever there is room), around the leader and around the other
+followers (discs of ``follower_radius_m``: two followers blocked on each other's way, at a gap or at the
+goal, would otherwise plan through each other and hold each other there; where those discs leave no path, the
+path ignores them); the safety
 projections still have the last word. The carrot is short (about the clearance), as those projections keep
 the target on the follower's side of each obstacle's tangent line, which a long step around a small obstacle
 would cross. Escaping ends when the follower is within ``release_m`` of its wanted
@@ -42,6 +45,7 @@ class EscapeConfig:
         hard_margin_m: cells closer than this to an obstacle are impassable.
         band_cost: cost of a cell in the band, relative to 1 for a free cell.
         leader_radius_m: the leader blocks a disc of this radius around its position.
+        follower_radius_m: every other follower blocks a disc of this radius around its position (0 = off).
         blocked_m: a final target this far from the wanted one counts as blocked.
         blocked_steps: consecutive blocked steps before the follower starts escaping.
         carrot_m: the escaping follower's target lies this far along its grid path.
@@ -56,6 +60,7 @@ class EscapeConfig:
     hard_margin_m: float = 0.08
     band_cost: float = 20.0
     leader_radius_m: float = 0.25
+    follower_radius_m: float = 0.20
     blocked_m: float = 0.10
     blocked_steps: int = 8
     carrot_m: float = 0.15
@@ -66,7 +71,9 @@ class EscapeConfig:
     def __post_init__(self) -> None:
         positive = ("cell_m", "blocked_m", "carrot_m", "release_m", "max_escape_s", "band_cost")
         check_fields(self, check_positive, positive)
-        check_fields(self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m"))
+        check_fields(
+            self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m", "follower_radius_m")
+        )
         check_fields(self, check_int, ("blocked_steps", "replan_steps"), 1, 10_000)
 
 
@@ -120,6 +127,13 @@ class FollowerEscape:
         near_leader = np.hypot(*(self._cells_xy - leader_xy[None, :2]).T) < cfg.leader_radius_m
         costs[near_leader.reshape(self.shape)] = np.inf
         return costs
+
+    def _near_followers(self, followers_xy_m: np.ndarray) -> np.ndarray | None:
+        """(H*W, F) bool: cell within ``follower_radius_m`` of each follower (None: off or one follower)."""
+        if self.config.follower_radius_m <= 0.0 or followers_xy_m.shape[0] < 2:
+            return None
+        diff = self._cells_xy[:, None, :] - followers_xy_m[None, :, :2]
+        return np.hypot(diff[..., 0], diff[..., 1]) < self.config.follower_radius_m
 
     def _cell(self, xy: np.ndarray) -> tuple[int, int]:
         c = self.config.cell_m
@@ -182,8 +196,14 @@ class FollowerEscape:
         replan = self.escaping & ((self._since % cfg.replan_steps == 0) | start)
         if replan.any():
             grid = self._occupancy(np.asarray(centres, float), np.asarray(leader_xy_m, float))
+            near = self._near_followers(x)
             for j in np.flatnonzero(replan):
-                point = self._path_point(grid, x[j], wanted[j])
+                point = None
+                if near is not None:
+                    others = near[:, np.arange(x.shape[0]) != j].any(axis=1).reshape(self.shape)
+                    point = self._path_point(np.where(others, np.inf, grid), x[j], wanted[j])
+                if point is None:
+                    point = self._path_point(grid, x[j], wanted[j])
                 if point is None:
                     self.escaping[j] = False
                 else:

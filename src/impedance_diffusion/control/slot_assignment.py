@@ -18,6 +18,11 @@ obstacles on different sides, would have to cross each other to reach the slots 
    follower to each slot (:func:`assign_slots`; squared: long detours of a few cost more than short ones of
    many, which also keeps the followers' ways from crossing).
 
+While followers are still on their way, the assignment is computed again every ``reassign_s`` from their
+positions now (:meth:`update`) and taken when it lowers the total cost by at least ``switch_gain``: a follower
+that arrives last, on the far side of a ring of followers already in place, would otherwise have to cross
+the ring to the slot left over for it, where the followers in its way shift one slot along instead.
+
 From then on the controller aims each follower at its assigned slot, fixed in the world frame, and reports it
 as the follower's slot (the formation circle point plus an offset), so the success rule measures the slot the
 follower was sent to. With ``static_only`` the assignment stays off in scenes with moving obstacles, where a
@@ -31,7 +36,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
+from impedance_diffusion.validation import (
+    check_bool,
+    check_fields,
+    check_non_negative,
+    check_positive,
+    check_range,
+)
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
 
@@ -53,6 +64,9 @@ class SlotAssignmentConfig:
         spacing_m: and this far from every other slot.
         cell_m: grid of the candidate spots and of the path lengths.
         path_margin_m: grid cells closer than this to an obstacle are impassable for the path lengths.
+        reassign_s: the assignment is recomputed this often while a follower is away from its slot (0 = once).
+        switch_gain: a new assignment is taken when its cost is below this fraction of the current one's.
+        settled_m: a follower this close to its slot is in place (no reassignment is needed for it).
     """
 
     enabled: bool = True
@@ -63,13 +77,25 @@ class SlotAssignmentConfig:
     spacing_m: float = 0.25
     cell_m: float = 0.025
     path_margin_m: float = 0.10
+    reassign_s: float = 1.0
+    switch_gain: float = 0.9
+    settled_m: float = 0.15
 
     def __post_init__(self) -> None:
         check_bool("SlotAssignmentConfig", "enabled", self.enabled)
         check_bool("SlotAssignmentConfig", "static_only", self.static_only)
         check_fields(self, check_positive, ("cell_m",))
-        non_negative = ("clearance_m", "wall_clearance_m", "leader_clearance_m", "spacing_m", "path_margin_m")
+        non_negative = (
+            "clearance_m",
+            "wall_clearance_m",
+            "leader_clearance_m",
+            "spacing_m",
+            "path_margin_m",
+            "reassign_s",
+        )
         check_fields(self, check_non_negative, non_negative)
+        check_fields(self, check_positive, ("settled_m",))
+        check_fields(self, check_range, ("switch_gain",), 0.0, 1.0, low_open=True)
 
 
 def rest_deflection_m(
@@ -176,10 +202,10 @@ def free_slots(
     return out
 
 
-def assign_slots(
+def assignment_costs_m2(
     followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, path_margin_m: float
 ) -> np.ndarray:
-    """(F,) slot index of each follower: Hungarian method on squared grid path lengths (module docstring)."""
+    """(F, K) squared grid path length from each follower to each slot (at least the straight distance)."""
     x = np.asarray(followers_xy_m, float).reshape(-1, 2)
     slots = np.asarray(slots_xy_m, float).reshape(-1, 2)
     cells = grid.index(x)
@@ -190,8 +216,19 @@ def assign_slots(
         length = grid.path_lengths_m(slot, passable)[cells]
         straight = np.hypot(*(x - slot).T)
         cost[:, k] = np.where(np.isfinite(length), np.maximum(length, straight) ** 2, UNREACHABLE_COST_M2)
+    return cost
+
+
+def assign_slots(
+    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, path_margin_m: float
+) -> np.ndarray:
+    """(F,) slot index of each follower: Hungarian method on squared grid path lengths (module docstring)."""
+    return _hungarian(assignment_costs_m2(followers_xy_m, slots_xy_m, grid, path_margin_m))
+
+
+def _hungarian(cost: np.ndarray) -> np.ndarray:
     rows, cols = linear_sum_assignment(cost)
-    out = np.empty(x.shape[0], int)
+    out = np.empty(cost.shape[0], int)
     out[rows] = cols
     return out
 
@@ -203,29 +240,61 @@ class SlotAssignment:
         field_: obstacle geometry.
         arena: the floor.
         config: settings.
+        dt_s: control period.
     """
 
-    def __init__(self, field_: ObstacleField, arena: Arena, config: SlotAssignmentConfig) -> None:
+    def __init__(
+        self, field_: ObstacleField, arena: Arena, config: SlotAssignmentConfig, dt_s: float = 1.0 / 24.0
+    ) -> None:
         self.field = field_
         self.arena = arena
         self.config = config
         self.active = config.enabled and not (config.static_only and field_.is_dynamic)
-        self.slots_xy_m: np.ndarray | None = None  # (F, 2) each follower's assigned slot once latched
+        self.reassign_steps = max(1, round(config.reassign_s / dt_s)) if config.reassign_s > 0 else 0
+        self.layout_xy_m: np.ndarray | None = None  # (F, 2) the free slots at the goal, in layout order
+        self.assignment: np.ndarray | None = None  # (F,) layout index of each follower's slot
+        self.reassignments = 0
+        self._grid: SlotGrid | None = None
+        self._steps = 0
 
     @property
     def latched(self) -> bool:
         """The layout is fixed."""
-        return self.slots_xy_m is not None
+        return self.layout_xy_m is not None
+
+    @property
+    def slots_xy_m(self) -> np.ndarray | None:
+        """(F, 2) each follower's assigned slot (None before the layout is fixed)."""
+        return None if self.layout_xy_m is None else self.layout_xy_m[self.assignment]
 
     def reset(self) -> None:
-        self.slots_xy_m = None
+        self.layout_xy_m, self.assignment, self._grid = None, None, None
+        self._steps, self.reassignments = 0, 0
+
+    def update(self, followers_xy_m: np.ndarray) -> np.ndarray:
+        """Count one step after the latch; every ``reassign_s`` while a follower is away from its slot,
+        take a cheaper assignment from the (F, 2) positions now. Returns each follower's (F, 2) slot."""
+        if self.layout_xy_m is None or self._grid is None:
+            raise RuntimeError("SlotAssignment.update before latch")
+        self._steps += 1
+        x = np.asarray(followers_xy_m, float)[:, :2]
+        if self.reassign_steps and self._steps % self.reassign_steps == 0:
+            away = np.hypot(*(x - self.slots_xy_m).T) > self.config.settled_m
+            if away.any():
+                cost = assignment_costs_m2(x, self.layout_xy_m, self._grid, self.config.path_margin_m)
+                new = _hungarian(cost)
+                rows = np.arange(x.shape[0])
+                if cost[rows, new].sum() < self.config.switch_gain * cost[rows, self.assignment].sum():
+                    self.assignment = new
+                    self.reassignments += 1
+        return self.slots_xy_m.copy()
 
     def latch(
         self, goal_xy_m: np.ndarray, wanted_xy_m: np.ndarray, followers_xy_m: np.ndarray, centres: np.ndarray
     ) -> np.ndarray:
         """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot."""
         grid = SlotGrid(self.field, centres, self.arena, self.config.cell_m)
-        slots = free_slots(wanted_xy_m, goal_xy_m, grid, self.config)
-        assignment = assign_slots(followers_xy_m, slots, grid, self.config.path_margin_m)
-        self.slots_xy_m = slots[assignment]
+        self.layout_xy_m = free_slots(wanted_xy_m, goal_xy_m, grid, self.config)
+        self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid, self.config.path_margin_m)
+        self._grid, self._steps = grid, 0
         return self.slots_xy_m.copy()
