@@ -189,7 +189,9 @@ def test_interrupted_run_resumes_to_identical_weights(tmp_path, ema_decay):
     assert (tmp_path / "b" / "last" / "ema.safetensors").is_file() == (ema_decay is not None)
     if ema_decay is not None:
         assert state["ema_updates"] == 6
-    resumed = train(_run(num_workers=0, progress=False, ema_decay=ema_decay), TINY, train_ds, val_ds, tmp_path / "b")
+    resumed = train(
+        _run(num_workers=0, progress=False, ema_decay=ema_decay), TINY, train_ds, val_ds, tmp_path / "b"
+    )
     extra = json.loads((tmp_path / "b" / "final" / "config.json").read_text())["extra"]
     assert extra["ema_decay"] == ema_decay
     if ema_decay is not None:  # the final checkpoint holds the average, not the last raw weights
@@ -248,3 +250,35 @@ def test_bad_datasets(tmp_path):
         train(_run(), TINY, LineDataset(3), None, tmp_path)
     with pytest.raises(InputError, match="image"):
         train(_run(), TINY, LineDataset(8, size=8), None, tmp_path)
+
+
+def test_a_fine_tuning_run_starts_from_the_checkpoints_weights(tmp_path):
+    base = train(_run(epochs=1), TINY, LineDataset(8), None, tmp_path / "base")
+    start = _params(base.final_dir)
+    # a run that takes no optimizer step ends where it started: the checkpoint's weights, not a random draw
+    tuned = train(
+        _run(epochs=1, learning_rate=1e-12, warmup_steps=0, init_from=str(base.final_dir), max_steps=1),
+        TINY,
+        LineDataset(8, seed=5),
+        None,
+        tmp_path / "tuned",
+    )
+    end = _params(tuned.final_dir)
+    assert all(torch.allclose(start[k], end[k], atol=1e-6) for k in start)
+    fresh = train(
+        _run(epochs=1, learning_rate=1e-12, warmup_steps=0, max_steps=1),
+        TINY,
+        LineDataset(8, seed=5),
+        None,
+        tmp_path / "fresh",
+    )
+    assert not all(torch.allclose(start[k], v, atol=1e-6) for k, v in _params(fresh.final_dir).items())
+    state = json.loads((tmp_path / "tuned" / "last" / "training_state.json").read_text())
+    assert state["run"]["init_from"] == str(base.final_dir)
+
+
+def test_fine_tuning_a_checkpoint_of_another_model_is_one_line(tmp_path):
+    base = train(_run(epochs=1, max_steps=1), TINY, LineDataset(8), None, tmp_path / "base")
+    other = DiffusionModelConfig(**{**TINY.to_dict(), "endpoint_condition": False})
+    with pytest.raises(ConfigError, match=r"init_from .*: the checkpoint's model field 'endpoint_condition'"):
+        train(_run(epochs=1, init_from=str(base.final_dir)), other, LineDataset(8), None, tmp_path / "x")

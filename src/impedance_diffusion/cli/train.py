@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
+from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import add_json_flag, emit_result
@@ -43,6 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="keep an EMA of the weights with this decay (e.g. 0.999, warmed up); the final checkpoint holds it",
     )
     train.add_argument(
+        "--init-from",
+        default=None,
+        help="start a new run from this checkpoint folder's weights (fine-tuning; --channels then come from "
+        "it) instead of a random initialisation (default: random)",
+    )
+    train.add_argument(
         "--overwrite", action="store_true", help="delete OUT's checkpoints and logs and start again"
     )
     add_json_flag(train)
@@ -63,6 +70,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         ) from None
     prepare_output_dir(args.out, "--out folder")  # before the data is opened and the model built
     model_config = DiffusionModelConfig(block_out_channels=channels)
+    if args.init_from is not None:  # the checkpoint's architecture; a bad folder fails here, before the data
+        from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
+
+        model_config = TopViewDiffusionModel.from_pretrained(args.init_from).config
     run = TrainRunConfig(
         epochs=args.epochs,
         batch_size=args.batch_size,
@@ -72,6 +83,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         checkpoint_every_steps=args.checkpoint_every,
         progress=not args.no_progress,
         ema_decay=args.ema_decay,
+        init_from=None if args.init_from is None else str(Path(args.init_from).resolve()),
     )
     train_set = TopviewTorchDataset(args.data, "train", limit=args.limit)
     val_set = TopviewTorchDataset(args.data, "val", limit=args.val_limit)

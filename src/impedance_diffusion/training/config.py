@@ -13,6 +13,7 @@ from impedance_diffusion.validation import (
     check_non_negative,
     check_optional,
     check_range,
+    check_str,
     check_tuple,
     set_checked,
 )
@@ -58,6 +59,8 @@ class TrainRunConfig(DictConfigMixin):
         ema_decay: keep an exponential moving average of the weights with this decay (warmed up, see
             :mod:`~impedance_diffusion.training.ema`); the final checkpoint and the validation pass use the
             average. None: no average (the raw weights are saved).
+        init_from: a fresh run starts from this checkpoint folder's weights (fine-tuning; its model
+            configuration must be the run's) instead of a random initialisation. None: random.
     """
 
     epochs: int = 30
@@ -83,6 +86,7 @@ class TrainRunConfig(DictConfigMixin):
     lambda_path: float = 1.0
     lambda_end: float = 2.0
     ema_decay: float | None = None
+    init_from: str | None = None
 
     def __post_init__(self) -> None:
         src = "TrainRunConfig"
@@ -111,3 +115,4 @@ class TrainRunConfig(DictConfigMixin):
         check_choice(src, "mixed_precision", self.mixed_precision, MIXED_PRECISION)
         check_fields(self, check_bool, ("augment_dihedral", "progress"))
         check_optional(check_range, src, "ema_decay", self.ema_decay, 0.0, 1.0, low_open=True, high_open=True)
+        check_optional(check_str, src, "init_from", self.init_from)

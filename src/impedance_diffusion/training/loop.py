@@ -254,6 +254,25 @@ def dataset_identity(dataset: Dataset | None) -> dict | None:
     return {**(identity if isinstance(identity, dict) else {}), "samples": len(dataset)}
 
 
+def _initial_weights(folder: str, model_cfg: DiffusionModelConfig) -> TopViewDiffusionModel:
+    """The checkpoint at ``folder`` to fine-tune; its model configuration must be ``model_cfg``.
+
+    Raises:
+        CheckpointError: an unreadable checkpoint.
+        ConfigError: a checkpoint of another model configuration (names the first differing field).
+    """
+    model = TopViewDiffusionModel.from_pretrained(folder)
+    diff = first_difference(_jsonable(model.config.to_dict()), _jsonable(model_cfg.to_dict()))
+    if diff is not None:
+        raise ConfigError(
+            f"init_from {folder}: the checkpoint's model field '{diff[0]}' is {short_repr(diff[1])}, the run's "
+            f"{short_repr(diff[2])}"
+        )
+    model.train()
+    logger.info("fine-tuning from %s", folder)
+    return model
+
+
 def wipe_run(out: Path) -> None:
     """Delete a run folder's outputs (``last`` first, moved aside in one rename: never left half deleted)."""
     for name in RUN_OUTPUTS:
@@ -403,6 +422,8 @@ def train(
     resume = (last / "training_state.json").is_file()
     if resume:
         model = TopViewDiffusionModel.from_pretrained(last / "model")
+    elif run.init_from is not None:
+        model = _initial_weights(run.init_from, model_config)
     else:
         model = TopViewDiffusionModel.from_config(model_config, seed=run.seed)
     optimizer = torch.optim.AdamW(
