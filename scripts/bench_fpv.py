@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     from impedance_diffusion.evaluation.planner_eval import evaluate_planner
     from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
     from impedance_diffusion.planning.diffusion.runtime import apply_threads
-    from impedance_diffusion.planning.fpv import TwoStageFPVPlanner, default_fpv_checkpoint
+    from impedance_diffusion.planning.fpv import FPVPlannerConfig, TwoStageFPVPlanner, default_fpv_checkpoint
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default=None)
@@ -101,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=20)
     parser.add_argument("--checkpoint", default=str(default_fpv_checkpoint()))
     parser.add_argument("--variants", default="10x2,10x1,8x1,6x1", help="STEPSxCANDIDATES,...")
+    parser.add_argument(
+        "--costs", default="map", help="comma-separated waypoint cost-to-go rules (map, straight)"
+    )
     parser.add_argument("--threads", default="1", help="comma-separated torch thread counts")
     parser.add_argument("--p1", action="store_true", help="also the top-view planner (P1) on the same cases")
     parser.add_argument(
@@ -131,12 +134,15 @@ def main(argv: list[str] | None = None) -> int:
                 row.update(candidates=p1.sampler.num_candidates, **_summary(res))
                 report["rows"].append(row)
                 print(json.dumps({k: v for k, v in row.items() if k != "failing"}), flush=True)
-            for steps, cands in _variants(args.variants):
+            for (steps, cands), cost in (
+                (v, c) for v in _variants(args.variants) for c in args.costs.split(",")
+            ):
                 leg.sampler = replace(base, num_steps=steps, num_candidates=cands)
-                planner = _Timed(TwoStageFPVPlanner(leg))
+                planner = _Timed(TwoStageFPVPlanner(leg, FPVPlannerConfig(waypoint_cost=cost)))
                 t0 = time.perf_counter()
                 res = evaluate_planner("fpv", cases, planner, progress=False)
                 row = {"planner": "P2", "round": rnd, "threads": threads, "steps": steps, "candidates": cands}
+                row["waypoint_cost"] = cost
                 row.update(_summary(res), wall_s=round(time.perf_counter() - t0, 1))
                 row["model_ms_median"] = float(np.median(planner.model_ms))
                 row["forward_calls_mean"] = float(np.mean(planner.calls))

@@ -223,7 +223,7 @@ def test_a_drone_facing_a_close_obstacle_turns_until_its_start_blob_is_on_free_f
     post = Obstacle(name="post", kind="cylinder", x_m=1.0, y_m=1.75, radius_m=0.15, height_m=2.0)
     scene = Scenario("post", Arena(3.5, 3.5, 1.0), (post,), (0.6, 1.75), (3.0, 1.75))
     planner = TwoStageFPVPlanner(_tiny(min_probability=0.0))
-    camera, view, offset, _ = planner._facing_view(
+    camera, view, _, offset, _ = planner._facing_view(
         ScenarioViewSource(scene), np.array(scene.start_m), np.array(scene.goal_m), 1.0
     )
     assert offset != 0.0

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from impedance_diffusion.errors import CheckpointError, field_error
 from impedance_diffusion.validation import (
+    check_choice,
     check_fields,
     check_finite,
     check_int,
@@ -20,6 +21,8 @@ from impedance_diffusion.validation import (
 #: Folder of the shipped FPV checkpoint (``impedance_diffusion/checkpoints/fpv``); until one is shipped, a
 #: checkpoint must be named explicitly.
 FPV_CHECKPOINT_NAME = "fpv"
+#: Cost-to-go choices of the waypoint rule (:attr:`FPVPlannerConfig.waypoint_cost`).
+WAYPOINT_COSTS = ("map", "straight")
 
 
 def default_fpv_checkpoint() -> Path:
@@ -70,7 +73,17 @@ class FPVPlannerConfig:
         max_waypoint_range_m: waypoints lie at most this far from the drone (far floor is poorly resolved).
         edge_margin_px: waypoints and a visible goal keep this many pixels from the left, right and top
             image edges (the goal blob must fit in the view).
-        min_progress_m: a waypoint must bring the drone at least this much closer to the goal.
+        min_progress_m: a waypoint must bring the drone at least this much closer to the goal (in the
+            waypoint rule's cost-to-go).
+        waypoint_cost: the waypoint rule's cost-to-go: ``"map"`` (straight-line distance where no obstacle seen
+            so far stands in the way, else the way round the seen obstacles on a top-down map of the views so
+            far, :mod:`~impedance_diffusion.planning.fpv.floor_map`) or ``"straight"`` (straight-line distance
+            to the goal).
+        heading_lookahead_m: with ``waypoint_cost="map"``, a drone whose straight line to the goal crosses a
+            seen obstacle faces the point of least cost-to-go within this distance (else it faces the goal).
+        look_around_deg: with ``waypoint_cost="map"``, when a stage's view shows no waypoint, the drone turns
+            by these angles in turn (relative to its heading, counter-clockwise), adding each view to the map,
+            until one shows a waypoint (a drone in a dead end turns round); empty: no looking around.
         direct_goal_m: a goal this close to the drone is joined by a straight segment (it lies below the
             view or within a pixel of the start blob).
         joint_smooth_m: legs are smoothed over this arc length on either side of each joint (0: no smoothing).
@@ -88,6 +101,9 @@ class FPVPlannerConfig:
     max_waypoint_range_m: float = 2.5
     edge_margin_px: int = 2
     min_progress_m: float = 0.2
+    waypoint_cost: str = "map"
+    heading_lookahead_m: float = 1.0
+    look_around_deg: tuple[float, ...] = (90.0, -90.0, 180.0)
     direct_goal_m: float = 0.4
     joint_smooth_m: float = 0.15
     top_view_px: int = 64
@@ -111,7 +127,8 @@ class FPVPlannerConfig:
                 "joint_smooth_m",
             ),
         )
-        check_fields(self, check_positive, ("max_waypoint_range_m",))
+        check_fields(self, check_positive, ("max_waypoint_range_m", "heading_lookahead_m"))
+        check_choice(type(self).__name__, "waypoint_cost", self.waypoint_cost, WAYPOINT_COSTS)
         offsets = check_tuple(check_finite, type(self).__name__, "yaw_offsets_deg", self.yaw_offsets_deg)
         if not offsets or any(abs(v) > 180 for v in offsets):
             raise field_error(
@@ -121,3 +138,11 @@ class FPVPlannerConfig:
                 "must be 1+ angles in [-180, 180]",
             )
         set_checked(self, "yaw_offsets_deg", offsets)
+        turns = check_tuple(
+            check_finite, type(self).__name__, "look_around_deg", self.look_around_deg, min_length=0
+        )
+        if any(abs(v) > 180 for v in turns):
+            raise field_error(
+                type(self).__name__, "look_around_deg", self.look_around_deg, "must be angles in [-180, 180]"
+            )
+        set_checked(self, "look_around_deg", turns)

@@ -26,6 +26,7 @@ from impedance_diffusion.errors import InputError
 from impedance_diffusion.planning.base import Plan
 from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
 from impedance_diffusion.planning.fpv.config import FPVPlannerConfig
+from impedance_diffusion.planning.fpv.floor_map import FloorMap
 from impedance_diffusion.planning.fpv.legs import LegPlannerSettings
 from impedance_diffusion.planning.fpv.stitch import back_project_leg, stitch_legs
 from impedance_diffusion.planning.fpv.views import ScenarioViewSource, ViewSource
@@ -33,8 +34,9 @@ from impedance_diffusion.planning.fpv.waypoint import (
     NoWaypointError,
     ViewFloor,
     choose_target,
+    leg_occupancy,
+    start_pixel,
     view_floor,
-    view_occupancy,
 )
 from impedance_diffusion.world.fpv_camera import FPVCamera
 from impedance_diffusion.world.scenario import Scenario
@@ -45,6 +47,17 @@ MetresToPixels = Callable[[np.ndarray], np.ndarray]
 
 def _r(values, digits: int = 4) -> list[float]:
     return [round(float(v), digits) for v in np.asarray(values, dtype=float).ravel()]
+
+
+def _turned(point: np.ndarray, facing: np.ndarray, turn_deg: float) -> np.ndarray:
+    """``facing`` rotated about ``point`` by ``turn_deg`` (counter-clockwise)."""
+    if turn_deg == 0.0:
+        return facing
+    a = math.radians(turn_deg)
+    d = np.asarray(facing, dtype=float) - point
+    return point + np.array(
+        [math.cos(a) * d[0] - math.sin(a) * d[1], math.sin(a) * d[0] + math.cos(a) * d[1]]
+    )
 
 
 class TwoStageFPVPlanner(LegPlannerSettings):
@@ -141,15 +154,26 @@ class TwoStageFPVPlanner(LegPlannerSettings):
         point, reached = start, False
         plan_ms = render_ms = 0.0
         confidence = 1.0
+        floor_map = FloorMap(start, goal) if self.config.waypoint_cost == "map" else None
         for k in range(self.config.max_stages):
-            t0 = time.perf_counter()
-            camera, view, floor, offset, views_ms = self._facing_view(source, point, goal, altitude_m)
-            t1 = time.perf_counter()
-            render_ms += views_ms
-            plan_ms += (t1 - t0) * 1000.0 - views_ms
-            stage, leg, leg_failure, leg_conf = self._stage(k, camera, view, floor, goal)
-            plan_ms += (time.perf_counter() - t1) * 1000.0
-            stage.update(render_ms=round(views_ms, 2), yaw_offset_deg=offset)
+            facing = goal
+            if floor_map is not None:
+                facing = floor_map.heading_point_m(point, self.config.heading_lookahead_m)
+            turns = (0.0, *self.config.look_around_deg) if floor_map is not None else (0.0,)
+            for turn in turns:  # look around (map rule) while a heading shows no waypoint
+                t0 = time.perf_counter()
+                looking = _turned(point, facing, turn)
+                camera, view, floor, offset, views_ms = self._facing_view(source, point, looking, altitude_m)
+                t1 = time.perf_counter()
+                render_ms += views_ms
+                plan_ms += (t1 - t0) * 1000.0 - views_ms
+                stage, leg, leg_failure, leg_conf = self._stage(k, camera, view, floor, goal, floor_map)
+                plan_ms += (time.perf_counter() - t1) * 1000.0
+                stage.update(
+                    render_ms=round(views_ms, 2), yaw_offset_deg=offset, facing_m=_r(facing), turn_deg=turn
+                )
+                if stage["rule"] != "none":
+                    break
             stages.append(stage)
             if leg is None:
                 failure = f"stage {k + 1}: {leg_failure}"
@@ -198,7 +222,7 @@ class TwoStageFPVPlanner(LegPlannerSettings):
             failure_reason=failure,
         )
 
-    def _facing_view(self, source: ViewSource, point: np.ndarray, goal: np.ndarray, altitude_m: float):
+    def _facing_view(self, source: ViewSource, point: np.ndarray, facing: np.ndarray, altitude_m: float):
         """``(camera, view, view floor, yaw offset deg, rendering ms)``: the first heading of ``yaw_offsets_deg``
         whose start blob lies on visible floor at least ``occupancy_inflate_m`` from any visible floor edge (else
         the first)."""
@@ -206,7 +230,7 @@ class TwoStageFPVPlanner(LegPlannerSettings):
         start_px = np.array([[(size - 1) / 2, size - 1.0]])
         first, views_ms = None, 0.0
         for offset in self.config.yaw_offsets_deg:
-            camera = self.camera_at(point, goal, altitude_m, offset)
+            camera = self.camera_at(point, facing, altitude_m, offset)
             t0 = time.perf_counter()
             view = source.view(camera)
             views_ms += (time.perf_counter() - t0) * 1000.0
@@ -218,13 +242,18 @@ class TwoStageFPVPlanner(LegPlannerSettings):
                 return camera, view, floor, offset, views_ms
         return (*first, views_ms)
 
-    def _stage(self, k: int, camera: FPVCamera, view, floor: ViewFloor, goal: np.ndarray):
-        """One stage: ``(stage info, world leg or None, failure reason or None, leg confidence)``."""
+    def _stage(
+        self, k: int, camera: FPVCamera, view, floor: ViewFloor, goal: np.ndarray, floor_map: FloorMap | None
+    ):
+        """One stage: ``(stage info, world leg or None, failure reason or None, leg confidence)``; the view is
+        added to ``floor_map`` first."""
         t0 = time.perf_counter()
         here = np.asarray(camera.floor_point_below_m)
         stage: dict = {"stage": k + 1, "start_m": _r(here), "yaw_rad": round(camera.yaw_rad, 5)}
+        if floor_map is not None:
+            floor_map.add_view(camera, view, floor.floor)
         try:
-            target = choose_target(camera, view, goal, self.config, floor)
+            target = choose_target(camera, view, goal, self.config, floor, floor_map)
         except NoWaypointError as exc:
             stage.update(rule="none", target_m=None, valid=False, failure_reason=str(exc))
             stage["plan_ms"] = round((time.perf_counter() - t0) * 1000.0, 2)
@@ -237,16 +266,9 @@ class TwoStageFPVPlanner(LegPlannerSettings):
                 valid=True, failure_reason=None, plan_ms=round((time.perf_counter() - t0) * 1000.0, 2)
             )
             return stage, np.vstack([here, target.target_m]), None, 1.0
-        size = self.view_size_px
-        start_px = ((size - 1) / 2, size - 1.0)
-        start_floor_m = camera.pixels_to_metres(np.array([start_px]))[0]
-        occupancy = view_occupancy(
-            floor,
-            self.config.occupancy_inflate_m,
-            start_floor_m,
-            self.config.start_free_m,
-            target.target_m if target.rule == "goal" else None,
-            self.config.goal_free_m,
+        start_px = start_pixel(camera)
+        occupancy = leg_occupancy(
+            camera, floor, self.config, target.target_m if target.rule == "goal" else None
         )
         leg_plan = self.leg_planner.plan(
             view.image, start_px, tuple(map(float, target.target_px)), occupancy=occupancy

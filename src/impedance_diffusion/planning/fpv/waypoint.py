@@ -26,6 +26,7 @@ from scipy.ndimage import label
 from scipy.spatial import cKDTree
 
 from impedance_diffusion.planning.fpv.config import FPVPlannerConfig
+from impedance_diffusion.planning.fpv.floor_map import FloorMap
 from impedance_diffusion.world.camera import pixel_grid
 from impedance_diffusion.world.fpv_camera import FPVCamera
 from impedance_diffusion.world.fpv_render import FPVRender
@@ -116,6 +117,41 @@ def view_occupancy(
     return ~floor.floor | near
 
 
+def start_pixel(camera: FPVCamera) -> tuple[float, float]:
+    """The start blob's pixel ``(u, v)``: the bottom centre of the view (where the drone enters it)."""
+    return ((camera.width_px - 1) / 2, camera.height_px - 1.0)
+
+
+def leg_occupancy(
+    camera: FPVCamera, floor: ViewFloor, config: FPVPlannerConfig, goal_m: np.ndarray | None = None
+) -> np.ndarray:
+    """(H, W) bool occupancy estimate a leg is judged against (:func:`view_occupancy` with the configured
+    margins; ``goal_m``: the leg ends at this visible goal, whose surroundings are freed)."""
+    start_floor_m = camera.pixels_to_metres(np.array([start_pixel(camera)]))[0]
+    return view_occupancy(
+        floor,
+        config.occupancy_inflate_m,
+        start_floor_m,
+        config.start_free_m,
+        goal_m,
+        config.goal_free_m if goal_m is not None else 0.0,
+    )
+
+
+def goal_reachable(
+    camera: FPVCamera, floor: ViewFloor, goal_m: np.ndarray, goal_uv: np.ndarray, config: FPVPlannerConfig
+) -> bool:
+    """Whether the goal pixel is 4-connected to the start blob through free cells of the leg's occupancy
+    estimate (a leg that must squeeze between occlusion edges to reach a visible goal cannot be valid)."""
+    free = ~leg_occupancy(camera, floor, config, goal_m)
+    labels, _ = label(free)
+    u0 = (camera.width_px - 1) / 2
+    starts = {int(labels[camera.height_px - 1, c]) for c in {int(np.floor(u0)), int(np.ceil(u0))}} - {0}
+    col = min(max(int(round(float(goal_uv[0]))), 0), camera.width_px - 1)
+    row = min(max(int(round(float(goal_uv[1]))), 0), camera.height_px - 1)
+    return int(labels[row, col]) in starts
+
+
 def _inside_margin(uv: np.ndarray, camera: FPVCamera, margin_px: int) -> np.ndarray:
     """(N,) bool: pixels at least ``margin_px`` from the left, right and top edges and on the image."""
     with np.errstate(invalid="ignore"):
@@ -174,10 +210,12 @@ def choose_target(
     goal_m: np.ndarray,
     config: FPVPlannerConfig,
     floor: ViewFloor | None = None,
+    floor_map: FloorMap | None = None,
 ) -> StageTarget:
     """The end of the next leg: the goal when visible, else the waypoint rule's point (module docstring).
 
-    ``floor`` is :func:`view_floor` of the view when already computed (it is then not recomputed).
+    ``floor`` is :func:`view_floor` of the view when already computed (it is then not recomputed);
+    ``floor_map``: the views seen so far, this one included (None: the straight-line cost-to-go).
 
     Raises:
         NoWaypointError: the goal is not visible and no free visible floor point makes progress.
@@ -188,9 +226,27 @@ def choose_target(
     if to_goal <= config.direct_goal_m:
         return StageTarget(goal.copy(), np.full(2, np.nan), "direct", 0.0)
     uv = goal_visible(camera, view, goal, config.edge_margin_px)
-    if uv is not None:
-        return StageTarget(goal.copy(), uv, "goal", 0.0)
     floor = view_floor(camera, view) if floor is None else floor
+    if uv is not None:
+        if goal_reachable(camera, floor, goal, uv, config):
+            return StageTarget(goal.copy(), uv, "goal", 0.0)
+        try:  # the goal is visible but cut off in this view: go round through a waypoint if one makes progress
+            return _waypoint(camera, floor, here, goal, to_goal, config, floor_map)
+        except NoWaypointError:
+            return StageTarget(goal.copy(), uv, "goal", 0.0)
+    return _waypoint(camera, floor, here, goal, to_goal, config, floor_map)
+
+
+def _waypoint(
+    camera: FPVCamera,
+    floor: ViewFloor,
+    here: np.ndarray,
+    goal: np.ndarray,
+    to_goal: float,
+    config: FPVPlannerConfig,
+    floor_map: FloorMap | None,
+) -> StageTarget:
+    """The waypoint rule's point (module docstring); raises :class:`NoWaypointError`."""
     grid = pixel_grid(camera.width_px, camera.height_px)
     pts = floor.floor_m.reshape(-1, 2)
     for clearance_m in _clearance_ladder(config):
@@ -200,13 +256,22 @@ def choose_target(
     else:
         raise NoWaypointError("no free visible floor reachable from the bottom of the view")
     idx = np.flatnonzero(candidates)
-    cost = np.hypot(*(pts[idx] - goal).T)
+    cost, here_cost = np.hypot(*(pts[idx] - goal).T), to_goal
+    if floor_map is not None:
+        radius_m = floor_map.config.inflate_m + floor_map.config.cell_m
+        mapped = floor_map.cost_to_goal_m(pts[idx], radius_m)
+        here_mapped = float(floor_map.cost_to_goal_m(here[None], radius_m)[0])
+        if (
+            np.isfinite(here_mapped) and np.isfinite(mapped).any()
+        ):  # else the seen obstacles enclose the drone
+            keep = np.isfinite(mapped)
+            idx, cost, here_cost = idx[keep], mapped[keep], here_mapped
     centre = np.abs(grid[idx, 0] - (camera.width_px - 1) / 2)
-    best = idx[np.lexsort((centre, np.round(cost, 6)))[0]]
-    best_cost = float(np.hypot(*(pts[best] - goal)))
-    if best_cost > to_goal - config.min_progress_m:
+    order = np.lexsort((centre, np.round(cost, 6)))[0]
+    best, best_cost = idx[order], float(cost[order])
+    if best_cost > here_cost - config.min_progress_m:
         raise NoWaypointError(
             f"no free visible floor brings the drone {config.min_progress_m:g} m closer to the goal "
-            f"(best {to_goal - best_cost:.2f} m)"
+            f"(best {here_cost - best_cost:.2f} m)"
         )
     return StageTarget(pts[best].copy(), grid[best].copy(), "waypoint", best_cost)
