@@ -8,7 +8,11 @@ trolley's corner, a gate post, the leader parked at the goal), the projections b
 the follower and it stands still: a local minimum of the potential.
 
 :class:`FollowerEscape` watches for that: a follower whose final target lies more than ``blocked_m`` from its
-wanted target for ``blocked_steps`` control steps is *escaping*. Its wanted target is then replaced by a point
+wanted target and less than ``stuck_m`` from the follower itself (the projections hold it where it is) for
+``blocked_steps`` control steps is *escaping*. A follower whose projected target still lies well ahead of it
+is on its way, however far that is from the target it wanted: escaping it onto a short carrot would only slow
+it down (a carrot of 0.15 m caps a follower at about 0.3 m/s, the drone's tracking lag being about 0.5 m at
+1 m/s). Its wanted target is then replaced by a point
 ``carrot_m`` along the shortest 8-connected grid path (cells of ``cell_m``) from the follower to the wanted
 target, around every obstacle footprint grown by ``hard_margin_m`` (impassable) and, at a cost of
 ``band_cost`` per cell, through the band out to ``inflate_m`` (so a follower held in that band finds its way
@@ -46,7 +50,8 @@ class EscapeConfig:
         band_cost: cost of a cell in the band, relative to 1 for a free cell.
         leader_radius_m: the leader blocks a disc of this radius around its position.
         follower_radius_m: every other follower blocks a disc of this radius around its position (0 = off).
-        blocked_m: a final target this far from the wanted one counts as blocked.
+        blocked_m: a final target this far from the wanted one counts as blocked ...
+        stuck_m: ... when it is also closer than this to the follower (0 = at any distance).
         blocked_steps: consecutive blocked steps before the follower starts escaping.
         carrot_m: the escaping follower's target lies this far along its grid path.
         release_m: escaping ends within this distance of the wanted target.
@@ -62,6 +67,7 @@ class EscapeConfig:
     leader_radius_m: float = 0.25
     follower_radius_m: float = 0.20
     blocked_m: float = 0.10
+    stuck_m: float = 0.35
     blocked_steps: int = 8
     carrot_m: float = 0.15
     release_m: float = 0.20
@@ -72,7 +78,7 @@ class EscapeConfig:
         positive = ("cell_m", "blocked_m", "carrot_m", "release_m", "max_escape_s", "band_cost")
         check_fields(self, check_positive, positive)
         check_fields(
-            self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m", "follower_radius_m")
+            self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m", "follower_radius_m", "stuck_m")
         )
         check_fields(self, check_int, ("blocked_steps", "replan_steps"), 1, 10_000)
 
@@ -182,7 +188,10 @@ class FollowerEscape:
             return None
         wanted = np.asarray(wanted_xy_m, float)[:, :2]
         x = np.asarray(followers_xy_m, float)[:, :2]
-        blocked_now = np.hypot(*(np.asarray(final_xy_m, float)[:, :2] - wanted).T) > cfg.blocked_m
+        final = np.asarray(final_xy_m, float)[:, :2]
+        blocked_now = np.hypot(*(final - wanted).T) > cfg.blocked_m
+        if cfg.stuck_m > 0.0:
+            blocked_now &= np.hypot(*(final - x).T) < cfg.stuck_m
         self.blocked_count = np.where(blocked_now, self.blocked_count + 1, 0)
         release = np.hypot(*(x - wanted).T) < cfg.release_m
         expired = self._since * self.dt_s >= cfg.max_escape_s

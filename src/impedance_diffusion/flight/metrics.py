@@ -9,8 +9,12 @@ Definitions (all distances horizontal, at flight altitude):
 
 * clearance: surface distance from a drone's centre to an obstacle footprint minus the drone radius (the gap
   between the bodies; negative = contact);
-* ``follower_speed_near_m_s[c]``: mean follower speed over the samples where the follower is inside the
-  deflection radius (surface distance ``< d_def``) of an obstacle of class ``c``;
+* ``follower_speed_near_m_s[c]``: mean follower speed over the samples *in transit* (before the leader
+  reached the goal; every sample when it did not) where the follower is inside the deflection radius (surface
+  distance ``< d_def``) of an obstacle of class ``c``: the speed at which the swarm passes obstacles, the
+  paper's figure. ``follower_speed_near_all_m_s[c]``: the same over every sample, including the followers'
+  slow settling into slots inside deflection radii at the goal. ``leader_speed_near_m_s`` and
+  ``leader_speed_near_all_m_s`` are the leader's;
 * ``formation_error_rms_m``: RMS over time and followers of ``|x_j - (x_L + r_j)|`` with ``r_j`` on the circle
   of the radius in use at that step;
 * ``formation_error_open_rms_m``: the same RMS over the samples where the follower and its slot are both
@@ -124,6 +128,14 @@ def _finite_or_none(value: float) -> float | None:
 
 def _per_class(kinds: tuple[str, ...], values: dict[str, float | None]) -> dict[str, float | None]:
     return {k: values.get(k) for k in sorted(set(kinds))}
+
+
+def transit_mask(t_s: np.ndarray, leader_time_to_goal_s: float | None) -> np.ndarray:
+    """(T,) bool: the swarm is in transit, before the leader reached the goal (every step when it did not)."""
+    t = np.asarray(t_s, float)
+    if leader_time_to_goal_s is None:
+        return np.ones(t.shape, bool)
+    return t < float(leader_time_to_goal_s)
 
 
 def slot_errors_m(
@@ -252,7 +264,9 @@ def compute_flight_metrics(
     t_steps, n = log.pos_m.shape[:2]
     dist = distances_over_time(log, field) - drone_radius_m  # (T, N, O) body gaps
     speed = log.speeds_m_s()
-    min_clear, follower_clear, speed_near, leader_near, max_defl = {}, {}, {}, {}, {}
+    min_clear, follower_clear, max_defl = {}, {}, {}
+    speed_near, leader_near, speed_near_all, leader_near_all = {}, {}, {}, {}
+    transit = transit_mask(log.t_s, leader_time_to_goal_s)  # (T,)
     d_def = np.asarray(deflection_radius_m, float).reshape(-1)
     for kind in sorted(set(kinds)):
         cols = np.array([i for i, k in enumerate(kinds) if k == kind])
@@ -261,10 +275,14 @@ def compute_flight_metrics(
             min_clear[kind] = _finite_or_none(gaps.min())
             follower_clear[kind] = _finite_or_none(gaps[:, 1:].min()) if n > 1 else None
         near = (gaps + drone_radius_m < d_def[cols]).any(axis=2)  # (T, N) inside a deflection radius
-        if n > 1 and near[:, 1:].any():
-            speed_near[kind] = float(speed[:, 1:][near[:, 1:]].mean())
-        if near[:, 0].any():
-            leader_near[kind] = float(speed[:, 0][near[:, 0]].mean())
+        for mask, follower_out, leader_out in (
+            (near, speed_near_all, leader_near_all),
+            (near & transit[:, None], speed_near, leader_near),
+        ):
+            if n > 1 and mask[:, 1:].any():
+                follower_out[kind] = float(speed[:, 1:][mask[:, 1:]].mean())
+            if mask[:, 0].any():
+                leader_out[kind] = float(speed[:, 0][mask[:, 0]].mean())
         if n > 1 and log.pair_deflection_m.size:
             max_defl[kind] = float(log.pair_deflection_m[:, :, cols].max())
     if n > 1 and t_steps:
@@ -312,6 +330,8 @@ def compute_flight_metrics(
         "min_inter_drone_m": min_inter,
         "follower_speed_near_m_s": _per_class(kinds, speed_near),
         "leader_speed_near_m_s": _per_class(kinds, leader_near),
+        "follower_speed_near_all_m_s": _per_class(kinds, speed_near_all),
+        "leader_speed_near_all_m_s": _per_class(kinds, leader_near_all),
         "follower_mean_speed_m_s": float(speed[:, 1:].mean()) if n > 1 and t_steps else None,
         "leader_mean_speed_m_s": float(speed[:, 0].mean()) if t_steps else None,
         "leader_max_speed_m_s": float(speed[:, 0].max()) if t_steps else None,
