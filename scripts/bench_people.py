@@ -26,6 +26,7 @@ from impedance_diffusion.evaluation.campaign import CampaignConfig, load_campaig
 from impedance_diffusion.flight.loop import fly
 from impedance_diffusion.planning.scenario_planning import make_planner, plan_on_scenario
 from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Scenario
 
 
@@ -41,6 +42,43 @@ def with_walking_speed(scenario: Scenario, speed_m_s: float) -> Scenario:
             o = replace(o, motion=replace(o.motion, **changes))
         obstacles.append(o)
     return replace(scenario, obstacles=tuple(obstacles))
+
+
+def approach_near_people_m_s(log, field: ObstacleField, radius_m: float = 1.0) -> dict[str, float | None]:
+    """Speeds of the drones within ``radius_m`` (surface distance) of a person, over the whole flight.
+
+    Returns the mean speed, the 95th percentile of the speed, and the 95th percentile and maximum of the
+    approach speed (the velocity component towards the person, ``-v . n``), or None where no drone came
+    that close.
+    """
+    cols = [i for i, k in enumerate(field.kinds) if k == "human"]
+    empty = {"speed_mean": None, "speed_p95": None, "approach_p95": None, "approach_max": None}
+    if not cols or log.num_steps == 0:
+        return empty
+    dist, normal = field.query_batched(log.pos_m[..., :2], log.obstacle_xy_m)
+    dist, normal = dist[..., cols], normal[..., cols, :]
+    v = log.vel_m_s[..., None, :2]
+    approach = -(v * normal).sum(axis=-1)  # (T, N, P)
+    near = dist < radius_m
+    if not near.any():
+        return empty
+    speed = np.broadcast_to(np.hypot(v[..., 0], v[..., 1]), near.shape)[near]
+    return {
+        "speed_mean": float(speed.mean()),
+        "speed_p95": float(np.percentile(speed, 95)),
+        "approach_p95": float(np.percentile(approach[near], 95)),
+        "approach_max": float(approach[near].max()),
+    }
+
+
+def _parse_value(text: str) -> bool | float | str:
+    """``true``/``false`` as a bool, a number as a float, anything else as the text."""
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -62,11 +100,15 @@ def main(argv: list[str] | None = None) -> int:
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
     table = default_parameter_table()
     campaign = CampaignConfig()
-    overrides = {}
+    people = campaign.flight.controller.people
     for item in args.people:
-        key, _, value = item.partition("=")
-        overrides[key] = value.lower() == "true" if value.lower() in ("true", "false") else float(value)
-    people = replace(campaign.flight.controller.people, **overrides)
+        key, _, text = item.partition("=")
+        value = _parse_value(text)
+        if "." in key:  # a nested config, e.g. lane_slots.enabled=false
+            outer, inner = key.split(".", 1)
+            people = replace(people, **{outer: replace(getattr(people, outer), **{inner: value})})
+        else:
+            people = replace(people, **{key: value})
     cfg = replace(
         campaign.flight,
         controller=replace(campaign.flight.controller, people=people),
@@ -89,7 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                 scenario = with_walking_speed(e.scenario, speed)
                 for k in range(args.runs):
                     rng = np.random.default_rng([args.seed, i, k])
-                    m = fly(scenario, plans[e.scenario.name], table, cfg, rng=rng).metrics
+                    result = fly(scenario, plans[e.scenario.name], table, cfg, rng=rng)
+                    m = result.metrics
+                    near = approach_near_people_m_s(result.log, ObstacleField(scenario.obstacles))
                     rows.append(
                         {
                             "planner": planner_name,
@@ -105,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                             "follower_speed_near_human_m_s": m["follower_speed_near_m_s"].get("human"),
                             "leader_speed_near_human_m_s": m["leader_speed_near_m_s"].get("human"),
                             "min_clearance_human_m": m["min_clearance_m"].get("human"),
+                            **{f"near_people_{k}_m_s": v for k, v in near.items()},
                         }
                     )
             records += rows
@@ -126,6 +171,17 @@ def main(argv: list[str] | None = None) -> int:
                 "time_to_goal_s": mean("time_to_goal_s"),
                 "follower_speed_near_human_m_s": mean("follower_speed_near_human_m_s"),
                 "leader_speed_near_human_m_s": mean("leader_speed_near_human_m_s"),
+                "near_people_speed_mean_m_s": mean("near_people_speed_mean_m_s"),
+                "near_people_speed_p95_m_s": mean("near_people_speed_p95_m_s"),
+                "near_people_approach_p95_m_s": mean("near_people_approach_p95_m_s"),
+                "near_people_approach_max_m_s": max(
+                    (
+                        r["near_people_approach_max_m_s"]
+                        for r in rows
+                        if r["near_people_approach_max_m_s"] is not None
+                    ),
+                    default=None,
+                ),
                 "min_clearance_human_m": min(
                     (r["min_clearance_human_m"] for r in rows if r["min_clearance_human_m"] is not None),
                     default=None,

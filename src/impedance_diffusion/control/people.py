@@ -32,11 +32,22 @@ Everything here is a pure function of arrays except :class:`PeopleTracker`, whic
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from impedance_diffusion.validation import check_bool, check_fields, check_positive, check_range
+from impedance_diffusion.control.lane_slots import LaneSlotConfig
+from impedance_diffusion.validation import (
+    check_bool,
+    check_choice,
+    check_fields,
+    check_instance,
+    check_positive,
+    check_range,
+)
+
+#: What a per-class speed limit bounds (see ``PeopleConfig.speed_limit_mode``).
+SPEED_LIMIT_MODES = ("speed", "approach")
 
 
 @dataclass(frozen=True)
@@ -46,6 +57,12 @@ class PeopleConfig:
     Attributes:
         enabled: apply the layer (False: the paper's laws alone).
         speed_limits: apply the per-class speed limits near obstacles (with ``enabled``).
+        speed_limit_mode: what a class's limit bounds (:data:`SPEED_LIMIT_MODES`): ``"speed"``, each drone's
+            speed (:func:`speed_cap_m_s`; the leader at the smallest cap of any drone of the swarm) or
+            ``"approach"``, each drone's own velocity component towards the obstacle
+            (:func:`limit_approach_speed`; speed and separation monitoring), while the drone's speed within
+            the radius stays at most ``yield_speed_m_s`` (passing beside a person or crossing behind one is
+            not slowed to the approach limit; each drone is limited by its own distances).
         horizon_s: prediction horizon of the constant-velocity model.
         min_separation_m: required surface distance from a drone's centre to a walker's footprint.
         moving_speed_m_s: an obstacle whose tracked speed exceeds this is a walker.
@@ -62,10 +79,13 @@ class PeopleConfig:
         static_clearance_m: a yield candidate must keep this surface distance from the other (static)
             obstacles over ``static_horizon_s`` (or not come closer, if already closer).
         static_horizon_s: look-ahead of that check (tangent-line approximation of each surface).
+        lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
+            (:mod:`~impedance_diffusion.control.lane_slots`).
     """
 
     enabled: bool = True
     speed_limits: bool = True
+    speed_limit_mode: str = "approach"
     horizon_s: float = 1.5
     min_separation_m: float = 0.30
     moving_speed_m_s: float = 0.10
@@ -79,6 +99,7 @@ class PeopleConfig:
     yield_speed_m_s: float = 1.0
     static_clearance_m: float = 0.15
     static_horizon_s: float = 0.5
+    lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled", "speed_limits"))
@@ -98,6 +119,8 @@ class PeopleConfig:
         )
         check_fields(self, check_positive, positive)
         check_fields(self, check_range, ("velocity_smoothing",), 0.0, 1.0)
+        check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
+        check_choice("PeopleConfig", "speed_limit_mode", self.speed_limit_mode, SPEED_LIMIT_MODES)
 
 
 class PeopleTracker:
@@ -358,6 +381,50 @@ def speed_cap_m_s(
     cap = np.sqrt(lim**2 + 2.0 * braking_m_s2 * beyond)
     cap = np.where(np.isfinite(lim), cap, np.inf)
     return cap.min(axis=1)
+
+
+def limit_approach_speed(
+    velocity_m_s: np.ndarray,
+    dist_m: np.ndarray,
+    normal: np.ndarray,
+    limit_m_s: np.ndarray,
+    radius_m: np.ndarray,
+    braking_m_s2: float,
+    passes: int = 3,
+) -> np.ndarray:
+    """Velocities whose component towards each obstacle stays within the class's limit (speed and separation).
+
+    The per-class limit bounds the drone's *approach* speed, ``-v . n`` with ``n`` the obstacle's outward
+    normal at the drone: within the influence radius at most ``limit``, outside it at most
+    ``sqrt(limit^2 + 2 a (d - radius))`` (as :func:`speed_cap_m_s`). Motion along the obstacle's surface and
+    away from it is not limited. An excess is removed along ``n`` only (``passes`` sweeps over the obstacles).
+
+    Args:
+        velocity_m_s: (D, 2) velocities.
+        dist_m: (D, O) surface distances; normal: (D, O, 2) outward unit normals at the drones.
+        limit_m_s: (O,) approach limit of each obstacle (inf: none); radius_m: (O,) influence radii.
+        braking_m_s2: deceleration of the ramp outside the radius.
+
+    Returns:
+        (D, 2) limited velocities (a new array).
+    """
+    v = np.asarray(velocity_m_s, float)[:, :2].copy()
+    d = np.asarray(dist_m, float)
+    if d.ndim != 2 or d.shape[1] == 0:
+        return v
+    lim = np.asarray(limit_m_s, float).reshape(1, -1)
+    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
+    cap = np.where(
+        np.isfinite(lim),
+        np.sqrt(np.where(np.isfinite(lim), lim, 0.0) ** 2 + 2 * braking_m_s2 * beyond),
+        np.inf,
+    )
+    n = np.asarray(normal, float)[..., :2]
+    for _ in range(passes):
+        for k in np.flatnonzero(np.isfinite(lim[0])):
+            excess = np.maximum(-(v * n[:, k]).sum(axis=1) - cap[:, k], 0.0)
+            v += excess[:, None] * n[:, k]
+    return v
 
 
 def clamp_steps(

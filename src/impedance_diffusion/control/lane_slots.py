@@ -17,13 +17,13 @@ orientation of its formation at the goal:
 * **margin** (:func:`slot_margin_m`): every slot around the goal must keep ``lane_clearance_m`` from each
   lane (surface distance of the walker's footprint swept along its lane), ``static_clearance_m`` from every
   other obstacle surface and ``wall_clearance_m`` from the arena walls;
-* **choice** (:class:`GoalSlots`): once the leader is on its last waypoint within ``trigger_distance_m`` of the
+* **choice** (:class:`LaneSlots`): once the leader is on its last waypoint within ``trigger_distance_m`` of the
   goal and a lane is known, the current angles are kept while their margin holds; otherwise the feasible
   candidate with the least arc travel is taken (none feasible: the largest margin, if it beats the current
   one by ``switch_gain_m``). The angles then move towards it at ``arc_speed_m_s / R`` rad/s.
 
 Without a known lane nothing changes (static scenes fly the paper's formation). The flight's success rule
-reads the angles in use (:attr:`GoalSlots.angles_rad`): a follower must be in the slot its formation has.
+reads the angles in use (:attr:`LaneSlots.angles_rad`): a follower must be in the slot its formation has.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from impedance_diffusion.validation import check_bool, check_fields, check_posit
 
 
 @dataclass(frozen=True)
-class GoalSlotConfig:
+class LaneSlotConfig:
     """Settings of the goal-slot choice.
 
     Attributes:
@@ -132,6 +132,12 @@ def candidate_angles(base_rad: np.ndarray, step_deg: float) -> np.ndarray:
     return wrap_rad(out)
 
 
+def candidate_slots_m(goal_xy_m: np.ndarray, candidates_rad: np.ndarray, radius_m: float) -> np.ndarray:
+    """(K, F, 2) slots around the (2,) goal of the (K, F) candidate angle sets on a circle of ``radius_m``."""
+    c = np.asarray(candidates_rad, float)
+    return np.asarray(goal_xy_m, float)[:2] + radius_m * np.stack([np.cos(c), np.sin(c)], axis=-1)
+
+
 def arcs_keep_apart(current_rad: np.ndarray, target_rad: np.ndarray, min_gap_rad: float) -> bool:
     """Whether followers moving along their shorter arcs from ``current`` to ``target`` (F,) stay apart.
 
@@ -154,7 +160,7 @@ def slot_margin_m(
     lane_dist_m: np.ndarray | None,
     static_dist_m: np.ndarray | None,
     arena_size_m: tuple[float, float] | None,
-    config: GoalSlotConfig,
+    config: LaneSlotConfig,
 ) -> np.ndarray:
     """(K,) smallest clearance excess of each candidate's slots (>= 0: every slot keeps every clearance).
 
@@ -179,7 +185,7 @@ def slot_margin_m(
     return margin
 
 
-class GoalSlots:
+class LaneSlots:
     """The formation angles in use: the paper's, or near the goal an orientation clear of people's lanes.
 
     Args:
@@ -187,7 +193,7 @@ class GoalSlots:
         config: settings.
     """
 
-    def __init__(self, base_angles_rad: np.ndarray, config: GoalSlotConfig) -> None:
+    def __init__(self, base_angles_rad: np.ndarray, config: LaneSlotConfig) -> None:
         self.config = config
         self.base_rad = np.asarray(base_angles_rad, float).reshape(-1).copy()
         self.angles_rad = self.base_rad.copy()

@@ -1,0 +1,107 @@
+"""Goal slots clear of people's lanes (control.lane_slots) and the approach-speed limit (control.people)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impedance_diffusion.control.lane_slots import (
+    LaneMemory,
+    LaneSlotConfig,
+    LaneSlots,
+    arcs_keep_apart,
+    candidate_angles,
+    candidate_slots_m,
+    slot_margin_m,
+    wrap_rad,
+)
+from impedance_diffusion.control.people import PeopleConfig, limit_approach_speed
+from impedance_diffusion.errors import ConfigError
+
+BASE = np.deg2rad([120.0, 240.0])  # the default angles of two followers: trailing the leader
+GOAL = np.array([2.8, 1.75])
+R_M = 0.55
+CFG = LaneSlotConfig()
+
+
+def _lane_at_x(x_m: float, t_s: float = 0.0) -> LaneMemory:
+    """A walker tracked at (x_m, 1.0) walking in +y (a lane along x = x_m)."""
+    lanes = LaneMemory(1)
+    lanes.update(np.array([[x_m, 1.0]]), np.array([[0.0, 0.7]]), np.array([True]), t_s)
+    return lanes
+
+
+def _margins(slots: LaneSlots, lanes: LaneMemory) -> np.ndarray:
+    xy = candidate_slots_m(GOAL, slots.candidates, R_M)
+    lane = lanes.distance_m(xy.reshape(-1, 2), np.array([True]), np.array([0.25])).reshape(*xy.shape[:2], 1)
+    return slot_margin_m(xy, lane, None, (3.5, 3.5), CFG)
+
+
+def test_config_rejects_bad_values_naming_the_field():
+    with pytest.raises(ConfigError, match="lane_clearance_m"):
+        LaneSlotConfig(lane_clearance_m=-0.1)
+    with pytest.raises(ConfigError, match="speed_limit_mode"):
+        PeopleConfig(speed_limit_mode="fast")
+    with pytest.raises(ConfigError, match="lane_slots"):
+        PeopleConfig(lane_slots=0.5)
+
+
+def test_a_lane_is_the_tracked_line_both_ways_and_outlives_a_stop():
+    lanes = _lane_at_x(2.3, t_s=1.0)
+    d = lanes.distance_m(
+        np.array([[2.8, 1.75], [2.3, -5.0], [2.55, 9.0]]), np.array([True]), np.array([0.25])
+    )
+    np.testing.assert_allclose(d[:, 0], [0.25, -0.25, 0.0], atol=1e-9)  # ahead and behind the walker alike
+    lanes.update(np.array([[2.3, 2.9]]), np.array([[0.0, 0.0]]), np.array([False]), 5.0)  # it stops
+    assert lanes.known(5.0, CFG.lane_memory_s)[0]
+    np.testing.assert_allclose(lanes.point_m[0], [2.3, 1.0])  # a stopped walker does not move its lane
+    assert not lanes.known(1.0 + CFG.lane_memory_s + 0.1, CFG.lane_memory_s)[0]
+
+
+def test_candidates_keep_the_slot_spacing_and_start_with_the_papers_angles():
+    cands = candidate_angles(BASE, 15.0)
+    np.testing.assert_allclose(cands[0], wrap_rad(BASE))
+    gaps = np.abs(wrap_rad(cands[:, 0] - cands[:, 1]))
+    np.testing.assert_allclose(gaps, np.deg2rad(120.0), atol=1e-9)
+
+
+def test_arcs_that_make_two_followers_meet_are_refused():
+    assert arcs_keep_apart(BASE, np.deg2rad([60.0, 300.0]), np.deg2rad(60.0))  # each round its own side
+    assert not arcs_keep_apart(BASE, np.deg2rad([240.0, 120.0]), np.deg2rad(60.0))  # a swap meets halfway
+
+
+def test_slots_trailing_into_a_lane_turn_to_the_far_side_of_the_goal():
+    slots = LaneSlots(BASE, CFG)
+    lanes = _lane_at_x(2.3)  # the paper's E8_A lane, 0.5 m before the goal
+    margins = _margins(slots, lanes)
+    assert margins[0] < 0.0  # the paper's slots lie in the walker's way
+    slots.choose(margins)
+    target = candidate_slots_m(GOAL, slots.target_rad[None], R_M)[0]
+    d = lanes.distance_m(target, np.array([True]), np.array([0.25]))
+    assert (d >= CFG.lane_clearance_m).all()
+    assert (target[:, 0] > GOAL[0]).all()  # both slots now beyond the goal, away from the lane
+    travel = np.abs(wrap_rad(slots.target_rad - BASE))
+    assert travel.max() <= np.deg2rad(90.0) + 1e-9  # each follower the short way round its own side
+    for _ in range(200):
+        angles = slots.advance(R_M, 1 / 24)
+    np.testing.assert_allclose(wrap_rad(angles - slots.target_rad), 0.0, atol=1e-9)
+
+
+def test_slots_clear_of_every_lane_are_kept():
+    slots = LaneSlots(BASE, CFG)
+    lanes = _lane_at_x(0.8)  # a walk far from the goal
+    slots.choose(_margins(slots, lanes))
+    np.testing.assert_allclose(slots.target_rad, BASE)
+
+
+def test_the_approach_speed_is_limited_and_the_rest_of_the_motion_kept():
+    normal = np.array([[[-1.0, 0.0]]] * 3)  # the person lies in +x of each drone
+    dist = np.array([[0.5], [0.5], [2.0]])
+    vel = np.array([[1.2, 0.5], [-0.8, 0.9], [1.2, 0.0]])
+    out = limit_approach_speed(vel, dist, normal, np.array([0.6]), np.array([1.0]), braking_m_s2=1.5)
+    np.testing.assert_allclose(out[0], [0.6, 0.5])  # approach capped, motion along the person kept
+    np.testing.assert_allclose(out[1], vel[1])  # moving away is not limited
+    ramp = np.sqrt(0.6**2 + 2 * 1.5 * 1.0)
+    np.testing.assert_allclose(out[2], [min(1.2, ramp), 0.0])
+    none = limit_approach_speed(vel, dist, normal, np.array([np.inf]), np.array([1.0]), braking_m_s2=1.5)
+    np.testing.assert_allclose(none, vel)
