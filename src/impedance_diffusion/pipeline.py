@@ -44,6 +44,7 @@ from impedance_diffusion.planning.scenario_planning import (
     make_planner,
     plan_on_scenario,
     planner_image_size_px,
+    replan_on_snapshot,
     scenario_camera,
 )
 from impedance_diffusion.planning.validity import (
@@ -473,6 +474,7 @@ def run_mission(
         backend,
         perceived_obstacles=controller_obstacles,
         perceived_positions=positions,
+        replanner=replan_on_snapshot,
     )
     if out_dir is not None:
         write_json_atomic(

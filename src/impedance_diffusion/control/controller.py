@@ -204,10 +204,7 @@ class SwarmController:
         self.angles_rad = np.asarray(angles_rad, float).reshape(-1)
         self.num_followers = self.angles_rad.size
         self.altitude_m = float(altitude_m)
-        self.tracker = WaypointTracker(path_m, self.config.apf.waypoint_spacing_m)
-        clearance = field_.query(self.tracker.waypoints_m)[0] if field_.num_obstacles else np.zeros((1, 0))
-        moving = np.array([o.motion is not None for o in field_.obstacles], dtype=bool)
-        self._waypoint_clearance = np.where(moving[None, :], np.inf, clearance)  # (M, O)
+        self._set_path(path_m)
         per_obstacle = obstacle_parameters(parameters, field_)
         self._soft = np.array([bool(p.soft) for p in per_obstacle], dtype=bool)
         default = parameters.for_class(self.config.default_class)
@@ -265,6 +262,21 @@ class SwarmController:
         )
         self.yielding = np.zeros(1 + self.num_followers, dtype=bool)
         self._walking = np.zeros(field_.num_obstacles, dtype=bool)
+
+    def _set_path(self, path_m: np.ndarray) -> None:
+        self.tracker = WaypointTracker(path_m, self.config.apf.waypoint_spacing_m)
+        field_ = self.field
+        clearance = field_.query(self.tracker.waypoints_m)[0] if field_.num_obstacles else np.zeros((1, 0))
+        moving = np.array([o.motion is not None for o in field_.obstacles], dtype=bool)
+        self._waypoint_clearance = np.where(moving[None, :], np.inf, clearance)  # (M, O)
+
+    def replace_path(self, path_m: np.ndarray) -> None:
+        """Fly ``path_m`` ((M, 2) metres, from near the leader to the same goal) from the next step on.
+
+        The formation, impedance and people state carry on; the leader tracks the new path's waypoints from
+        its first.
+        """
+        self._set_path(path_m)
 
     @property
     def goal_m(self) -> np.ndarray:

@@ -40,7 +40,7 @@ from impedance_diffusion.evaluation.index_paths import resolve_index_entry
 from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_interrupt
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.planning.base import Planner
-from impedance_diffusion.planning.scenario_planning import plan_on_scenario
+from impedance_diffusion.planning.scenario_planning import plan_on_scenario, replan_on_snapshot
 from impedance_diffusion.validation import check_choice, check_int, check_range, set_checked
 from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario
@@ -406,7 +406,15 @@ def run_campaign(
                         flight_dir = path_inside(out, "flights", folders[i], f"run{k}") if write else None
                         cfg = flight_cfg if write else quiet_cfg
                         try:
-                            metrics = fly(entry.scenario, path, parameters, cfg, flight_dir, rng).metrics
+                            metrics = fly(
+                                entry.scenario,
+                                path,
+                                parameters,
+                                cfg,
+                                flight_dir,
+                                rng,
+                                replanner=replan_on_snapshot,
+                            ).metrics
                         except OutputError:
                             raise
                         except ImpedanceDiffusionError as exc:  # a backend failure fails this run only

@@ -24,6 +24,7 @@ import io
 import logging
 import math
 import re
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -44,8 +45,15 @@ from impedance_diffusion.backends.base import (
 from impedance_diffusion.control.controller import ControllerConfig, SwarmController
 from impedance_diffusion.control.parameter_source import ParameterSource
 from impedance_diffusion.control.state import ControlOutput
-from impedance_diffusion.errors import field_error
+from impedance_diffusion.errors import ImpedanceDiffusionError, field_error
 from impedance_diffusion.flight.metrics import FlightLog, compute_flight_metrics, slot_errors_m
+from impedance_diffusion.flight.replan import (
+    BlockageMonitor,
+    ReplanConfig,
+    ReplanEvent,
+    Replanner,
+    snapshot_world,
+)
 from impedance_diffusion.sim.simulator import SimulatedBackend, SimulatorConfig
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import (
@@ -77,6 +85,7 @@ class FlightConfig:
         controller: swarm controller.
         simulator: embedded simulator (used when no backend is given).
         safety: geofence and watchdog.
+        replan: when the path is re-planned around a blocking person (with a ``replanner`` given to :func:`fly`).
         max_time_s: a flight that has not reached the goal by then fails with ``"timeout"``.
         start_jitter_m: standard deviation of a random offset of the start position (per axis, horizontal).
         stop_on_collision: end the flight at the first contact (``"collision"``).
@@ -95,6 +104,7 @@ class FlightConfig:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    replan: ReplanConfig = field(default_factory=ReplanConfig)
     max_time_s: float = 60.0
     start_jitter_m: float = 0.0
     stop_on_collision: bool = True
@@ -113,6 +123,7 @@ class FlightConfig:
             ("controller", ControllerConfig),
             ("simulator", SimulatorConfig),
             ("safety", SafetyConfig),
+            ("replan", ReplanConfig),
         ):
             if not isinstance(getattr(self, name), kind):
                 raise field_error("FlightConfig", name, getattr(self, name), f"must be a {kind.__name__}")
@@ -333,6 +344,7 @@ def fly(
     backend: Backend | None = None,
     perceived_obstacles: Sequence[Obstacle] | None = None,
     perceived_positions: Callable[[float], np.ndarray] | None = None,
+    replanner: Replanner | None = None,
 ) -> FlightResult:
     """Fly ``scenario`` along ``plan_path_m`` and return the outcome, metrics and log.
 
@@ -353,6 +365,9 @@ def fly(
         perceived_positions: with ``perceived_obstacles``, a pose stream ``t_s -> (O, 2)`` of their centres
             (e.g. ``semantics.tracker.PerceivedPoseStream``, humans tracked in camera frames); None: their own
             motion.
+        replanner: plans a new path from the leader to the goal on a snapshot of the controller's world when
+            a person blocks the way (:mod:`~impedance_diffusion.flight.replan`); None: the path is never
+            re-planned. ``metrics["replans"]`` lists the re-plans.
     """
     config = config or FlightConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -386,6 +401,12 @@ def fly(
     time_to_goal: float | None = None
     leader_arrival: float | None = None
     collisions: list[CollisionEvent] = []
+    replans: list[ReplanEvent] = []
+    monitor = None
+    if replanner is not None and config.replan.enabled:
+        monitor = BlockageMonitor(
+            control_field.obstacles, np.asarray(scenario.goal_m), ccfg.apf.goal_tolerance_m, config.replan
+        )
     reporter = backend if isinstance(backend, CollisionReporter) else None
     truth_source = backend if isinstance(backend, GroundTruthSource) else None
     with safe_flight(backend):
@@ -412,6 +433,12 @@ def fly(
                     seen = control_field.centres_at(now)
                 out = controller.step(reading, seen)
                 setpoints = out.setpoints_m
+                if monitor is not None:
+                    blocker = monitor.update(now, reading.pos_m[0, :2], seen)
+                    if blocker is not None:
+                        replans.append(
+                            _replan(controller, replanner, scenario, now, reading, seen, blocker, config)
+                        )
             else:
                 setpoints = reading.pos_m
             try:
@@ -485,11 +512,44 @@ def fly(
     if failure == "formation_timeout" and any(d["reason"] == "stalled" for d in metrics["failed_drones"]):
         failure = metrics["failure_reason"] = "follower_stalled"
     metrics["scenario"] = scenario.name
+    metrics["replans"] = [event.to_dict() for event in replans]
     files: dict[str, Path] = {}
     if out_dir is not None:
         files = write_flight_outputs(Path(out_dir), scenario, path, log, metrics, config)
     logger.info("flight %s: %s in %.2f s", scenario.name, "success" if success else failure, log.t_s[-1])
     return FlightResult(success, failure, time_to_goal, metrics, log, collisions, files)
+
+
+def _replan(
+    controller: SwarmController,
+    replanner: Replanner,
+    scenario: Scenario,
+    t_s: float,
+    reading: SwarmState,
+    centres_m: np.ndarray,
+    blocker: str,
+    config: FlightConfig,
+) -> ReplanEvent:
+    """Plan from the leader to the goal on the world as seen now and hand the path to the controller."""
+    leader = reading.pos_m[0, :2]
+    world = snapshot_world(
+        scenario, controller.field.obstacles, centres_m, leader, config.replan.person_margin_m
+    )
+    started = time.perf_counter()
+    try:
+        path = np.asarray(replanner(world, leader, np.asarray(scenario.goal_m, float)), float)
+    except ImpedanceDiffusionError as exc:
+        ms = (time.perf_counter() - started) * 1e3
+        logger.info("t = %.2f s: blocked by %s, no new path (%s)", t_s, blocker, exc)
+        event = ReplanEvent(t_s, (float(leader[0]), float(leader[1])), blocker, False, 0, ms, str(exc))
+    else:
+        ms = (time.perf_counter() - started) * 1e3
+        controller.replace_path(_mission_path(path, scenario, config.controller.apf.goal_tolerance_m))
+        logger.info(
+            "t = %.2f s: blocked by %s, re-planned (%d waypoints, %.1f ms)", t_s, blocker, len(path), ms
+        )
+        event = ReplanEvent(t_s, (float(leader[0]), float(leader[1])), blocker, True, len(path), ms)
+    return event
 
 
 def _column_name(text: str) -> str:

@@ -219,6 +219,27 @@ class ScenarioAStarPlanner:
         return self._grid.plan_on_grid(floor_occupancy(image, self.config.floor_tolerance), start_px, goal_px)
 
 
+def replan_on_snapshot(world: Scenario, start_m: np.ndarray, goal_m: np.ndarray) -> np.ndarray:
+    """A new path on a snapshot of the flown world (the flight's ``Replanner``): the A* policy on its geometry.
+
+    Args:
+        world: the world as seen now (obstacles standing where they are, see
+            :func:`impedance_diffusion.flight.replan.snapshot_world`).
+        start_m, goal_m: (2,) the leader's position and the goal, metres.
+
+    Returns:
+        (N, 2) path in metres from ``start_m`` to ``goal_m``.
+
+    Raises:
+        InputError: no inflation radius leaves a path.
+    """
+    start, goal = np.asarray(start_m, float).reshape(2), np.asarray(goal_m, float).reshape(2)
+    snapshot = replace(
+        world, start_m=(float(start[0]), float(start[1])), goal_m=(float(goal[0]), float(goal[1]))
+    )
+    return plan_on_scenario(ScenarioAStarPlanner(), snapshot).path_m
+
+
 def floor_occupancy(image: np.ndarray, tolerance: int) -> np.ndarray:
     """(H, W) bool, True where a pixel of an (H, W, 3) uint8 top view is not floor-coloured (an obstacle)."""
     img = np.asarray(image)
