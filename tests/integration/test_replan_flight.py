@@ -30,7 +30,7 @@ def _plan():
 def test_without_replanning_the_swarm_waits_in_front_of_the_person():
     result = fly(SCENE, _plan(), TABLE, QUIET)
     assert not result.success and result.collisions == []
-    assert result.metrics["replans"] == []
+    assert result.metrics["replans"] == 0 and result.metrics["replan_events"] == []
     leader_end = result.log.pos_m[-1, 0, :2]
     assert np.linalg.norm(leader_end - np.array(SCENE.goal_m)) > 1.0  # never got past
 
@@ -39,8 +39,8 @@ def test_the_swarm_replans_round_the_person_and_arrives_without_contact():
     result = fly(SCENE, _plan(), TABLE, QUIET, replanner=replan_on_snapshot)
     assert result.success, result.failure_reason
     assert result.collisions == []
-    replans = result.metrics["replans"]
-    assert len(replans) == 1 and replans[0]["ok"] and replans[0]["blocker"] == "person"
+    replans = result.metrics["replan_events"]
+    assert result.metrics["replans"] == len(replans) == 1 and replans[0]["ok"] and replans[0]["blocker"] == "person"
     assert replans[0]["t_s"] > 2.4  # only once the person stands in the way
     # the new way keeps clear of the standing person: every drone stays outside their body plus 0.1 m
     after = result.log.t_s >= replans[0]["t_s"]

@@ -367,7 +367,7 @@ def fly(
             motion.
         replanner: plans a new path from the leader to the goal on a snapshot of the controller's world when
             a person blocks the way (:mod:`~impedance_diffusion.flight.replan`); None: the path is never
-            re-planned. ``metrics["replans"]`` lists the re-plans.
+            re-planned. ``metrics["replans"]`` counts the re-plans, ``metrics["replan_events"]`` lists them.
     """
     config = config or FlightConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -512,7 +512,8 @@ def fly(
     if failure == "formation_timeout" and any(d["reason"] == "stalled" for d in metrics["failed_drones"]):
         failure = metrics["failure_reason"] = "follower_stalled"
     metrics["scenario"] = scenario.name
-    metrics["replans"] = [event.to_dict() for event in replans]
+    metrics["replans"] = len(replans)
+    metrics["replan_events"] = [event.to_dict() for event in replans]
     files: dict[str, Path] = {}
     if out_dir is not None:
         files = write_flight_outputs(Path(out_dir), scenario, path, log, metrics, config)
