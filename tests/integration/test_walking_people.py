@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from impedance_diffusion.control.lane_slots import LaneSlotConfig
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.flight.metrics import distances_over_time
 from impedance_diffusion.retrieval.database import default_parameter_table
@@ -51,8 +54,6 @@ def test_a_person_crossing_the_path_is_never_touched(speed_m_s, arrival_s):
 
 
 def test_without_the_people_layer_the_same_crossing_is_a_contact():
-    from dataclasses import replace
-
     sc = _crossing(1.4, 2.0)
     ctl = replace(CONFIG.controller, people=replace(CONFIG.controller.people, enabled=False))
     cfg = replace(CONFIG, controller=ctl)
@@ -60,11 +61,18 @@ def test_without_the_people_layer_the_same_crossing_is_a_contact():
     assert result.collisions  # the test above is not vacuous
 
 
+def _with_people(**changes) -> FlightConfig:
+    return replace(
+        CONFIG, controller=replace(CONFIG.controller, people=replace(CONFIG.controller.people, **changes))
+    )
+
+
 def test_the_speed_limit_holds_near_a_person():
     person = Obstacle("person", "human", 2.4, PATH_Y_M + 0.75, radius_m=0.25)  # 0.5 m beside the path
     sc = _scenario((person,), "standing_person")
     table = default_parameter_table()
-    result = fly(sc, np.array([sc.start_m, sc.goal_m]), table, CONFIG, rng=np.random.default_rng(0))
+    cfg = _with_people(speed_limit_mode="speed")
+    result = fly(sc, np.array([sc.start_m, sc.goal_m]), table, cfg, rng=np.random.default_rng(0))
     assert result.collisions == []
     human = table.for_class("human")
     dist = distances_over_time(result.log, ObstacleField(sc.obstacles))[..., 0]  # (T, N)
@@ -73,6 +81,54 @@ def test_the_speed_limit_holds_near_a_person():
     assert inside[:, 0].any() and inside[:, 1:].any()
     assert speed[inside].max() <= human.max_speed_near_m_s + 0.1
     assert speed[~inside].max() > human.max_speed_near_m_s + 0.2  # and faster away from the person
+
+
+def test_the_approach_speed_limit_holds_near_a_person():
+    person = Obstacle("person", "human", 2.4, PATH_Y_M + 0.75, radius_m=0.25)  # 0.5 m beside the path
+    sc = _scenario((person,), "standing_person")
+    table = default_parameter_table()
+    result = fly(sc, np.array([sc.start_m, sc.goal_m]), table, CONFIG, rng=np.random.default_rng(0))
+    assert result.collisions == []
+    human = table.for_class("human")
+    field_ = ObstacleField(sc.obstacles)
+    dist, normal = field_.query_batched(result.log.pos_m[..., :2], result.log.obstacle_xy_m)
+    inside = dist[..., 0] < human.speed_limit_radius_m  # (T, N)
+    vel = result.log.vel_m_s[..., :2]
+    approach = -(vel * normal[..., 0, :]).sum(axis=-1)  # velocity component towards the person
+    speed = result.log.speeds_m_s()
+    assert inside[:, 0].any() and inside[:, 1:].any()
+    assert approach[inside].max() <= human.max_speed_near_m_s + 0.1
+    assert speed[inside].max() <= CONFIG.controller.people.yield_speed_m_s + 0.1
+    assert speed[inside].max() > human.max_speed_near_m_s + 0.2  # passing beside the person is not slowed
+
+
+def _lane_near_the_goal(speed_m_s: float) -> Scenario:
+    """E8_A's geometry in a 3.5 m arena: a walker's lane 0.5 m before the goal, across the path."""
+    motion = Motion(((2.3, 2.9),), speed_m_s, loop=True)
+    walker = Obstacle("walker", "human", 2.3, 0.6, radius_m=0.25, motion=motion)
+    arena = Arena(3.5, 3.5, 1.0)
+    return Scenario(
+        "lane_at_goal", arena, (walker,), (0.7, 1.75), (2.8, 1.75), SwarmSettings(num_followers=2)
+    )
+
+
+def test_goal_slots_turn_clear_of_a_walkers_lane_and_the_swarm_settles():
+    sc = _lane_near_the_goal(0.7)
+    path = np.array([sc.start_m, sc.goal_m])
+    cfg = replace(CONFIG, max_time_s=40.0)
+    result = fly(sc, path, default_parameter_table(), cfg, rng=np.random.default_rng(2))
+    assert result.success, result.metrics["failed_drones"]
+    final = result.log.pos_m[-1, 1:, :2]
+    assert (final[:, 0] > sc.goal_m[0]).all()  # the followers settled beyond the goal, away from the lane
+    assert (np.abs(final[:, 0] - 2.3) - 0.25 >= 0.4).all()
+    off = replace(
+        cfg,
+        controller=replace(
+            cfg.controller, people=replace(cfg.controller.people, lane_slots=LaneSlotConfig(enabled=False))
+        ),
+    )
+    before = fly(sc, path, default_parameter_table(), off, rng=np.random.default_rng(2))
+    assert not before.success  # with the paper's slots, in the walker's way, the followers do not settle
 
 
 def test_an_open_flight_cruises_at_the_papers_speed():

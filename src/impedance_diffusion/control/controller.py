@@ -57,6 +57,7 @@ from impedance_diffusion.control.formation import (
     min_formation_radius_m,
 )
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
+from impedance_diffusion.control.lane_slots import LaneMemory, LaneSlots, candidate_slots_m, slot_margin_m
 from impedance_diffusion.control.obstacle_impedance import (
     ObstacleImpedance,
     ObstacleImpedanceConfig,
@@ -68,6 +69,7 @@ from impedance_diffusion.control.people import (
     PeopleTracker,
     choose_safe_velocity,
     clamp_steps,
+    limit_approach_speed,
     speed_cap_m_s,
     ttc_repulsion,
 )
@@ -262,6 +264,8 @@ class SwarmController:
         )
         self.yielding = np.zeros(1 + self.num_followers, dtype=bool)
         self._walking = np.zeros(field_.num_obstacles, dtype=bool)
+        self.lanes = LaneMemory(field_.num_obstacles)
+        self.lane_slots = LaneSlots(self.angles_rad, self.config.people.lane_slots)
 
     def _set_path(self, path_m: np.ndarray) -> None:
         self.tracker = WaypointTracker(path_m, self.config.apf.waypoint_spacing_m)
@@ -308,6 +312,8 @@ class SwarmController:
         self._prev_centres, self._prev_centres_t, self._obstacle_vel = None, None, None
         self.people.reset()
         self.yielding[:] = False
+        self.lanes.reset()
+        self.lane_slots.reset()
 
     def _leader_velocity(self, leader_m: np.ndarray, t_s: float) -> np.ndarray:
         if self._prev_leader is not None and self._prev_t is not None and t_s > self._prev_t:
@@ -432,6 +438,7 @@ class SwarmController:
         vel = self.people.update(centres, t_s)
         moving = np.hypot(vel[:, 0], vel[:, 1]) > self.config.people.moving_speed_m_s
         self._walking = moving
+        self.lanes.update(centres, vel, moving, t_s)
         if not moving.any():
             return None
         return np.asarray(centres, float)[moving], vel[moving], self._radius[moving]
@@ -486,10 +493,58 @@ class SwarmController:
                 )
                 self.yielding[1 + j] = yielded
                 out[j] = x + v * lead
-        if np.isfinite(caps).any():
-            yield_caps = np.array([self._yield_cap(float(c)) for c in caps])
-            out = clamp_steps(out, pos[1:, :2], np.where(self.yielding[1:], yield_caps, caps), lead)
-        return out
+        if not np.isfinite(caps).any():
+            return out
+        yield_caps = np.array([self._yield_cap(float(c)) for c in caps])
+        if self._approach_mode:  # approach speed within the limit, speed within the yield speed
+            steady = ~self.yielding[1:]
+            if steady.any():
+                v = (out[steady] - pos[1:, :2][steady]) / lead
+                v = self._limit_approach(v, dist[steady], normal[steady])
+                out[steady] = pos[1:, :2][steady] + v * lead
+            return clamp_steps(out, pos[1:, :2], yield_caps, lead)
+        return clamp_steps(out, pos[1:, :2], np.where(self.yielding[1:], yield_caps, caps), lead)
+
+    @property
+    def _approach_mode(self) -> bool:
+        """The per-class limits bound each drone's approach speed (``PeopleConfig.speed_limit_mode``)."""
+        people = self.config.people
+        return people.enabled and people.speed_limits and people.speed_limit_mode == "approach"
+
+    def _limit_approach(self, vel: np.ndarray, dist: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """(D, 2) velocities with the approach speed towards each obstacle within its class's limit."""
+        return limit_approach_speed(
+            vel, dist, normal, self._speed_limit, self._speed_radius, self.config.people.braking_m_s2
+        )
+
+    @property
+    def slot_angles_rad(self) -> np.ndarray:
+        """(F,) formation angles in use: the scenario's, or near the goal an orientation clear of the lanes of
+        the people walking there (:mod:`~impedance_diffusion.control.lane_slots`)."""
+        return self.lane_slots.angles_rad.copy()
+
+    def _formation_angles(
+        self, leader_xy: np.ndarray, centres: np.ndarray, sep: float, t_s: float
+    ) -> np.ndarray:
+        """(F,) formation angles this step (see :attr:`slot_angles_rad`)."""
+        people, slots = self.config.people, self.lane_slots
+        if not (people.enabled and people.lane_slots.enabled) or self.num_followers == 0:
+            return self.angles_rad
+        known = self.lanes.known(t_s, people.lane_slots.lane_memory_s)
+        goal = self.tracker.goal_m
+        to_goal = float(np.hypot(leader_xy[0] - goal[0], leader_xy[1] - goal[1]))
+        near = self.tracker.at_final and to_goal <= people.lane_slots.trigger_distance_m
+        if known.any() and (slots.active or near):
+            slots.active = True
+            xy = candidate_slots_m(goal, slots.candidates, sep)  # (K, F, 2)
+            flat = xy.reshape(-1, 2)
+            lane = self.lanes.distance_m(flat, known, self._radius[known]).reshape(*xy.shape[:2], -1)
+            static = None
+            if (~known).any():
+                static = self.field.query(flat, centres)[0][:, ~known].reshape(*xy.shape[:2], -1)
+            size = None if self.arena is None else (self.arena.width_m, self.arena.height_m)
+            slots.choose(slot_margin_m(xy, lane, static, size, people.lane_slots))
+        return slots.advance(sep, self.config.dt_s)
 
     def _active(self, dist_apf: np.ndarray) -> tuple[int, str, float, float, np.ndarray]:
         """Active obstacle (nearest to the APF point), its class, tolerance, separation and the hard link."""
@@ -535,6 +590,10 @@ class SwarmController:
         yielded = False
         if walkers is not None:
             desired = desired + ttc_repulsion(apf_point, self.leader.velocity_m_s, *walkers, cfg.people)
+        if self._approach_mode:  # each drone's own approach speed within the limit, its speed within the yield's
+            swarm_cap = self._yield_cap(float(caps[0])) if np.isfinite(caps[0]) else None
+            desired = self._limit_approach(desired[None], dist[:1], normal[:1])[0]
+        if walkers is not None:
             braking = leader[:2] + np.asarray(state.vel_m_s, float)[0, :2] * 0.25
             desired, yielded = choose_safe_velocity(
                 np.stack([leader[:2], apf_point, braking]),
@@ -571,7 +630,9 @@ class SwarmController:
             if cfg.formation.anchor == "setpoint"
             else np.array([leader[0], leader[1], self.altitude_m])
         )
-        targets = anchor + bz + formation_offsets_m(self.angles_rad, sep)
+        angles = self._formation_angles(leader[:2], centres, sep, state.t_s)
+        turned = formation_offsets_m(angles, sep) - formation_offsets_m(self.angles_rad, sep)  # (F, 3)
+        targets = anchor + bz + formation_offsets_m(angles, sep)
 
         # Drone--obstacle impedance, then the safety projections (drones, then obstacles: obstacles win).
         if cfg.obstacle_impedance.evaluate_at == "target":
@@ -585,8 +646,12 @@ class SwarmController:
             f_normal = np.concatenate([f_normal, ahead_normal], axis=1)
         if self.arena is not None:
             f_dist, f_normal = self._with_walls(pos[1:, :2], f_dist, f_normal)
-        pair_sep = np.minimum(cfg.formation.min_separation_m, 0.8 * sep * self._slot_gap)
-        slot_offset = deflection.displacement_m
+        slot_gap = self._slot_gap
+        if turned.any():  # the formation turns at the goal: its slots and their spacing
+            unit = formation_offsets_m(angles, 1.0)[:, :2]
+            slot_gap = np.linalg.norm(unit[:, None, :] - unit[None, :, :], axis=2)
+        pair_sep = np.minimum(cfg.formation.min_separation_m, 0.8 * sep * slot_gap)
+        slot_offset = deflection.displacement_m + turned[:, :2]  # reported as the slot: x_L + r_j + u_j
         assignment = self.slot_assignment
         if assignment is not None and assignment.active and (goal_reached or assignment.latched):
             xy, slot_offset, pair_sep = self._assigned_slot_targets(pos, centres, sep)
