@@ -10,7 +10,7 @@ import logging
 from collections.abc import Sequence
 
 import torch
-from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler, SchedulerMixin
+from diffusers import DDIMScheduler, DDPMScheduler, SchedulerMixin
 
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig
@@ -61,6 +61,8 @@ def make_scheduler(config: DiffusionModelConfig, sampler: SamplerConfig) -> Sche
         return train
     if sampler.scheduler == "ddim":
         return DDIMScheduler.from_config(train.config, set_alpha_to_one=True)
+    from diffusers import DPMSolverMultistepScheduler  # its module imports scipy.stats: only when asked for
+
     return DPMSolverMultistepScheduler.from_config(
         train.config, algorithm_type="dpmsolver++", solver_order=2, final_sigmas_type="zero"
     )
