@@ -227,8 +227,13 @@ def diffusion_settings(args: argparse.Namespace):
     from pathlib import Path
 
     if args.planner == "fpv":
+        from impedance_diffusion.planning.fpv import fpv_leg_sampler
+
         folder = fpv_checkpoint(args)
-        return folder, diffusion_sampler(args, folder)
+        steps_given = args.steps is not None or args.scheduler is not None
+        given = {"steps_given": steps_given, "candidates_given": args.candidates is not None}
+        sampler = fpv_leg_sampler(diffusion_sampler(args, folder), **given)
+        return folder, sampler
     if args.planner != "diffusion":
         return None, None
     return Path(args.checkpoint), diffusion_sampler(args)

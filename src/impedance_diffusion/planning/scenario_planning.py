@@ -308,5 +308,10 @@ def make_planner(
         from impedance_diffusion.planning.fpv import TwoStageFPVPlanner, require_fpv_checkpoint
 
         folder = require_fpv_checkpoint(checkpoint)
+        if sampler is None:  # the FPV legs' defaults (fpv_leg_sampler) on the checkpoint's settings
+            from impedance_diffusion.planning.diffusion.model import sampler_defaults
+            from impedance_diffusion.planning.fpv import fpv_leg_sampler
+
+            sampler = fpv_leg_sampler(sampler_defaults(folder))
         return TwoStageFPVPlanner(DiffusionPlanner.from_pretrained(folder, sampler=sampler))
     raise field_error("planner", "name", name, f"must be one of {[*PLANNER_NAMES, FPV_PLANNER_NAME]}")

@@ -11,6 +11,7 @@
 from impedance_diffusion.planning.fpv.config import (
     FPVPlannerConfig,
     default_fpv_checkpoint,
+    fpv_leg_sampler,
     require_fpv_checkpoint,
 )
 from impedance_diffusion.planning.fpv.cross_modal import DISTRIBUTION_SHIFT_NOTE, CrossModalFPVPlanner
@@ -25,5 +26,6 @@ __all__ = [
     "TwoStageFPVPlanner",
     "ViewSource",
     "default_fpv_checkpoint",
+    "fpv_leg_sampler",
     "require_fpv_checkpoint",
 ]

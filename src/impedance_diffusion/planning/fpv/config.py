@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from impedance_diffusion.errors import CheckpointError, field_error
+from impedance_diffusion.planning.diffusion.config import SamplerConfig
 from impedance_diffusion.validation import (
     check_choice,
     check_fields,
@@ -23,6 +24,34 @@ from impedance_diffusion.validation import (
 FPV_CHECKPOINT_NAME = "fpv"
 #: Cost-to-go choices of the waypoint rule (:attr:`FPVPlannerConfig.waypoint_cost`).
 WAYPOINT_COSTS = ("map", "straight")
+
+
+#: Denoising steps of an FPV leg where none are asked for (DDIM): on the paper scenarios 6 steps gave the
+#: same valid plans as the checkpoint's 10 at 0.6 of the time (docs/benchmarks.md, Diffusion Planner 2).
+FPV_DDIM_STEPS = 6
+#: Candidates of an FPV leg's first round where none are asked for: one, and one more per round only while
+#: none is valid (the leg planner's adaptive rounds, up to ``ValidityConfig.max_candidates``).
+FPV_FIRST_CANDIDATES = 1
+
+
+def fpv_leg_sampler(sampler: SamplerConfig, *, steps_given: bool = False, candidates_given: bool = False):
+    """The sampler of the FPV legs: ``sampler`` (a checkpoint's defaults, maybe with overrides) with
+    :data:`FPV_DDIM_STEPS` (DDIM only, never more than ``sampler.num_steps``) and :data:`FPV_FIRST_CANDIDATES`
+    where the caller did not choose them.
+
+    Args:
+        sampler: the sampler settings to start from.
+        steps_given: the caller chose the steps or the scheduler (they are kept).
+        candidates_given: the caller chose the candidates (they are kept).
+    """
+    from dataclasses import replace
+
+    changes: dict = {}
+    if not steps_given and sampler.scheduler == "ddim":
+        changes["num_steps"] = min(FPV_DDIM_STEPS, sampler.num_steps)
+    if not candidates_given:
+        changes["num_candidates"] = FPV_FIRST_CANDIDATES
+    return replace(sampler, **changes)
 
 
 def default_fpv_checkpoint() -> Path:
