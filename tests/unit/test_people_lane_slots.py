@@ -105,3 +105,24 @@ def test_the_approach_speed_is_limited_and_the_rest_of_the_motion_kept():
     np.testing.assert_allclose(out[2], [min(1.2, ramp), 0.0])
     none = limit_approach_speed(vel, dist, normal, np.array([np.inf]), np.array([1.0]), braking_m_s2=1.5)
     np.testing.assert_allclose(none, vel)
+
+
+def test_a_drone_caught_between_a_walker_and_a_chair_comes_closer_to_the_chair():
+    from impedance_diffusion.control.people import choose_safe_velocity, predicted_separation_m
+
+    cfg = PeopleConfig()
+    drone, desired = np.zeros(2), np.array([0.6, 0.0])
+    # a walker coming up its lane 0.2 m to the drone's right, a chair's surface 0.15 m to its left (outward
+    # normal +x) and two more 0.3 m above and below it: every way out that keeps 0.15 m from the chair is
+    # in the walker's way
+    walker, walker_v, radius = np.array([[0.45, -0.9]]), np.array([[0.0, 0.7]]), np.array([0.25])
+    dist, normal = np.array([0.15, 0.3, 0.3]), np.array([[1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+    v, yielded = choose_safe_velocity(
+        drone, desired, walker, walker_v, radius, cfg, None, None, dist, normal, max_speed_m_s=1.0
+    )
+    assert yielded
+    sep = predicted_separation_m(drone[None], v[None], walker, walker_v, radius, cfg.horizon_s)
+    assert sep.min() >= 0.2 - 1e-3  # the separation from the walker does not shrink
+    ahead = dist + normal @ v * cfg.static_horizon_s
+    assert (ahead >= cfg.static_clearance_min_m - 1e-9).all()  # never into the chair
+    assert (ahead < cfg.static_clearance_m).any()  # but closer to it than the usual clearance

@@ -22,6 +22,10 @@ One :meth:`SwarmController.step` turns measured poses and obstacle positions int
    class that has one (the leader to the smallest cap of any drone of the swarm), and the obstacle clearance
    projection runs once more after it. The limits are read from each obstacle's parameters when they have
    ``max_speed_near_m_s`` and ``speed_limit_radius_m`` (Table I's entries do; other parameter sources may not).
+   By default (``PeopleConfig.speed_limit_mode="approach"``) a limit bounds each drone's own approach speed
+   towards the obstacle and its speed within the radius stays under the yield speed; ``"speed"`` caps the
+   speed. Near the goal the formation turns so its slots keep clear of the walkers' tracked lanes
+   (:mod:`~impedance_diffusion.control.lane_slots`).
 
 With ``ObstacleImpedanceConfig()`` (``horizon_s=None``, ``min_clearance_m=0``) the drone--obstacle step is the
 paper's literal equation with no projection; the default config uses a 0.3 s deflection horizon and a 0.15 m

@@ -22,8 +22,10 @@ orientation of its formation at the goal:
   candidate with the least arc travel is taken (none feasible: the largest margin, if it beats the current
   one by ``switch_gain_m``). The angles then move towards it at ``arc_speed_m_s / R`` rad/s.
 
-Without a known lane nothing changes (static scenes fly the paper's formation). The flight's success rule
-reads the angles in use (:attr:`LaneSlots.angles_rad`): a follower must be in the slot its formation has.
+Without a known lane nothing changes (static scenes fly the paper's formation). The controller reports each
+follower's slot of the turned formation as the paper's slot plus an offset (``ControlOutput.deflection_m``,
+next to the impedance displacement), so the flight's success rule measures the slot the follower was sent to;
+the formation-error metrics keep the paper's angles and count the turn as formation error.
 """
 
 from __future__ import annotations

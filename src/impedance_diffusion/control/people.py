@@ -79,6 +79,9 @@ class PeopleConfig:
         static_clearance_m: a yield candidate must keep this surface distance from the other (static)
             obstacles over ``static_horizon_s`` (or not come closer, if already closer).
         static_horizon_s: look-ahead of that check (tangent-line approximation of each surface).
+        static_clearance_min_m: when no yield candidate is safe from the walkers with ``static_clearance_m``
+            (a drone caught between a person's path and a chair), the candidates are checked again with this
+            smaller clearance: a drone comes closer to a static obstacle rather than meet a person.
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
             (:mod:`~impedance_diffusion.control.lane_slots`).
     """
@@ -99,6 +102,7 @@ class PeopleConfig:
     yield_speed_m_s: float = 1.0
     static_clearance_m: float = 0.15
     static_horizon_s: float = 0.5
+    static_clearance_min_m: float = 0.08
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
 
     def __post_init__(self) -> None:
@@ -116,6 +120,7 @@ class PeopleConfig:
             "yield_speed_m_s",
             "static_clearance_m",
             "static_horizon_s",
+            "static_clearance_min_m",
         )
         check_fields(self, check_positive, positive)
         check_fields(self, check_range, ("velocity_smoothing",), 0.0, 1.0)
@@ -349,6 +354,9 @@ def choose_safe_velocity(
         )
         blocked = (ahead < np.minimum(config.static_clearance_m, d)[None, :] - 1e-6).any(axis=1)
         blocked[0] = False
+        if not (safe & ~blocked).any():  # caught between a walker and a static obstacle: closer to the latter
+            blocked = (ahead < np.minimum(config.static_clearance_min_m, d)[None, :] - 1e-6).any(axis=1)
+            blocked[0] = False
         safe &= ~blocked
         margin = np.where(blocked, -np.inf, margin)
     if safe.any():
