@@ -1,14 +1,15 @@
 """Benchmark of larger swarms: the paper's 20 scenes flown with 8 and 16 followers.
 
 Usage: python scripts/bench_many_followers.py [--followers 8 16] [--runs 1] [--static-only]
-[--scenes E1_A E5_B] [--out runs/bench_many_followers.json]
+[--scenes E1_A E5_B] [--set slot_assignment.clearance_m=0.25 ...] [--out runs/bench_many_followers.json]
 
 Every configuration of ``scenarios/paper/index.yaml`` is flown ``--runs`` times with ``swarm.num_followers``
 set to each value (campaign settings: 0.5 mm pose noise, 3 cm start jitter, 40 s limit, Table I parameters,
 ``default_rng([seed, scenario, run])``, the followers spread evenly on their circle), on A* plans (planned once
 per scene). Success is the flight's own verdict (the whole swarm in place). Reports, per follower count, the
 successes (all scenes and the static ones), the contacts (all and drone-drone), the smallest centre distance
-between two drones and why the drones that did not arrive failed.
+between two drones and why the drones that did not arrive failed. ``--set SECTION.FIELD=VALUE`` overrides a
+field of a section of the controller config (e.g. ``escape.stuck_m=0``) for a comparison.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from impedance_diffusion.atomic_io import write_json_atomic
+from impedance_diffusion.control.controller import ControllerConfig
 from impedance_diffusion.evaluation.campaign import CampaignConfig, load_campaign_entries
 from impedance_diffusion.flight.loop import fly
 from impedance_diffusion.planning.scenario_planning import make_planner, plan_on_scenario
@@ -68,6 +70,19 @@ def summary_row(followers: int, rows: list[dict]) -> dict:
     }
 
 
+def with_overrides(controller: ControllerConfig, items: list[str]) -> ControllerConfig:
+    """``controller`` with ``SECTION.FIELD=VALUE`` overrides (numbers, true/false)."""
+    for item in items:
+        key, _, text = item.partition("=")
+        section, _, name = key.partition(".")
+        value: object = text.lower() == "true" if text.lower() in ("true", "false") else float(text)
+        part = getattr(controller, section)
+        if isinstance(getattr(part, name), int) and not isinstance(getattr(part, name), bool):
+            value = int(float(text))
+        controller = replace(controller, **{section: replace(part, **{name: value})})
+    return controller
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--index", default="scenarios/paper/index.yaml")
@@ -76,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--static-only", action="store_true", help="skip the scenes with walking people")
     parser.add_argument("--scenes", nargs="*", default=None, help="fly only these scene names")
+    parser.add_argument("--set", nargs="*", default=[], metavar="SECTION.FIELD=VALUE")
     parser.add_argument("--out", default=None, help="write the per-run records and summary as JSON")
     args = parser.parse_args(argv)
     entries = list(enumerate(load_campaign_entries(args.index)))
@@ -87,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     campaign = CampaignConfig()
     cfg = replace(
         campaign.flight,
+        controller=with_overrides(campaign.flight.controller, args.set),
         start_jitter_m=campaign.start_jitter_m,
         simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
         write_plots=False,

@@ -18,8 +18,10 @@ target, around every obstacle footprint grown by ``hard_margin_m`` (impassable) 
 ``band_cost`` per cell, through the band out to ``inflate_m`` (so a follower held in that band finds its way
 out of it, and the path keeps the clearance wherever there is room), around the leader and around the other
 followers (discs of ``follower_radius_m``: two followers blocked on each other's way, at a gap or at the
-goal, would otherwise plan through each other and hold each other there; where those discs leave no path, the
-path ignores them); the safety
+goal, would otherwise plan through each other and hold each other there) and around gaps the targets'
+clearance projection would not let it through (cells closer than ``gap_margin_m`` to an obstacle, except
+within ``exit_radius_m`` of the follower, so one held in the band can leave it); where those leave no path, the
+path ignores the other followers, then the gaps; the safety
 projections still have the last word. The carrot is short (about the clearance), as those projections keep
 the target on the follower's side of each obstacle's tangent line, which a long step around a small obstacle
 would cross. Escaping ends when the follower is within ``release_m`` of its wanted
@@ -47,6 +49,9 @@ class EscapeConfig:
         inflate_m: cells closer than this to an obstacle cost ``band_cost`` (a little over the targets' safety
             clearance).
         hard_margin_m: cells closer than this to an obstacle are impassable.
+        gap_margin_m: cells closer than this are avoided too where a path exists without them (about the
+            targets' safety clearance: a gap narrower than twice that holds a follower; 0 = off).
+        exit_radius_m: ... except within this distance of the follower.
         band_cost: cost of a cell in the band, relative to 1 for a free cell.
         leader_radius_m: the leader blocks a disc of this radius around its position.
         follower_radius_m: every other follower blocks a disc of this radius around its position (0 = off).
@@ -63,6 +68,8 @@ class EscapeConfig:
     cell_m: float = 0.05
     inflate_m: float = 0.19
     hard_margin_m: float = 0.08
+    gap_margin_m: float = 0.14
+    exit_radius_m: float = 0.20
     band_cost: float = 20.0
     leader_radius_m: float = 0.25
     follower_radius_m: float = 0.20
@@ -77,9 +84,16 @@ class EscapeConfig:
     def __post_init__(self) -> None:
         positive = ("cell_m", "blocked_m", "carrot_m", "release_m", "max_escape_s", "band_cost")
         check_fields(self, check_positive, positive)
-        check_fields(
-            self, check_non_negative, ("inflate_m", "hard_margin_m", "leader_radius_m", "follower_radius_m", "stuck_m")
+        non_negative = (
+            "inflate_m",
+            "hard_margin_m",
+            "gap_margin_m",
+            "exit_radius_m",
+            "leader_radius_m",
+            "follower_radius_m",
+            "stuck_m",
         )
+        check_fields(self, check_non_negative, non_negative)
         check_fields(self, check_int, ("blocked_steps", "replan_steps"), 1, 10_000)
 
 
@@ -105,6 +119,7 @@ class FollowerEscape:
         rows, cols = np.indices(self.shape)
         self._cells_xy = np.stack([(cols.ravel() + 0.5) * c, (rows.ravel() + 0.5) * c], axis=1)  # (H*W, 2)
         self._static_costs: np.ndarray | None = None
+        self._narrow: np.ndarray = np.zeros(self.shape, bool)  # (H, W) cells closer than gap_margin_m
         self.blocked_count = np.zeros(num_followers, int)
         self.escaping = np.zeros(num_followers, bool)
         self._since = np.zeros(num_followers, int)
@@ -128,11 +143,27 @@ class FollowerEscape:
             dist = self.field.query(self._cells_xy, centres)[0].min(axis=1).reshape(self.shape)
             costs = np.where(dist < cfg.inflate_m, cfg.band_cost, 1.0)
             costs[dist < cfg.hard_margin_m] = np.inf
+            self._narrow = dist < cfg.gap_margin_m
             if not self.field.is_dynamic:
                 self._static_costs = costs.copy()
         near_leader = np.hypot(*(self._cells_xy - leader_xy[None, :2]).T) < cfg.leader_radius_m
         costs[near_leader.reshape(self.shape)] = np.inf
         return costs
+
+    def _avoided(self, x: np.ndarray, j: int, near: np.ndarray | None) -> list[np.ndarray]:
+        """(H, W) masks of the cells follower ``j`` avoids, tried in turn: narrow gaps and the other followers,
+        narrow gaps only, nothing."""
+        narrow = self._narrow
+        if narrow.any():
+            exit_zone = np.hypot(*(self._cells_xy - x[j]).T) < self.config.exit_radius_m
+            narrow = narrow & ~exit_zone.reshape(self.shape)
+        tries = [narrow]
+        if near is not None:
+            others = near[:, np.arange(x.shape[0]) != j].any(axis=1).reshape(self.shape)
+            tries.insert(0, narrow | others)
+        if narrow.any():
+            tries.append(np.zeros(self.shape, bool))
+        return tries
 
     def _near_followers(self, followers_xy_m: np.ndarray) -> np.ndarray | None:
         """(H*W, F) bool: cell within ``follower_radius_m`` of each follower (None: off or one follower)."""
@@ -208,11 +239,10 @@ class FollowerEscape:
             near = self._near_followers(x)
             for j in np.flatnonzero(replan):
                 point = None
-                if near is not None:
-                    others = near[:, np.arange(x.shape[0]) != j].any(axis=1).reshape(self.shape)
-                    point = self._path_point(np.where(others, np.inf, grid), x[j], wanted[j])
-                if point is None:
-                    point = self._path_point(grid, x[j], wanted[j])
+                for blocked in self._avoided(x, j, near):
+                    point = self._path_point(np.where(blocked, np.inf, grid), x[j], wanted[j])
+                    if point is not None:
+                        break
                 if point is None:
                     self.escaping[j] = False
                 else:

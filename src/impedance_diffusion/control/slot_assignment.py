@@ -63,7 +63,10 @@ class SlotAssignmentConfig:
         leader_clearance_m: and this far from the goal (above the drones' separation from the leader).
         spacing_m: and this far from every other slot.
         cell_m: grid of the candidate spots and of the path lengths.
-        path_margin_m: grid cells closer than this to an obstacle are impassable for the path lengths.
+        path_margin_m: grid cells closer than this to an obstacle are impassable for the path lengths (about the
+            targets' safety clearance: a gap narrower than twice that holds a follower), except within
+            ``exit_radius_m`` of a follower, down to ``exit_margin_m`` (a follower in the band can leave it).
+        exit_radius_m, exit_margin_m: see ``path_margin_m``.
         reassign_s: the assignment is recomputed this often while a follower is away from its slot (0 = once).
         switch_gain: a new assignment is taken when its cost is below this fraction of the current one's.
         settled_m: a follower this close to its slot is in place (no reassignment is needed for it).
@@ -76,7 +79,9 @@ class SlotAssignmentConfig:
     leader_clearance_m: float = 0.36
     spacing_m: float = 0.25
     cell_m: float = 0.025
-    path_margin_m: float = 0.10
+    path_margin_m: float = 0.15
+    exit_radius_m: float = 0.20
+    exit_margin_m: float = 0.08
     reassign_s: float = 1.0
     switch_gain: float = 0.9
     settled_m: float = 0.15
@@ -91,6 +96,8 @@ class SlotAssignmentConfig:
             "leader_clearance_m",
             "spacing_m",
             "path_margin_m",
+            "exit_radius_m",
+            "exit_margin_m",
             "reassign_s",
         )
         check_fields(self, check_non_negative, non_negative)
@@ -178,7 +185,7 @@ def free_slots(
     """
     wanted = np.asarray(wanted_xy_m, float).reshape(-1, 2)
     goal = np.asarray(goal_xy_m, float).reshape(2)
-    reach = np.isfinite(grid.path_lengths_m(goal, grid.obstacle_m >= config.path_margin_m))
+    reach = np.isfinite(grid.path_lengths_m(goal, _passable(grid, config, goal[None, :])))
     static_ok = (
         (grid.obstacle_m >= config.clearance_m)
         & (grid.wall_m >= config.wall_clearance_m)
@@ -202,14 +209,24 @@ def free_slots(
     return out
 
 
+def _passable(grid: SlotGrid, config: SlotAssignmentConfig, points_xy_m: np.ndarray) -> np.ndarray:
+    """(H*W,) cells a path may cross: ``path_margin_m`` clear, or ``exit_margin_m`` within ``exit_radius_m`` of
+    one of the (K, 2) points (where a drone stands now)."""
+    passable = grid.obstacle_m >= config.path_margin_m
+    for p in np.asarray(points_xy_m, float).reshape(-1, 2):
+        near = np.hypot(*(grid.xy - p).T) < config.exit_radius_m
+        passable |= near & (grid.obstacle_m >= config.exit_margin_m)
+    return passable
+
+
 def assignment_costs_m2(
-    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, path_margin_m: float
+    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, config: SlotAssignmentConfig
 ) -> np.ndarray:
     """(F, K) squared grid path length from each follower to each slot (at least the straight distance)."""
     x = np.asarray(followers_xy_m, float).reshape(-1, 2)
     slots = np.asarray(slots_xy_m, float).reshape(-1, 2)
     cells = grid.index(x)
-    passable = grid.obstacle_m >= path_margin_m
+    passable = _passable(grid, config, x)
     passable[cells] = True  # a follower stands where it is
     cost = np.empty((x.shape[0], slots.shape[0]))
     for k, slot in enumerate(slots):
@@ -220,10 +237,10 @@ def assignment_costs_m2(
 
 
 def assign_slots(
-    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, path_margin_m: float
+    followers_xy_m: np.ndarray, slots_xy_m: np.ndarray, grid: SlotGrid, config: SlotAssignmentConfig
 ) -> np.ndarray:
     """(F,) slot index of each follower: Hungarian method on squared grid path lengths (module docstring)."""
-    return _hungarian(assignment_costs_m2(followers_xy_m, slots_xy_m, grid, path_margin_m))
+    return _hungarian(assignment_costs_m2(followers_xy_m, slots_xy_m, grid, config))
 
 
 def _hungarian(cost: np.ndarray) -> np.ndarray:
@@ -281,7 +298,7 @@ class SlotAssignment:
         if self.reassign_steps and self._steps % self.reassign_steps == 0:
             away = np.hypot(*(x - self.slots_xy_m).T) > self.config.settled_m
             if away.any():
-                cost = assignment_costs_m2(x, self.layout_xy_m, self._grid, self.config.path_margin_m)
+                cost = assignment_costs_m2(x, self.layout_xy_m, self._grid, self.config)
                 new = _hungarian(cost)
                 rows = np.arange(x.shape[0])
                 if cost[rows, new].sum() < self.config.switch_gain * cost[rows, self.assignment].sum():
@@ -295,6 +312,6 @@ class SlotAssignment:
         """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot."""
         grid = SlotGrid(self.field, centres, self.arena, self.config.cell_m)
         self.layout_xy_m = free_slots(wanted_xy_m, goal_xy_m, grid, self.config)
-        self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid, self.config.path_margin_m)
+        self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid, self.config)
         self._grid, self._steps = grid, 0
         return self.slots_xy_m.copy()
