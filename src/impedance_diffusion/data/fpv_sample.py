@@ -37,12 +37,13 @@ from impedance_diffusion.validation import (
     check_range,
 )
 from impedance_diffusion.world.augment import AugmentConfig
-from impedance_diffusion.world.camera import OrthoTopCamera, pixel_grid
+from impedance_diffusion.world.camera import pixel_grid
 from impedance_diffusion.world.fpv_camera import FPVCamera
 from impedance_diffusion.world.fpv_render import FLOOR_ID, FPVRenderConfig, FPVScene, render_fpv
 from impedance_diffusion.world.polyline import chaikin_smooth, cumulative_length, resample_by_spacing
 from impedance_diffusion.world.render import occupancy_grid
 from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera
 
 #: Bumped whenever a change to the generator changes the samples a seed produces.
 FPV_GENERATOR_VERSION = 1
@@ -130,7 +131,7 @@ class FPVSample:
 def _world_path(scene: Scenario, config: FPVSampleConfig) -> np.ndarray | None:
     """The smoothed A* path (M, 2) in metres from start to goal on a top-view grid, or None."""
     r = config.planning_resolution_px
-    camera = OrthoTopCamera(scene.arena.width_m, scene.arena.height_m, r, r)
+    camera = scenario_camera(scene, r)
     occupancy = occupancy_grid(scene, camera, config.inflate_m)
     ends = np.rint(camera.metres_to_pixels(np.array([scene.start_m, scene.goal_m]))).astype(int)
     cells = [(int(v), int(u)) for u, v in ends]

@@ -20,9 +20,9 @@ from impedance_diffusion.scenes.rooms import generate_one_door_room_scene
 from impedance_diffusion.scenes.speckle import generate_speckle_scene
 from impedance_diffusion.scenes.walled_off import generate_walled_off_scene
 from impedance_diffusion.world.augment import AugmentConfig, jitter_camera
-from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
 from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera
 
 #: Bumped whenever a change to the generator changes the samples a seed produces.
 GENERATOR_VERSION = 1
@@ -155,7 +155,7 @@ def make_topview_sample(
             scene = HARD_SCENE_GENERATORS[kind](rng, config.inflate_m)
         if scene is None:
             continue
-        camera = OrthoTopCamera(scene.arena.width_m, scene.arena.height_m, r, r)
+        camera = scenario_camera(scene, r)
         augmented = rng.random() < config.augment_fraction
         if augmented:
             camera = jitter_camera(camera, config.augment, rng)

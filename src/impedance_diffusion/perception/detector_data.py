@@ -26,10 +26,11 @@ from impedance_diffusion.perception.detector_model import DETECTOR_CLASSES
 from impedance_diffusion.scenes.arena import ArenaSceneConfig, generate_arena_scene
 from impedance_diffusion.scenes.floorplan import FloorPlanConfig, generate_floorplan_scene
 from impedance_diffusion.world.augment import AugmentConfig, jitter_camera
-from impedance_diffusion.world.camera import Camera, HomographyCamera, OrthoTopCamera
+from impedance_diffusion.world.camera import Camera, HomographyCamera
 from impedance_diffusion.world.palette import FLOOR_RGB
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario import Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera
 
 _MIN_FLOOR_CONTRAST = (
     90.0  # random obstacle colours stay at least this far (RGB distance) from every floor colour
@@ -190,7 +191,7 @@ def render_sample(
         )
         scenario = replace(scenario, obstacles=obstacles)
     size = config.image_size_px
-    camera: Camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, size, size)
+    camera: Camera = scenario_camera(scenario, size)
     augment = config.augment if rng.random() < config.augment_prob else None
     if augment is not None:
         camera = jitter_camera(camera, augment, rng)

@@ -23,8 +23,8 @@ from impedance_diffusion.errors import field_error
 from impedance_diffusion.perception.detector_data import DetectorDataConfig, ground_truth, render_sample
 from impedance_diffusion.perception.detector_model import DETECTOR_CLASSES
 from impedance_diffusion.perception.embedded import EmbeddedReader
-from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import render_topview
+from impedance_diffusion.world.scenario_camera import scenario_camera
 from impedance_diffusion.world.scenario_io import load_scenario
 
 logger = logging.getLogger(__name__)
@@ -254,7 +254,7 @@ def check_scenarios(
     checks = []
     for path in paths:
         scenario = load_scenario(path)
-        camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, image_size_px, image_size_px)
+        camera = scenario_camera(scenario, image_size_px)
         image = render_topview(scenario, camera)
         gt_cls, _, gt_m, _ = ground_truth(scenario, camera)
         det = reader.detect([image])[0]

@@ -10,6 +10,7 @@ from scipy.ndimage import label
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid
 from impedance_diffusion.world.scenario import Motion, Obstacle, Scenario
+from impedance_diffusion.world.scenario_camera import scenario_camera
 
 OBSTACLE_CLASSES: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human")
 
@@ -82,7 +83,7 @@ def free_components(
     scenario: Scenario, resolution_px: int, inflate_m: float
 ) -> tuple[np.ndarray, OrthoTopCamera]:
     """Label free space (4-connected, which is exactly what 8-connected A* without corner cutting can reach)."""
-    camera = OrthoTopCamera(scenario.arena.width_m, scenario.arena.height_m, resolution_px, resolution_px)
+    camera = scenario_camera(scenario, resolution_px)
     blocked = occupancy_grid(scenario, camera, inflate_m)
     labels, _ = label(~blocked)
     return labels, camera
