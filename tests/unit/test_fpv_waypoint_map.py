@@ -17,6 +17,7 @@ from impedance_diffusion.planning.fpv import (
     TwoStageFPVPlanner,
     fpv_leg_sampler,
 )
+from impedance_diffusion.planning.fpv.config import FPV_DDIM_STEPS
 from impedance_diffusion.planning.fpv.floor_map import FloorMap
 from impedance_diffusion.planning.fpv.waypoint import (
     choose_target,
@@ -149,9 +150,9 @@ def test_the_goal_disc_frees_floor_next_to_the_goal_but_never_a_non_floor_pixel(
 def test_fpv_leg_sampler_defaults_and_what_the_caller_chose():
     ckpt = SamplerConfig(scheduler="ddim", num_steps=10, num_candidates=2)
     legs = fpv_leg_sampler(ckpt)
-    assert (legs.num_steps, legs.num_candidates, legs.seed) == (6, 1, ckpt.seed)
+    assert (legs.num_steps, legs.num_candidates, legs.seed) == (FPV_DDIM_STEPS, 1, ckpt.seed)
     assert fpv_leg_sampler(ckpt, steps_given=True, candidates_given=True) == ckpt
-    assert fpv_leg_sampler(SamplerConfig(scheduler="ddim", num_steps=4)).num_steps == 4  # never more steps
+    assert fpv_leg_sampler(SamplerConfig(scheduler="ddim", num_steps=2)).num_steps == 2  # never more steps
     ddpm = SamplerConfig(scheduler="ddpm", num_steps=100, num_candidates=2)
     assert fpv_leg_sampler(ddpm).num_steps == 100
 

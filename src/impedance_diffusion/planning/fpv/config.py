@@ -26,9 +26,11 @@ FPV_CHECKPOINT_NAME = "fpv"
 WAYPOINT_COSTS = ("map", "straight")
 
 
-#: Denoising steps of an FPV leg where none are asked for (DDIM): on the paper scenarios 6 steps gave the
-#: same valid plans as the checkpoint's 10 at 0.6 of the time (docs/benchmarks.md, Diffusion Planner 2).
-FPV_DDIM_STEPS = 6
+#: Denoising steps of an FPV leg where none are asked for (DDIM): on the paper scenarios and the first 40 test
+#: scenes 4, 5, 6, 8 and 10 steps gave the same valid plans and collision ratios (docs/benchmarks.md, Diffusion
+#: Planner 2); 4 takes 0.6 of the time of 6 and 0.35 of 10. Re-measure with ``scripts/bench_fpv.py`` when a new
+#: FPV checkpoint is shipped.
+FPV_DDIM_STEPS = 4
 #: Candidates of an FPV leg's first round where none are asked for: one, and one more per round only while
 #: none is valid (the leg planner's adaptive rounds, up to ``ValidityConfig.max_candidates``).
 FPV_FIRST_CANDIDATES = 1
