@@ -3,6 +3,7 @@
 - :mod:`.config`: :class:`FPVPlannerConfig` and the default checkpoint folder;
 - :mod:`.views`: the :class:`ViewSource` seam (simulator renders, live cameras);
 - :mod:`.waypoint`: what a view tells the planner (free floor, occupancy) and the waypoint rule;
+- :mod:`.floor_map`: the top-down map of the views so far and its cost-to-go (the waypoint rule's default);
 - :mod:`.stitch`: back-projecting legs and joining them in the world frame;
 - :mod:`.planner`: :class:`TwoStageFPVPlanner`;
 - :mod:`.cross_modal`: the paper's cross-modal mode on a top-view image (:class:`CrossModalFPVPlanner`).

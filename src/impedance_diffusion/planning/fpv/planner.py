@@ -1,8 +1,12 @@
 """TwoStageFPVPlanner: the paper's Diffusion Planner 2, FPV legs chained start -> waypoint(s) -> goal.
 
-Stage ``k``: the drone's camera at the current point, facing the goal, gives a view (from a
-:class:`~impedance_diffusion.planning.fpv.views.ViewSource`); the leg's target is the goal when it is visible,
-else an intermediate waypoint chosen automatically (:func:`~impedance_diffusion.planning.fpv.waypoint.choose_target`);
+Stage ``k``: the drone's camera at the current point, facing the goal (or, where a seen obstacle stands on the
+straight line to it, along the way round it on the map of the views so far,
+:mod:`~impedance_diffusion.planning.fpv.floor_map`), gives a view (from a
+:class:`~impedance_diffusion.planning.fpv.views.ViewSource`); the leg's target is the goal when it is visible and
+reachable in the view, else an intermediate waypoint chosen automatically
+(:func:`~impedance_diffusion.planning.fpv.waypoint.choose_target`); a view with no waypoint makes the drone look
+round (``look_around_deg``);
 the FPV diffusion model plans the leg in the view's pixels (start blob at the bottom centre) and the leg is
 back-projected to the floor. The next stage starts at the waypoint. The legs are stitched in the world frame
 (:func:`~impedance_diffusion.planning.fpv.stitch.stitch_legs`), at most ``max_stages`` of them.

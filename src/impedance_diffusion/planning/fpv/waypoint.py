@@ -3,14 +3,21 @@
 Everything here uses only what the drone knows: the view (image, floor mask, depth), its own camera pose and
 the goal's position in metres. Obstacles outside the view are unknown.
 
-The **waypoint rule** (when the goal is not visible): among the *free* visible floor pixels -- floor whose
-floor point keeps ``waypoint_clearance_m`` from every visible floor edge, at most ``max_waypoint_range_m``
-from the drone, ``edge_margin_px`` inside the left, right and top image edges, and connected through free
-floor to the bottom rows of the view (where the drone enters it) -- pick the one with the smallest
-cost-to-go, the straight-line distance from its floor point to the goal (the only cost-to-go the drone can
-know without a map). Ties go to the pixel nearest the image centre column. When no pixel qualifies (a drone
-that starts next to an obstacle), the clearance is lowered in steps down to ``occupancy_inflate_m``. The
-waypoint must bring the drone ``min_progress_m`` closer to the goal, else the stage fails.
+The **target**: the goal when it is visible (in the view with the margin, not occluded) and its pixel is
+4-connected to the start blob through free cells of the leg's occupancy estimate; else the waypoint rule's point
+(a visible goal cut off in this view keeps being the target only when no waypoint makes progress).
+
+The **waypoint rule**: among the *free* visible floor pixels -- floor whose floor point keeps
+``waypoint_clearance_m`` from every visible floor edge, at most ``max_waypoint_range_m`` from the drone,
+``edge_margin_px`` inside the left, right and top image edges, and connected through free floor to the bottom rows
+of the view (where the drone enters it) -- pick the one with the smallest cost-to-go. With a
+:class:`~impedance_diffusion.planning.fpv.floor_map.FloorMap` of the views so far (``waypoint_cost="map"``) the
+cost-to-go is the straight-line distance to the goal where no seen obstacle stands on that line, else the way
+round the seen obstacles (pixels the seen obstacles cut off from the goal are dropped); without one
+(``"straight"``) it is the straight-line distance. Ties go to the pixel nearest the image centre column. When no
+pixel qualifies (a drone that starts next to an obstacle), the clearance is lowered in steps down to
+``occupancy_inflate_m``. The waypoint must lower the drone's own cost-to-go by ``min_progress_m``, else the stage
+finds no waypoint.
 
 A *visible floor edge* is a floor pixel with a 4-neighbour that is not floor: the foot of an obstacle, a wall,
 or floor hidden behind something. Image borders are not edges.
