@@ -8,7 +8,8 @@ set to each value (campaign settings: 0.5 mm pose noise, 3 cm start jitter, 40 s
 ``default_rng([seed, scenario, run])``, the followers spread evenly on their circle), on A* plans (planned once
 per scene). Success is the flight's own verdict (the whole swarm in place). Reports, per follower count, the
 successes (all scenes and the static ones), the contacts (all and drone-drone), the smallest centre distance
-between two drones and why the drones that did not arrive failed. ``--set SECTION.FIELD=VALUE`` overrides a
+between two drones, why the drones that did not arrive failed and the per-class speeds near obstacles (in
+transit and over all samples, see ``flight.metrics``). ``--set SECTION.FIELD=VALUE`` overrides a
 field of a section of the controller config (e.g. ``escape.stuck_m=0``) for a comparison.
 """
 
@@ -49,6 +50,8 @@ def flight_record(name: str, dynamic: bool, followers: int, run: int, m: dict, w
             for d in m["failed_drones"]
         ],
         "follower_speed_near_m_s": m["follower_speed_near_m_s"],
+        "follower_speed_near_all_m_s": m.get("follower_speed_near_all_m_s"),
+        "leader_speed_near_m_s": m["leader_speed_near_m_s"],
         "wall_s": wall_s,
     }
 
@@ -67,7 +70,20 @@ def summary_row(followers: int, rows: list[dict]) -> dict:
         "min_inter_drone_m": min((r["min_inter_drone_m"] for r in rows), default=None),
         "drone_reasons": dict(Counter(d["reason"] for r in rows for d in r["failed"])),
         "failed_scenes": sorted(r["scenario"] for r in rows if not r["success"]),
+        "follower_speed_near_m_s": class_means(rows, "follower_speed_near_m_s"),
+        "follower_speed_near_all_m_s": class_means(rows, "follower_speed_near_all_m_s"),
+        "leader_speed_near_m_s": class_means(rows, "leader_speed_near_m_s"),
     }
+
+
+def class_means(rows: list[dict], key: str) -> dict[str, float]:
+    """Mean over the flights of a per-class value (flights where the class never came into play left out)."""
+    values: dict[str, list[float]] = {}
+    for r in rows:
+        for cls, v in (r.get(key) or {}).items():
+            if v is not None:
+                values.setdefault(cls, []).append(float(v))
+    return {cls: round(float(np.mean(v)), 3) for cls, v in sorted(values.items())}
 
 
 def with_overrides(controller: ControllerConfig, items: list[str]) -> ControllerConfig:
