@@ -40,7 +40,11 @@ from impedance_diffusion.errors import ImpedanceDiffusionError
 from impedance_diffusion.evaluation.campaign import CampaignConfig
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.perception.embedded import EmbeddedReader
-from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
+from impedance_diffusion.planning.scenario_planning import (
+    ScenarioAStarPlanner,
+    plan_on_scenario,
+    replan_on_snapshot,
+)
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.semantics.tracker import PerceivedPoseStream, PerceivedWorldTracker
 from impedance_diffusion.semantics.world import ClassNameResolver, PerceptionConfig, perceive_world
@@ -182,6 +186,7 @@ def main(argv: list[str] | None = None) -> int:
                     rng=rng,
                     perceived_obstacles=world.obstacles,
                     perceived_positions=stream,
+                    replanner=replan_on_snapshot,
                 )
                 runs.append(
                     {
