@@ -223,7 +223,7 @@ def test_campaign_from_index_writes_summary_and_report(tmp_path):
     assert summary["runs"] == 4 and summary["successes"] == 4 and summary["collisions"] == 0
     assert summary["success_rate_by_type"] == {"E0": 1.0, "E1": 1.0}
     assert [r["seed"] for r in summary["per_run"]] == [[3, 0, 0], [3, 0, 1], [3, 1, 0], [3, 1, 1]]
-    assert "human" in summary["follower_speed_near_m_s"]
+    assert "human" in summary["follower_speed_near_all_m_s"]  # near the human only at the goal
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["runs"] == 4
     report = (out / "report.md").read_text()
