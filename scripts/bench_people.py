@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--planners", nargs="+", default=["astar", "diffusion"])
+    parser.add_argument("--scenarios", nargs="*", default=None, help="only these configurations (e.g. E7_B)")
     parser.add_argument("--out", default=None, help="write the per-run records and summary as JSON")
     parser.add_argument(
         "--people",
@@ -98,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
+    seed_index = {e.scenario.name: i for i, e in enumerate(entries)}  # a configuration's seeds, filtered or not
+    if args.scenarios:
+        entries = [e for e in entries if e.scenario.name in args.scenarios]
     table = default_parameter_table()
     campaign = CampaignConfig()
     people = campaign.flight.controller.people
@@ -127,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{planner_name} plan {e.scenario.name}: {time.perf_counter() - t0:.2f} s", file=sys.stderr)
         for speed in args.speeds:
             rows = []
-            for i, e in enumerate(entries):
+            for e in entries:
+                i = seed_index[e.scenario.name]
                 scenario = with_walking_speed(e.scenario, speed)
                 for k in range(args.runs):
                     rng = np.random.default_rng([args.seed, i, k])

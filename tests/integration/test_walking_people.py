@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,3 +162,50 @@ def test_the_simulator_walks_people_on_their_schedule():
     }
     for t, xy in expected.items():
         np.testing.assert_allclose(seen[t], xy, atol=1e-6, err_msg=f"t={t}")
+
+
+#: The diffusion planner's plan of E7_B (recorded): it passes 0.2 m beside the chair's top edge.
+E7_B_DIFFUSION_PATH = [
+    [0.7, 1.75], [0.803, 1.773], [0.909, 1.777], [1.015, 1.789], [1.117, 1.819], [1.216, 1.859],
+    [1.313, 1.903], [1.404, 1.958], [1.496, 2.013], [1.596, 2.047], [1.703, 2.051], [1.809, 2.051],
+    [1.913, 2.029], [2.007, 1.979], [2.094, 1.918], [2.179, 1.853], [2.275, 1.808], [2.377, 1.778],
+    [2.484, 1.777], [2.591, 1.777], [2.697, 1.773], [2.8, 1.75],
+]  # fmt: skip
+
+
+def test_a_leader_yielding_beside_a_chair_never_touches_it():
+    """E7_B with the walker at 1.0 m/s: the leader yields to the walker (who turns back at the lane's end)
+    right past the chair's corner at 0.75 m/s; its yields keep their stopping trajectories clear of the chair
+    (before, its momentum carried it onto the chair in this run)."""
+    from impedance_diffusion.evaluation.campaign import CampaignConfig
+    from impedance_diffusion.world.scenario_io import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "e7_b.yaml")
+    sc = replace(
+        sc,
+        obstacles=tuple(
+            o if o.motion is None else replace(o, motion=replace(o.motion, speed_m_s=1.0))
+            for o in sc.obstacles
+        ),
+    )
+    campaign = CampaignConfig()
+    cfg = replace(
+        campaign.flight,
+        start_jitter_m=campaign.start_jitter_m,
+        simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
+        write_plots=False,
+        write_animation=False,
+    )
+    result = fly(
+        sc,
+        np.array(E7_B_DIFFUSION_PATH),
+        default_parameter_table(),
+        cfg,
+        rng=np.random.default_rng([0, 1, 1]),
+    )
+    assert result.collisions == []
+    field = ObstacleField(sc.obstacles)
+    gap = distances_over_time(result.log, field) - cfg.simulator.drone_radius_m
+    chair = field.kinds.index("chair")
+    assert gap[:, :, chair].min() > 0.05
+    assert result.success

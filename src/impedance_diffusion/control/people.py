@@ -32,6 +32,7 @@ Everything here is a pure function of arrays except :class:`PeopleTracker`, whic
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +83,10 @@ class PeopleConfig:
         static_clearance_min_m: when no yield candidate is safe from the walkers with ``static_clearance_m``
             (a drone caught between a person's path and a chair), the candidates are checked again with this
             smaller clearance: a drone comes closer to a static obstacle rather than meet a person.
+        yield_accel_m_s2: acceleration a drone is assumed to change its velocity with when a yield candidate
+            is checked against the static obstacles along its stopping trajectory (from the drone's measured
+            velocity to the candidate, held ``static_horizon_s``, then braked to rest; see
+            :func:`stopping_trajectories_m`).
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
             (:mod:`~impedance_diffusion.control.lane_slots`).
     """
@@ -103,6 +108,7 @@ class PeopleConfig:
     static_clearance_m: float = 0.15
     static_horizon_s: float = 0.5
     static_clearance_min_m: float = 0.08
+    yield_accel_m_s2: float = 2.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
 
     def __post_init__(self) -> None:
@@ -121,6 +127,7 @@ class PeopleConfig:
             "static_clearance_m",
             "static_horizon_s",
             "static_clearance_min_m",
+            "yield_accel_m_s2",
         )
         check_fields(self, check_positive, positive)
         check_fields(self, check_range, ("velocity_smoothing",), 0.0, 1.0)
@@ -296,6 +303,8 @@ def choose_safe_velocity(
     static_dist_m: np.ndarray | None = None,
     static_normal: np.ndarray | None = None,
     max_speed_m_s: float | None = None,
+    static_gap_m: Callable[[np.ndarray], np.ndarray] | None = None,
+    drone_vel_m_s: np.ndarray | None = None,
 ) -> tuple[np.ndarray, bool]:
     """The yield decision for one drone: the desired (2,) velocity if safe, else the best safe candidate.
 
@@ -316,6 +325,14 @@ def choose_safe_velocity(
             of them in ``static_horizon_s`` is refused (the desired velocity is the planner's business).
         max_speed_m_s: candidates other than the desired one are scaled down to this speed before the check
             (the speed they will actually be flown at).
+        static_gap_m: maps (N, 2) points to their (N,) smallest surface distance from the static obstacles.
+            When given (with ``drone_vel_m_s``), it replaces the tangent-line check: a candidate is refused
+            when its stopping trajectory from the first point (:func:`stopping_trajectories_m`: the drone's
+            momentum, the candidate held ``static_horizon_s``, braking to rest) comes within
+            ``static_clearance_m`` of a static obstacle (or closer than the drone is now); the desired
+            velocity gets no exemption, and with no candidate left the one with the largest smaller margin
+            (walkers, static obstacles) is taken.
+        drone_vel_m_s: (2,) the drone's measured velocity.
 
     Returns:
         ``(velocity, yielded)``: the chosen (2,) velocity and whether it differs from the desired one.
@@ -347,6 +364,8 @@ def choose_safe_velocity(
     safe = margin >= 0.0
     if safe[0]:
         return desired.copy(), False
+    if static_gap_m is not None and drone_vel_m_s is not None:
+        return _static_trajectory_choice(points[0], desired, cands, margin, static_gap_m, drone_vel_m_s, config)
     if static_dist_m is not None and np.asarray(static_dist_m).size:
         d = np.asarray(static_dist_m, float).reshape(-1)
         ahead = (
@@ -365,6 +384,77 @@ def choose_safe_velocity(
     else:
         k = int(np.argmax(margin))
     return cands[k].copy(), True
+
+
+def stopping_trajectories_m(
+    xy_m: np.ndarray,
+    vel_m_s: np.ndarray,
+    candidates_m_s: np.ndarray,
+    accel_m_s2: float,
+    hold_s: float,
+    samples: int = 9,
+) -> np.ndarray:
+    """Where a drone goes when it switches to each candidate velocity and then has to stop.
+
+    The velocity changes from ``vel_m_s`` to the candidate at ``accel_m_s2`` (a straight line in velocity),
+    is held for ``hold_s``, then the drone brakes to rest at ``accel_m_s2``; each trajectory is sampled at
+    ``samples`` evenly spaced times from now to rest.
+
+    Args:
+        xy_m: (2,) the drone's position; vel_m_s: (2,) its velocity.
+        candidates_m_s: (K, 2) candidate velocities.
+        accel_m_s2: acceleration and deceleration.
+        hold_s: how long each candidate is held.
+        samples: S.
+
+    Returns:
+        (K, S, 2) positions.
+    """
+    x = np.asarray(xy_m, float)[:2]
+    v0 = np.asarray(vel_m_s, float)[:2]
+    vc = np.asarray(candidates_m_s, float).reshape(-1, 2)
+    dv = vc - v0
+    ndv = np.hypot(dv[:, 0], dv[:, 1])
+    tau = ndv / accel_m_s2  # (K,) time to reach the candidate
+    acc = dv / np.maximum(ndv, 1e-9)[:, None] * accel_m_s2
+    speed = np.hypot(vc[:, 0], vc[:, 1])
+    t_brake = speed / accel_m_s2
+    dec = vc / np.maximum(speed, 1e-9)[:, None] * accel_m_s2
+    t = np.linspace(0.0, 1.0, samples)[None, :] * (tau + hold_s + t_brake)[:, None]  # (K, S)
+    t1 = np.minimum(t, tau[:, None])[..., None]
+    ramp = v0 * t1 + 0.5 * acc[:, None, :] * t1**2
+    t2 = np.clip(t - tau[:, None], 0.0, hold_s)[..., None]
+    t3 = np.clip(t - tau[:, None] - hold_s, 0.0, t_brake[:, None])[..., None]
+    brake = vc[:, None, :] * t3 - 0.5 * dec[:, None, :] * t3**2
+    return x + ramp + vc[:, None, :] * t2 + brake
+
+
+def _static_trajectory_choice(
+    xy_m: np.ndarray,
+    desired_m_s: np.ndarray,
+    cands: np.ndarray,
+    walker_margin_m: np.ndarray,
+    static_gap_m: Callable[[np.ndarray], np.ndarray],
+    drone_vel_m_s: np.ndarray,
+    config: PeopleConfig,
+) -> tuple[np.ndarray, bool]:
+    """The yield among ``cands`` (K, 2) whose stopping trajectories keep clear of the static obstacles.
+
+    See :func:`choose_safe_velocity` (``static_gap_m``); ``walker_margin_m``: (K,) predicted separation
+    excess from the walkers (>= 0: safe).
+    """
+    traj = stopping_trajectories_m(xy_m, drone_vel_m_s, cands, config.yield_accel_m_s2, config.static_horizon_s)
+    gap = np.asarray(static_gap_m(traj.reshape(-1, 2)), float).reshape(traj.shape[:2]).min(axis=1)  # (K,)
+    now = float(np.asarray(static_gap_m(np.asarray(xy_m, float)[None, :2]), float).reshape(-1)[0])
+    safe = walker_margin_m >= 0.0
+    cost = np.hypot(cands[:, 0] - desired_m_s[0], cands[:, 1] - desired_m_s[1])
+    for clearance in (config.static_clearance_m, config.static_clearance_min_m):
+        ok = safe & (gap >= min(clearance, now) - 1e-6)
+        if ok.any():
+            k = int(np.argmin(np.where(ok, cost, np.inf)))
+            return cands[k].copy(), True
+    least_bad = np.minimum(walker_margin_m, gap - config.static_clearance_min_m)
+    return cands[int(np.argmax(least_bad))].copy(), True
 
 
 def speed_cap_m_s(
