@@ -447,6 +447,18 @@ class SwarmController:
             return None
         return np.asarray(centres, float)[moving], vel[moving], self._radius[moving]
 
+    def _static_gap(self, centres: np.ndarray):
+        """Callable: (N, 2) points -> (N,) smallest surface distance from the obstacles not walking now (the
+        yield's stopping-trajectory check, ``control.people.choose_safe_velocity``)."""
+        still = ~self._walking
+
+        def gap(points_m: np.ndarray) -> np.ndarray:
+            if not still.any():
+                return np.full(len(points_m), np.inf)
+            return self.field.query(points_m, centres)[0][:, still].min(axis=1)
+
+        return gap
+
     def _speed_caps(self, dist: np.ndarray) -> np.ndarray:
         """(D,) speed allowed to each drone by the per-class limits (inf: none), from (D, O) distances."""
         people = self.config.people
@@ -477,12 +489,14 @@ class SwarmController:
         caps: np.ndarray,
         dist: np.ndarray,
         normal: np.ndarray,
+        centres: np.ndarray,
     ) -> np.ndarray:
         """Follower targets after the yield check against walkers and the per-class speed caps (F, 2)."""
         people = self.config.people
         lead = people.follower_lead_s
         out = np.asarray(xy, float).copy()
         if walkers is not None:
+            static_gap = self._static_gap(centres)
             for j in range(self.num_followers):
                 x = pos[1 + j, :2]
                 braking = x + vel[1 + j, :2] * 0.25
@@ -494,6 +508,8 @@ class SwarmController:
                     static_dist_m=dist[j][~self._walking],
                     static_normal=normal[j][~self._walking],
                     max_speed_m_s=self._yield_cap(float(caps[j])),
+                    static_gap_m=static_gap,
+                    drone_vel_m_s=vel[1 + j, :2],
                 )
                 self.yielding[1 + j] = yielded
                 out[j] = x + v * lead
@@ -608,6 +624,8 @@ class SwarmController:
                 static_dist_m=dist[0][~self._walking],
                 static_normal=normal[0][~self._walking],
                 max_speed_m_s=self._yield_cap(swarm_cap),
+                static_gap_m=self._static_gap(centres),
+                drone_vel_m_s=np.asarray(state.vel_m_s, float)[0, :2],
             )
         self.yielding[0] = yielded
         sp_xy = self.leader.update(
@@ -667,7 +685,7 @@ class SwarmController:
                 xy = self._safe_targets(detour, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
         if walkers is not None or np.isfinite(caps[1:]).any():  # people layer, then obstacle clearance again
             xy = self._people_filter(
-                xy, pos, np.asarray(state.vel_m_s, float), walkers, caps[1:], dist[2:], normal[2:]
+                xy, pos, np.asarray(state.vel_m_s, float), walkers, caps[1:], dist[2:], normal[2:], centres
             )
             xy = self._safe_targets(xy, pos, sp_xy, f_dist, f_normal, centres, pair_sep)  # drones, obstacles
         targets[:, :2] = xy
