@@ -327,7 +327,7 @@ def choose_safe_velocity(
             (the speed they will actually be flown at).
         static_gap_m: maps (N, 2) points to their (N,) smallest surface distance from the static obstacles.
             When given (with ``drone_vel_m_s``), it replaces the tangent-line check: a candidate is refused
-            when its stopping trajectory from the first point (:func:`stopping_trajectories_m`: the drone's
+            when its stopping trajectory from any of the points (:func:`stopping_trajectories_m`: the drone's
             momentum, the candidate held ``static_horizon_s``, braking to rest) comes within
             ``static_clearance_m`` of a static obstacle (or closer than the drone is now); the desired
             velocity gets no exemption, and with no candidate left the one with the largest smaller margin
@@ -365,7 +365,7 @@ def choose_safe_velocity(
     if safe[0]:
         return desired.copy(), False
     if static_gap_m is not None and drone_vel_m_s is not None:
-        return _static_trajectory_choice(points[0], desired, cands, margin, static_gap_m, drone_vel_m_s, config)
+        return _static_trajectory_choice(points, desired, cands, margin, static_gap_m, drone_vel_m_s, config)
     if static_dist_m is not None and np.asarray(static_dist_m).size:
         d = np.asarray(static_dist_m, float).reshape(-1)
         ahead = (
@@ -440,20 +440,28 @@ def _static_trajectory_choice(
 ) -> tuple[np.ndarray, bool]:
     """The yield among ``cands`` (K, 2) whose stopping trajectories keep clear of the static obstacles.
 
-    See :func:`choose_safe_velocity` (``static_gap_m``); ``walker_margin_m``: (K,) predicted separation
-    excess from the walkers (>= 0: safe).
+    See :func:`choose_safe_velocity` (``static_gap_m``): the trajectories start from each of the (E, 2)
+    points ``xy_m`` (the drone, its reference, its braking point) with the drone's velocity, and each must
+    keep the clearance (or the point's present gap, if smaller). ``walker_margin_m``: (K,) predicted
+    separation excess from the walkers (>= 0: safe).
     """
-    traj = stopping_trajectories_m(xy_m, drone_vel_m_s, cands, config.yield_accel_m_s2, config.static_horizon_s)
-    gap = np.asarray(static_gap_m(traj.reshape(-1, 2)), float).reshape(traj.shape[:2]).min(axis=1)  # (K,)
-    now = float(np.asarray(static_gap_m(np.asarray(xy_m, float)[None, :2]), float).reshape(-1)[0])
+    points = np.asarray(xy_m, float).reshape(-1, 2)
+    hold = config.static_horizon_s
+    traj = np.stack(
+        [stopping_trajectories_m(p, drone_vel_m_s, cands, config.yield_accel_m_s2, hold) for p in points]
+    )  # (E, K, S, 2)
+    gap = np.asarray(static_gap_m(traj.reshape(-1, 2)), float).reshape(traj.shape[:3]).min(axis=2)  # (E, K)
+    now = np.asarray(static_gap_m(points), float).reshape(-1, 1)  # (E, 1)
     safe = walker_margin_m >= 0.0
     cost = np.hypot(cands[:, 0] - desired_m_s[0], cands[:, 1] - desired_m_s[1])
     for clearance in (config.static_clearance_m, config.static_clearance_min_m):
-        ok = safe & (gap >= min(clearance, now) - 1e-6)
+        ok = safe & (gap >= np.minimum(clearance, now) - 1e-6).all(axis=0)
         if ok.any():
             k = int(np.argmin(np.where(ok, cost, np.inf)))
             return cands[k].copy(), True
-    least_bad = np.minimum(walker_margin_m, gap - config.static_clearance_min_m)
+    least_bad = np.minimum(
+        walker_margin_m, (gap - np.minimum(config.static_clearance_min_m, now)).min(axis=0)
+    )
     return cands[int(np.argmax(least_bad))].copy(), True
 
 
