@@ -447,6 +447,24 @@ class SwarmController:
             return None
         return np.asarray(centres, float)[moving], vel[moving], self._radius[moving]
 
+    def _reference_clear(self, xy: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        """(2,) the leader's setpoint pushed out to ``people.static_clearance_m`` from the obstacles not walking
+        now (a few passes along the outward normal of the nearest); the reference follows it."""
+        still = ~self._walking
+        if not still.any():
+            return xy
+        clearance = self.config.people.static_clearance_m
+        out = np.asarray(xy, float)[:2].copy()
+        for _ in range(4):
+            d, n = self.field.query(out[None], centres)
+            d, n = d[0][still], n[0][still]
+            k = int(np.argmin(d))
+            if d[k] >= clearance:
+                break
+            out = out + (clearance - d[k]) * n[k]
+        self.leader.reference_m = out.copy()
+        return out
+
     def _static_gap(self, centres: np.ndarray):
         """Callable: (N, 2) points -> (N,) smallest surface distance from the obstacles not walking now (the
         yield's stopping-trajectory check, ``control.people.choose_safe_velocity``)."""
@@ -631,6 +649,8 @@ class SwarmController:
         sp_xy = self.leader.update(
             leader[:2], desired, self._yield_cap(swarm_cap) if yielded else swarm_cap, yielding=yielded
         )
+        if yielded:  # a yield's setpoint keeps clear of the static obstacles (the drone follows it)
+            sp_xy = self._reference_clear(sp_xy, centres)
         goal_reached = bool(np.hypot(leader[0] - goal[0], leader[1] - goal[1]) <= cfg.apf.goal_tolerance_m)
         leader_sp = np.array([sp_xy[0], sp_xy[1], self.altitude_m])
 
