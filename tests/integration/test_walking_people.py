@@ -173,10 +173,12 @@ E7_B_DIFFUSION_PATH = [
 ]  # fmt: skip
 
 
-def test_a_leader_yielding_beside_a_chair_never_touches_it():
-    """E7_B with the walker at 1.0 m/s: the leader yields to the walker (who turns back at the lane's end)
-    right past the chair's corner at 0.75 m/s; its yields keep their stopping trajectories clear of the chair
-    (before, its momentum carried it onto the chair in this run)."""
+@pytest.mark.parametrize(("planner", "speed_m_s", "run"), [("diffusion", 1.0, 1), ("astar", 0.7, 2)])
+def test_a_leader_yielding_beside_a_chair_never_touches_it(planner, speed_m_s, run):
+    """E7_B: the leader yields to the walker (who turns back at the lane's end) right past the chair's corner;
+    its yields keep their stopping trajectories clear of the chair (the diffusion case: before, its momentum
+    carried it onto the chair) and its setpoint out of the chair's clearance (the A* case: before, it
+    followed a reference inside the chair along the chair's side)."""
     from impedance_diffusion.evaluation.campaign import CampaignConfig
     from impedance_diffusion.world.scenario_io import load_scenario
 
@@ -184,7 +186,7 @@ def test_a_leader_yielding_beside_a_chair_never_touches_it():
     sc = replace(
         sc,
         obstacles=tuple(
-            o if o.motion is None else replace(o, motion=replace(o.motion, speed_m_s=1.0))
+            o if o.motion is None else replace(o, motion=replace(o.motion, speed_m_s=speed_m_s))
             for o in sc.obstacles
         ),
     )
@@ -196,13 +198,13 @@ def test_a_leader_yielding_beside_a_chair_never_touches_it():
         write_plots=False,
         write_animation=False,
     )
-    result = fly(
-        sc,
-        np.array(E7_B_DIFFUSION_PATH),
-        default_parameter_table(),
-        cfg,
-        rng=np.random.default_rng([0, 1, 1]),
-    )
+    if planner == "astar":
+        from impedance_diffusion.planning.scenario_planning import make_planner, plan_on_scenario
+
+        path = plan_on_scenario(make_planner("astar"), sc).path_m
+    else:
+        path = np.array(E7_B_DIFFUSION_PATH)
+    result = fly(sc, path, default_parameter_table(), cfg, rng=np.random.default_rng([0, 1, run]))
     assert result.collisions == []
     field = ObstacleField(sc.obstacles)
     gap = distances_over_time(result.log, field) - cfg.simulator.drone_radius_m
