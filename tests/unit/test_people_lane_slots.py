@@ -126,3 +126,26 @@ def test_a_drone_caught_between_a_walker_and_a_chair_comes_closer_to_the_chair()
     ahead = dist + normal @ v * cfg.static_horizon_s
     assert (ahead >= cfg.static_clearance_min_m - 1e-9).all()  # never into the chair
     assert (ahead < cfg.static_clearance_m).any()  # but closer to it than the usual clearance
+
+
+def test_the_approach_limit_never_pushes_a_drone_onto_another_obstacle():
+    """Passing between a person ahead on the left and a pole on the right, at 1.2 m/s straight ahead (+x).
+
+    The approach towards the person is 0.85 m/s; removing the excess along the person's normal would turn the
+    drone right, onto the pole. The velocity is scaled down as a whole instead: direction kept, the person's
+    0.6 m/s limit held, no approach towards the pole.
+    """
+    r = np.sqrt(0.5)
+    vel = np.array([[1.2, 0.0]])
+    dist = np.array([[0.3, 0.12]])  # person 0.3 m away, pole 0.12 m away (both within their radii)
+    normal = np.array([[[-r, -r], [0.0, 1.0]]])  # outward normals at the drone: person's, pole's (pole at -y)
+    limits, radii = np.array([0.6, 1.2]), np.array([1.0, 0.3])
+    out = limit_approach_speed(vel, dist, normal, limits, radii, braking_m_s2=1.5)
+    approach = -(out[:, None, :] * normal).sum(axis=2)[0]
+    assert approach[0] == pytest.approx(0.6)  # the person's limit holds
+    assert approach[1] <= 1e-12  # never towards the pole
+    np.testing.assert_allclose(out, [[0.6 / r, 0.0]])  # straight on, slower
+    # with the pole outside its radius the excess is removed along the person's normal, as before
+    far = limit_approach_speed(vel, np.array([[0.3, 2.0]]), normal, limits, radii, braking_m_s2=1.5)
+    excess = 1.2 * r - 0.6
+    np.testing.assert_allclose(far, [[1.2 - excess * r, -excess * r]])

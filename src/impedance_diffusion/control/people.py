@@ -503,7 +503,10 @@ def limit_approach_speed(
     The per-class limit bounds the drone's *approach* speed, ``-v . n`` with ``n`` the obstacle's outward
     normal at the drone: within the influence radius at most ``limit``, outside it at most
     ``sqrt(limit^2 + 2 a (d - radius))`` (as :func:`speed_cap_m_s`). Motion along the obstacle's surface and
-    away from it is not limited. An excess is removed along ``n`` only (``passes`` sweeps over the obstacles).
+    away from it is not limited. An excess is removed along ``n`` only (``passes`` sweeps over the obstacles),
+    unless that would raise the drone's approach speed towards another obstacle within its influence radius
+    (a drone passing between a person and a pole would be pushed onto the pole): that drone's velocity is then
+    scaled down as a whole, keeping its direction, until every approach speed is within its cap.
 
     Args:
         velocity_m_s: (D, 2) velocities.
@@ -526,10 +529,18 @@ def limit_approach_speed(
         np.inf,
     )
     n = np.asarray(normal, float)[..., :2]
+    before = -(v[:, None, :] * n).sum(axis=2)  # (D, O) approach speeds
+    original = v.copy()
     for _ in range(passes):
         for k in np.flatnonzero(np.isfinite(lim[0])):
             excess = np.maximum(-(v * n[:, k]).sum(axis=1) - cap[:, k], 0.0)
             v += excess[:, None] * n[:, k]
+    after = -(v[:, None, :] * n).sum(axis=2)
+    near = d <= np.asarray(radius_m, float).reshape(1, -1)
+    pushed = ((after > np.maximum(before, 0.0) + 1e-9) & near).any(axis=1)
+    if pushed.any():
+        over = np.where(np.isfinite(cap) & (before > cap), cap / np.maximum(before, 1e-12), 1.0)
+        v[pushed] = original[pushed] * over[pushed].min(axis=1, keepdims=True)
     return v
 
 
