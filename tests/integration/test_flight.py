@@ -123,7 +123,9 @@ def test_goal_inside_the_safety_radius_is_reached_only_with_the_cap():
     )  # 0.15 m from the pole
     path = np.array([sc.start_m, sc.goal_m])
     assert fly(sc, path, table(), QUIET).success
-    literal = ControllerConfig(apf=APFConfig(cap_safety_radius_at_goal=False, cap_safety_radius_at_path=False))
+    literal = ControllerConfig(
+        apf=APFConfig(cap_safety_radius_at_goal=False, cap_safety_radius_at_path=False)
+    )
     result = fly(
         sc,
         path,
@@ -141,7 +143,9 @@ def test_planned_narrow_passage_needs_the_path_cap():
     from ..conftest import PAPER_SCENARIOS
 
     sc = load_scenario(PAPER_SCENARIOS / "e6_a.yaml")
-    path = np.array([(0.8, 1.75), (1.2, 1.75), (1.5, 1.9), (1.85, 2.17), (2.2, 1.95), (2.45, 1.75), (2.7, 1.75)])
+    path = np.array(
+        [(0.8, 1.75), (1.2, 1.75), (1.5, 1.9), (1.85, 2.17), (2.2, 1.95), (2.45, 1.75), (2.7, 1.75)]
+    )
     quiet = {"write_plots": False, "write_animation": False, "max_time_s": 20.0}
     capped = fly(sc, path, table(), FlightConfig(**quiet))
     assert capped.success and capped.metrics["collisions"] == 0
@@ -252,3 +256,44 @@ def test_follower_evaluation_point_flies_the_cluttered_scene():
         FlightConfig(controller=cfg, write_plots=False, write_animation=False),
     )
     assert result.success and result.metrics["collisions"] == 0
+
+
+class _ThroughTheWallPlanner:
+    """A geometry planner that draws the straight line and says it cannot stand behind it."""
+
+    name = "straight"
+    image_size_px = 64
+
+    def plan_scenario(self, scenario):
+        from impedance_diffusion.planning.base import Plan
+
+        line = np.array([scenario.start_m, scenario.goal_m], float)
+        return Plan(line * 10, line, "straight", 0.0, valid=False, failure_reason="crosses the pole")
+
+
+def test_campaign_refuses_an_invalid_plan_unless_allowed(tmp_path):
+    pole = Obstacle("pole", "cylinder", 1.75, 1.75, radius_m=0.15, height_m=2.0)
+    save_scenario(
+        Scenario("wall", Arena(3.5, 3.5, 1.0), (pole,), (0.6, 1.75), (2.9, 1.75)), tmp_path / "s.yaml"
+    )
+    planner = _ThroughTheWallPlanner()
+    common = dict(seed=0, parameters=table(), progress=False)
+    summary = run_campaign(
+        tmp_path / "s.yaml",
+        2,
+        planner,
+        tmp_path / "refused",
+        config=CampaignConfig(write_flights="none"),
+        **common,
+    )
+    assert summary["successes"] == 0 and summary["collisions"] == 0
+    assert [r["failure_reason"] for r in summary["per_run"]] == ["invalid_plan", "invalid_plan"]
+    flown = run_campaign(
+        tmp_path / "s.yaml",
+        1,
+        planner,
+        tmp_path / "flown",
+        config=CampaignConfig(write_flights="none", allow_invalid=True),
+        **common,
+    )
+    assert flown["per_run"][0]["failure_reason"] != "invalid_plan"  # flown: the flight's own verdict

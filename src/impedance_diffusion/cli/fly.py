@@ -195,7 +195,11 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         make_cli_planner(args),
         args.out,
         seed=args.seed,
-        config=CampaignConfig(write_flights=args.write_flights, human_speeds_m_s=human_speeds),
+        config=CampaignConfig(
+            write_flights=args.write_flights,
+            human_speeds_m_s=human_speeds,
+            allow_invalid=bool(getattr(args, "allow_invalid", False)),
+        ),
         allow_outside_index=args.allow_outside_index,
     )
     brief = {k: summary[k] for k in ("runs", "successes", "success_rate", "collisions") if k in summary}

@@ -41,7 +41,7 @@ from impedance_diffusion.evaluation.interrupts import Interrupted, sigterm_as_in
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.planning.base import Planner
 from impedance_diffusion.planning.scenario_planning import plan_on_scenario, replan_on_snapshot
-from impedance_diffusion.validation import check_choice, check_int, check_range, set_checked
+from impedance_diffusion.validation import check_bool, check_choice, check_int, check_range, set_checked
 from impedance_diffusion.world.scenario import Scenario
 from impedance_diffusion.world.scenario_io import load_scenario
 from impedance_diffusion.yaml_io import read_yaml
@@ -133,6 +133,8 @@ class CampaignConfig:
         human_speeds_m_s: a human-speed sweep: every scenario with walking humans is flown once per speed
             with every walking human at that speed (:func:`with_human_speed`); scenarios without one are left
             out. None: the scenarios as they are.
+        allow_invalid: fly a plan its planner marked invalid (by default such a run fails with
+            ``"invalid_plan"`` and nothing is flown, as ``impdiff fly`` refuses it).
     """
 
     flight: FlightConfig = field(default_factory=lambda: FlightConfig(max_time_s=40.0))
@@ -141,6 +143,7 @@ class CampaignConfig:
     write_flights: str = "first"
     plan_per_run: bool = False
     human_speeds_m_s: tuple[float, ...] | None = None
+    allow_invalid: bool = False
 
     def __post_init__(self) -> None:
         if self.human_speeds_m_s is not None:
@@ -155,6 +158,7 @@ class CampaignConfig:
         for name in ("pose_noise_m", "start_jitter_m"):
             set_checked(self, name, check_range("CampaignConfig", name, getattr(self, name), 0.0, 10.0))
         check_choice("CampaignConfig", "write_flights", self.write_flights, ("none", "first", "all"))
+        check_bool("CampaignConfig", "allow_invalid", self.allow_invalid)
 
 
 def load_campaign_entries(
@@ -398,10 +402,19 @@ def run_campaign(
                     error = None
                     if path is None or config.plan_per_run:
                         try:
-                            path = plan_on_scenario(planner, entry.scenario).path_m
+                            plan = plan_on_scenario(planner, entry.scenario)
                         except ImpedanceDiffusionError as exc:
                             logger.warning("planning failed for %s: %s", entry.scenario.name, exc)
                             path, error = None, "planning_failed"
+                        else:
+                            path = plan.path_m
+                            if not plan.valid and not config.allow_invalid:
+                                logger.warning(
+                                    "plan for %s invalid, not flown: %s",
+                                    entry.scenario.name,
+                                    plan.failure_reason,
+                                )
+                                path, error = None, "invalid_plan"
                     metrics = None
                     if path is not None:
                         write = config.write_flights == "all" or (config.write_flights == "first" and k == 0)
