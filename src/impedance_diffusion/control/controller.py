@@ -552,7 +552,13 @@ class SwarmController:
     def _limit_approach(self, vel: np.ndarray, dist: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """(D, 2) velocities with the approach speed towards each obstacle within its class's limit."""
         return limit_approach_speed(
-            vel, dist, normal, self._speed_limit, self._speed_radius, self.config.people.braking_m_s2
+            vel,
+            dist,
+            normal,
+            self._speed_limit,
+            self._speed_radius,
+            self.config.people.braking_m_s2,
+            guarded=~self._walking,
         )
 
     @property

@@ -497,6 +497,7 @@ def limit_approach_speed(
     radius_m: np.ndarray,
     braking_m_s2: float,
     passes: int = 3,
+    guarded: np.ndarray | None = None,
 ) -> np.ndarray:
     """Velocities whose component towards each obstacle stays within the class's limit (speed and separation).
 
@@ -504,15 +505,17 @@ def limit_approach_speed(
     normal at the drone: within the influence radius at most ``limit``, outside it at most
     ``sqrt(limit^2 + 2 a (d - radius))`` (as :func:`speed_cap_m_s`). Motion along the obstacle's surface and
     away from it is not limited. An excess is removed along ``n`` only (``passes`` sweeps over the obstacles),
-    unless that would raise the drone's approach speed towards another obstacle within its influence radius
-    (a drone passing between a person and a pole would be pushed onto the pole): that drone's velocity is then
-    scaled down as a whole, keeping its direction, until every approach speed is within its cap.
+    unless that would raise the drone's approach speed towards a ``guarded`` obstacle within its influence
+    radius (a drone passing between a person and a pole would be pushed onto the pole): that drone's velocity
+    is then scaled down as a whole, keeping its direction, until every approach speed is within its cap.
 
     Args:
         velocity_m_s: (D, 2) velocities.
         dist_m: (D, O) surface distances; normal: (D, O, 2) outward unit normals at the drones.
         limit_m_s: (O,) approach limit of each obstacle (inf: none); radius_m: (O,) influence radii.
         braking_m_s2: deceleration of the ramp outside the radius.
+        guarded: (O,) bool, the obstacles a removal must not push a drone towards (None: all); the
+            controller guards the standing ones (walkers are watched by the yield check).
 
     Returns:
         (D, 2) limited velocities (a new array).
@@ -537,6 +540,8 @@ def limit_approach_speed(
             v += excess[:, None] * n[:, k]
     after = -(v[:, None, :] * n).sum(axis=2)
     near = d <= np.asarray(radius_m, float).reshape(1, -1)
+    if guarded is not None:
+        near = near & np.asarray(guarded, bool).reshape(1, -1)
     pushed = ((after > np.maximum(before, 0.0) + 1e-9) & near).any(axis=1)
     if pushed.any():
         over = np.where(np.isfinite(cap) & (before > cap), cap / np.maximum(before, 1e-12), 1.0)
