@@ -93,7 +93,9 @@ def main() -> None:
         names = list(SAMPLERS) if suite == "test_side_by_side" else [args.default_sampler]
         results = {"astar": evaluate_planner("astar", cases, progress=False)}
         for name in names:
-            results[name] = evaluate_planner("diffusion", cases, planners[name], args.batch_size, progress=True)
+            results[name] = evaluate_planner(
+                "diffusion", cases, planners[name], args.batch_size, progress=True
+            )
         out[suite] = {
             name: {"aggregate": r["aggregate"], "groups": r["groups"]} for name, r in results.items()
         }

@@ -55,9 +55,13 @@ KEYS = (
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--checkpoint", default=str(TOPVIEW_CHECKPOINT))
-    parser.add_argument("--scenarios", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "paper"))
+    parser.add_argument(
+        "--scenarios", default=str(Path(__file__).resolve().parents[1] / "scenarios" / "paper")
+    )
     parser.add_argument("--options", default=",".join(OPTIONS))
     parser.add_argument("--repeats", type=int, default=1, help="passes over the cases (latencies pooled)")
     parser.add_argument("--out", default="runs/bench_runtime")
@@ -81,7 +85,9 @@ def main() -> None:
             for name in names:
                 apply_threads(OPTIONS[name][3])
                 t0 = time.perf_counter()
-                plan = planners[name].plan_batch([case.image], [case.start_px], [case.goal_px], [_estimate(case)])[0]
+                plan = planners[name].plan_batch(
+                    [case.image], [case.start_px], [case.goal_px], [_estimate(case)]
+                )[0]
                 wall[name].append((time.perf_counter() - t0) * 1000)
                 if rep == 0:
                     plans[name].append(plan)
@@ -93,7 +99,10 @@ def main() -> None:
         "options": {},
     }
     astar_ms = float(np.median(wall["astar"]))
-    lines = ["| option | ms median | ms p90 | x A* | " + " | ".join(KEYS) + " |", "|---" * (len(KEYS) + 4) + "|"]
+    lines = [
+        "| option | ms median | ms p90 | x A* | " + " | ".join(KEYS) + " |",
+        "|---" * (len(KEYS) + 4) + "|",
+    ]
     lines.append(f"| A* | {astar_ms:.1f} | {np.percentile(wall['astar'], 90):.1f} | 1 |" + " |" * len(KEYS))
     for name in names:
         agg = _score("diffusion", cases, plans[name])["aggregate"]

@@ -129,20 +129,56 @@ def bad_file(kind: str, tmp_path: Path, suffix: str) -> Path:
 FOLDER_VERBS = {
     "plan": lambda out: ["plan", "--scenario", str(E1), "--planner", "astar", "--out", out],
     "fly": lambda out: [
-        "fly", str(E8), "--planner", "astar", "--semantics", "table", "--out", out, "--no-animation",
+        "fly",
+        str(E8),
+        "--planner",
+        "astar",
+        "--semantics",
+        "table",
+        "--out",
+        out,
+        "--no-animation",
     ],
     "campaign": lambda out: [
-        "campaign", "--scenarios", str(E1), "--runs", "1", "--planner", "astar", "--out", out,
+        "campaign",
+        "--scenarios",
+        str(E1),
+        "--runs",
+        "1",
+        "--planner",
+        "astar",
+        "--out",
+        out,
     ],
     "demo": lambda out: ["demo", "--planner", "astar", "--out", out],
     "rag build": lambda out: ["rag", "build", "--index-dir", out],
-    "data generate": lambda out: ["data", "generate", "--split", "val", "--n", "2", "--workers", "1", "--out", out],
+    "data generate": lambda out: [
+        "data",
+        "generate",
+        "--split",
+        "val",
+        "--n",
+        "2",
+        "--workers",
+        "1",
+        "--out",
+        out,
+    ],
     "train": lambda out: ["train", "--data", "no-such-data", "--out", out],
 }
 FILE_VERBS = {
     "eval planner": (
         ".json",
-        lambda out: ["eval", "planner", "--planner", "astar", "--scenarios", str(PAPER_SCENARIOS), "--out", out],
+        lambda out: [
+            "eval",
+            "planner",
+            "--planner",
+            "astar",
+            "--scenarios",
+            str(PAPER_SCENARIOS),
+            "--out",
+            out,
+        ],
     ),
     "eval rag": (".json", lambda out: ["eval", "rag", "--out", out]),
     "scenario render": (".png", lambda out: ["scenario", "render", str(E1), "--out", out]),
@@ -289,8 +325,16 @@ def test_index_entry_outside_its_folder_is_refused_without_its_content(entry, tm
 def test_index_entry_outside_allowed_on_request_still_never_prints_content(tmp_path, capsys):
     index = _index(tmp_path / "idx", "/etc/passwd")
     code = main(
-        ["campaign", "--scenarios", str(index), "--planner", "astar", "--out", str(tmp_path / "o"),
-         "--allow-outside-index"]
+        [
+            "campaign",
+            "--scenarios",
+            str(index),
+            "--planner",
+            "astar",
+            "--out",
+            str(tmp_path / "o"),
+            "--allow-outside-index",
+        ]
     )
     err = capsys.readouterr().err
     assert code == 2 and "/etc/passwd" in err and "root:" not in err and "Traceback" not in err
@@ -330,7 +374,17 @@ def _sigterm(wrapper, args, kwargs):
     return wrapper.real(*args, **kwargs)  # the handler raises before this flight begins
 
 
-CAMPAIGN = ["campaign", "--scenarios", str(E1), "--runs", "5", "--planner", "astar", "--write-flights", "none"]
+CAMPAIGN = [
+    "campaign",
+    "--scenarios",
+    str(E1),
+    "--runs",
+    "5",
+    "--planner",
+    "astar",
+    "--write-flights",
+    "none",
+]
 
 
 @pytest.mark.parametrize("stop", [_ctrl_c, _sigterm], ids=["ctrl-c", "sigterm"])

@@ -34,7 +34,8 @@ pytestmark = [
     pytest.mark.crazyflow,
     pytest.mark.skipif(not crazyflow_available(), reason="needs the [crazyflow] extra (make test-crazyflow)"),
     pytest.mark.skipif(
-        os.environ.get("SCIPY_ARRAY_API") != "1", reason="needs SCIPY_ARRAY_API=1 (make test-crazyflow sets it)"
+        os.environ.get("SCIPY_ARRAY_API") != "1",
+        reason="needs SCIPY_ARRAY_API=1 (make test-crazyflow sets it)",
     ),
 ]
 
@@ -42,14 +43,18 @@ DT_S = 1 / 24
 START_M = suite.START_M
 
 # -- the shared Backend suite, run against crazyflow -----------------------------------------------------------
-test_context_manager_returns_the_backend_and_closes_it = suite.test_context_manager_returns_the_backend_and_closes_it
+test_context_manager_returns_the_backend_and_closes_it = (
+    suite.test_context_manager_returns_the_backend_and_closes_it
+)
 test_close_is_idempotent_and_a_closed_backend_refuses_to_fly = (
     suite.test_close_is_idempotent_and_a_closed_backend_refuses_to_fly
 )
 test_reset_places_drones_where_asked_and_rejects_bad_shapes = (
     suite.test_reset_places_drones_where_asked_and_rejects_bad_shapes
 )
-test_read_poses_shapes_finite_and_time_stamps_increase = suite.test_read_poses_shapes_finite_and_time_stamps_increase
+test_read_poses_shapes_finite_and_time_stamps_increase = (
+    suite.test_read_poses_shapes_finite_and_time_stamps_increase
+)
 test_after_land_nothing_moves_up = suite.test_after_land_nothing_moves_up
 test_obstacle_positions_are_none_or_one_centre_per_obstacle = (
     suite.test_obstacle_positions_are_none_or_one_centre_per_obstacle
@@ -79,7 +84,9 @@ def test_protocols_and_hover_in_place():
     readings = suite.fly_steps(backend, START_M, 48)  # two seconds of hover on its own setpoints
     drift = np.linalg.norm(readings[-1].pos_m - START_M, axis=1)
     assert drift.max() < 0.01  # hover thrust from the start: no sag, no drift
-    assert backend.physics_steps == 1000 and backend.now_s() == pytest.approx(2.0)  # 500 Hz: 48 x 1/24 s = 2 s
+    assert backend.physics_steps == 1000 and backend.now_s() == pytest.approx(
+        2.0
+    )  # 500 Hz: 48 x 1/24 s = 2 s
     assert backend.collisions() == []
 
 
@@ -108,7 +115,12 @@ def test_contacts_with_a_cylinder_both_ways():
         events = backend.collisions()
         assert events, mode
         first = events[0]
-        assert (first.drone, first.kind, first.other, first.obstacle_class) == (0, "obstacle", "pole", "cylinder")
+        assert (first.drone, first.kind, first.other, first.obstacle_class) == (
+            0,
+            "obstacle",
+            "pole",
+            "cylinder",
+        )
         assert first.penetration_m >= 0.0
         # the onset is where the body first touches the pole: surface distance < drone radius
         k = int(round(first.t_s / DT_S)) - 1
@@ -120,7 +132,9 @@ def test_contacts_with_a_cylinder_both_ways():
 
 
 def test_drone_drone_and_moving_human_contacts():
-    walker = Obstacle("walker", "human", 1.5, 0.8, radius_m=0.25, motion=Motion(((1.5, 2.8),), 0.6, loop=False))
+    walker = Obstacle(
+        "walker", "human", 1.5, 0.8, radius_m=0.25, motion=Motion(((1.5, 2.8),), 0.6, loop=False)
+    )
     sc = Scenario("walk", Arena(3.5, 3.5, 1.0), (walker,), (0.7, 1.75), (2.8, 1.75), SwarmSettings(1))
     start = np.array([[1.5, 1.75, 1.0], [2.6, 1.75, 1.0]])
     meet = np.array([[2.05, 1.75, 1.0], [2.05, 1.75, 1.0]])  # drone 1 flies into drone 0's hover

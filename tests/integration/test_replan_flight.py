@@ -40,7 +40,11 @@ def test_the_swarm_replans_round_the_person_and_arrives_without_contact():
     assert result.success, result.failure_reason
     assert result.collisions == []
     replans = result.metrics["replan_events"]
-    assert result.metrics["replans"] == len(replans) == 1 and replans[0]["ok"] and replans[0]["blocker"] == "person"
+    assert (
+        result.metrics["replans"] == len(replans) == 1
+        and replans[0]["ok"]
+        and replans[0]["blocker"] == "person"
+    )
     assert replans[0]["t_s"] > 2.4  # only once the person stands in the way
     # the new way keeps clear of the standing person: every drone stays outside their body plus 0.1 m
     after = result.log.t_s >= replans[0]["t_s"]

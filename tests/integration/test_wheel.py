@@ -52,7 +52,9 @@ def _packaged_files() -> list[str]:
 
 
 def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout_s: float) -> subprocess.CompletedProcess:
-    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout_s, check=False)
+    proc = subprocess.run(
+        cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout_s, check=False
+    )
     if proc.returncode != 0:
         tail = (proc.stdout + proc.stderr)[-4000:]
         pytest.fail(f"{' '.join(cmd)} exited {proc.returncode}:\n{tail}")
@@ -82,7 +84,18 @@ def dists(tmp_path_factory) -> dict[str, Path]:
     dist = root / "dist"
     env = _clean_env()
     _run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist), "."],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(dist),
+            ".",
+        ],
         source,
         env,
         600,

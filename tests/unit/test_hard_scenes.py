@@ -111,7 +111,9 @@ def test_lattice_walls_cover_exactly_the_occupied_cells() -> None:
     rng = np.random.default_rng(0)
     blocked = rng.random((LATTICE_CELLS, LATTICE_CELLS)) < 0.2
     cell_m = 0.12
-    scene = Scenario("t", Arena(64 * cell_m, 64 * cell_m, 1.0), walls_from_lattice(blocked, cell_m), (0.1, 0.1), (1, 1))
+    scene = Scenario(
+        "t", Arena(64 * cell_m, 64 * cell_m, 1.0), walls_from_lattice(blocked, cell_m), (0.1, 0.1), (1, 1)
+    )
     camera = OrthoTopCamera(scene.arena.width_m, scene.arena.height_m, LATTICE_CELLS, LATTICE_CELLS)
     occ = occupancy_grid(scene, camera, -0.25 * cell_m)  # cell centres only: inside a box or not
     np.testing.assert_array_equal(occ, blocked)

@@ -156,7 +156,9 @@ def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal():
 def test_the_reported_slot_is_the_assigned_slot_the_follower_was_sent_to():
     sc = ring_scenario(8)
     cfg = replace(QUIET, settle_time_s=1.0)  # stop early: followers are still on their way
-    result = fly(sc, np.array([sc.start_m, sc.goal_m]), default_parameter_table(), cfg, rng=np.random.default_rng(0))
+    result = fly(
+        sc, np.array([sc.start_m, sc.goal_m]), default_parameter_table(), cfg, rng=np.random.default_rng(0)
+    )
     log = result.log
     assert result.metrics["leader_time_to_goal_s"] is not None
     # the slots the success rule reads (circle + reported offset) stay fixed in the world after the latch
@@ -168,6 +170,4 @@ def test_the_reported_slot_is_the_assigned_slot_the_follower_was_sent_to():
     field_ = ObstacleField(sc.obstacles)
     assert field_.query(slots[after][-1])[0].min() >= SlotAssignmentConfig().clearance_m - 0.02
     errors = slot_errors_m(log.pos_m[-1], log.angles_rad, log.separation_m[-1], log.deflection_m[-1])
-    np.testing.assert_allclose(
-        errors, [d["final_error_m"] for d in result.metrics["drones"][1:]], atol=1e-9
-    )
+    np.testing.assert_allclose(errors, [d["final_error_m"] for d in result.metrics["drones"][1:]], atol=1e-9)

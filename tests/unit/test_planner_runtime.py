@@ -104,7 +104,9 @@ def test_onnx_backend_matches_torch(model, tmp_path, monkeypatch):
     assert list((tmp_path / "onnx").glob("topview_*.onnx"))
     got = onnx.plan(_image(), (2, 8), (13, 8))
     np.testing.assert_allclose(got.path_px, plain.path_px, atol=1e-3)
-    again = DiffusionPlanner(model, SAMPLER, runtime=RuntimeConfig(threads=1, backend="onnx"))  # from the cache
+    again = DiffusionPlanner(
+        model, SAMPLER, runtime=RuntimeConfig(threads=1, backend="onnx")
+    )  # from the cache
     np.testing.assert_array_equal(again.plan(_image(), (2, 8), (13, 8)).path_px, got.path_px)
 
 
@@ -144,7 +146,15 @@ def test_plan_cli_refuses_unpaired_starts_and_goals(model, tmp_path, capsys):
     from impedance_diffusion.cli.main import main
 
     ckpt = _tiny_checkpoint(model, tmp_path)
-    args = ["plan", "--image", str(tmp_path / "img.png"), "--checkpoint", str(ckpt), "--out", str(tmp_path / "o")]
+    args = [
+        "plan",
+        "--image",
+        str(tmp_path / "img.png"),
+        "--checkpoint",
+        str(ckpt),
+        "--out",
+        str(tmp_path / "o"),
+    ]
     assert main([*args, "--start", "2,8", "--goal", "13,8", "--start", "2,2"]) == 2
     assert "in pairs" in capsys.readouterr().err
     assert main([*args, "--start", "2,8", "--goal", "13,8", "--threads", "0"]) == 2

@@ -112,7 +112,10 @@ class CrazyflowConfig:
         for name in ("state_control_rate_hz", "attitude_control_rate_hz"):
             if getattr(self, name) > self.physics_rate_hz:
                 raise field_error(
-                    "CrazyflowConfig", name, getattr(self, name), f"must be <= physics_rate_hz ({self.physics_rate_hz})"
+                    "CrazyflowConfig",
+                    name,
+                    getattr(self, name),
+                    f"must be <= physics_rate_hz ({self.physics_rate_hz})",
                 )
 
 
@@ -153,7 +156,9 @@ def _import_crazyflow() -> dict[str, Any]:
             from crazyflow.sim import Sim
             from crazyflow.sim import sim as sim_module
     except ImportError as exc:
-        raise ConfigError(f"the crazyflow backend needs the crazyflow extra ({INSTALL_HINT}): {exc}") from None
+        raise ConfigError(
+            f"the crazyflow backend needs the crazyflow extra ({INSTALL_HINT}): {exc}"
+        ) from None
     if captured.getvalue().strip():
         logger.debug("crazyflow import: %s", captured.getvalue().strip())
     return dict(
@@ -183,9 +188,7 @@ def _chunk_stepper(drone: str) -> Callable:
     dynamics, drone_model = cf["Dynamics"].first_principles, cf["Drone"](drone)
     stages = [fn for _, fn in sm.build_control_fns(cf["Control"].state, dynamics)]
     low, high = sm.rotor_vel_limits(dynamics, drone_model)
-    stages.append(
-        lambda data: sm.clip_rotor_vel_cmd(data, lower=low, upper=high, dynamics=dynamics)
-    )
+    stages.append(lambda data: sm.clip_rotor_vel_cmd(data, lower=low, upper=high, dynamics=dynamics))
     stages.append(sm.select_integrate_fn(sm.Integrator.default, sm.select_dynamics_fn(dynamics)))
     stages += [sm.clip_floor_pos, sm.increment_steps]
 
@@ -340,7 +343,11 @@ class CrazyflowBackend:
                     geom.size = [max(prim.radius_m, MIN_GEOM_M), top / 2, 0.0]
                 elif isinstance(prim, OrientedBox):
                     geom.type = mujoco.mjtGeom.mjGEOM_BOX
-                    geom.size = [max(prim.half_length_m, MIN_GEOM_M), max(prim.half_width_m, MIN_GEOM_M), top / 2]
+                    geom.size = [
+                        max(prim.half_length_m, MIN_GEOM_M),
+                        max(prim.half_width_m, MIN_GEOM_M),
+                        top / 2,
+                    ]
                     geom.quat = [math.cos(prim.yaw_rad / 2), 0.0, 0.0, math.sin(prim.yaw_rad / 2)]
                 else:  # pragma: no cover - geometry only has the two primitives
                     raise TypeError(f"unsupported primitive {prim!r}")

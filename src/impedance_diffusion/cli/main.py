@@ -169,7 +169,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImpedanceDiffusionError as exc:
         print(f"impdiff: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:  # a write outside atomic_io (a plot, a data shard) failed: one line, never a traceback
+    except (
+        OSError
+    ) as exc:  # a write outside atomic_io (a plot, a data shard) failed: one line, never a traceback
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"impdiff: error: {where}{exc.strerror or type(exc).__name__}", file=sys.stderr)
         return 2

@@ -37,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="start pixel u,v (with --image); repeat with --goal for several queries on one loaded model",
     )
     plan.add_argument(
-        "--goal", action="append", help="goal pixel u,v (with --image); the i-th --goal pairs with the i-th --start"
+        "--goal",
+        action="append",
+        help="goal pixel u,v (with --image); the i-th --goal pairs with the i-th --start",
     )
     plan.add_argument("--camera", help="with --image: 'ortho:WIDTH_M,HEIGHT_M' to also write metres")
     add_planner_argument(plan, PLANNERS_WITH_FPV)
@@ -137,7 +139,7 @@ def _plan_cross_modal(args: argparse.Namespace, image, pairs, camera) -> int:
 
     if len(pairs) != 1:
         raise ConfigError("--cross-modal plans one --start/--goal pair")
-    (start, goal), = pairs
+    ((start, goal),) = pairs
     _runtime(args)
     plan = make_cli_planner(args).plan(image, start, goal)
     if camera is not None:
@@ -197,7 +199,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if args.planner == "astar":
             raise ConfigError("--planner astar needs --scenario (A* plans on the scenario's occupancy grid)")
         if args.planner == "fpv" and not args.cross_modal:
-            raise ConfigError("--planner fpv needs --scenario (it renders its views), or --cross-modal --via U,V")
+            raise ConfigError(
+                "--planner fpv needs --scenario (it renders its views), or --cross-modal --via U,V"
+            )
         image = read_image(args.image)
         pairs = _pairs(args, image)
         camera = parse_camera(args.camera, image)
@@ -205,7 +209,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             return _plan_cross_modal(args, image, pairs, camera)
         if len(pairs) > 1:
             return _plan_many(args, image, pairs, camera)
-        (start, goal), = pairs
+        ((start, goal),) = pairs
         planner = _load_planner(args, camera)
         plan = planner.plan(image, start, goal)
         metrics = {}

@@ -634,7 +634,9 @@ class SwarmController:
         yielded = False
         if walkers is not None:
             desired = desired + ttc_repulsion(apf_point, self.leader.velocity_m_s, *walkers, cfg.people)
-        if self._approach_mode:  # each drone's own approach speed within the limit, its speed within the yield's
+        if (
+            self._approach_mode
+        ):  # each drone's own approach speed within the limit, its speed within the yield's
             swarm_cap = self._yield_cap(float(caps[0])) if np.isfinite(caps[0]) else None
             desired = self._limit_approach(desired[None], dist[:1], normal[:1])[0]
         if walkers is not None:

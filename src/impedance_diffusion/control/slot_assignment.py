@@ -145,7 +145,10 @@ class SlotGrid:
 
     def __init__(self, field_: ObstacleField, centres: np.ndarray, arena: Arena, cell_m: float) -> None:
         self.cell_m = cell_m
-        self.shape = (max(1, int(np.ceil(arena.height_m / cell_m))), max(1, int(np.ceil(arena.width_m / cell_m))))
+        self.shape = (
+            max(1, int(np.ceil(arena.height_m / cell_m))),
+            max(1, int(np.ceil(arena.width_m / cell_m))),
+        )
         rows, cols = np.indices(self.shape)
         self.xy = np.stack([(cols.ravel() + 0.5) * cell_m, (rows.ravel() + 0.5) * cell_m], axis=1)  # (H*W, 2)
         if field_.num_obstacles:

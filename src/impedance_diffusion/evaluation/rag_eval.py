@@ -141,7 +141,9 @@ def _evaluate(
     allow_outside_index: bool,
 ) -> None:
     """The parts of :func:`evaluate_rag`, each added to ``out`` once done."""
-    scores = config_accuracy(reader, retriever, scenarios_dir, rows=rows, allow_outside_index=allow_outside_index)
+    scores = config_accuracy(
+        reader, retriever, scenarios_dir, rows=rows, allow_outside_index=allow_outside_index
+    )
     out.update(scores)
     queries = evaluate_queries(retriever)
     out.update(

@@ -75,6 +75,8 @@ def generate_corridor_scene(
 ) -> Scenario:
     """A corridor scene; ``width_px`` overrides the drawn width (for tests)."""
     cell = lattice_cell_m(rng, inflate_m)
-    width = int(rng.integers(config.width_px[0], config.width_px[1] + 1)) if width_px is None else int(width_px)
+    width = (
+        int(rng.integers(config.width_px[0], config.width_px[1] + 1)) if width_px is None else int(width_px)
+    )
     layout = corridor_layout(rng, width)
     return lattice_scenario(name, layout.blocked, cell, layout.start_rc, layout.goal_rc)

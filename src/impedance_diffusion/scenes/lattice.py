@@ -67,7 +67,12 @@ def planning_free(blocked: np.ndarray) -> np.ndarray:
 
 
 def pick_start_goal(
-    free: np.ndarray, rng: np.random.Generator, min_cells: float, *, same_region: bool = True, tries: int = 200
+    free: np.ndarray,
+    rng: np.random.Generator,
+    min_cells: float,
+    *,
+    same_region: bool = True,
+    tries: int = 200,
 ) -> tuple[tuple[int, int], tuple[int, int]] | None:
     """Two free cells at least ``min_cells`` apart, in one 4-connected region (or two different ones)."""
     labels, _ = label(free)

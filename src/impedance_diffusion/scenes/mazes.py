@@ -65,8 +65,12 @@ def maze_lattice(rng: np.random.Generator, passage_px: int, wall_cells: int) -> 
         ni, nj = options[int(rng.integers(len(options)))]
         seen[ni, nj] = True
         blocked[cell_slice(ni), cell_slice(nj)] = False
-        rows = slice(min(cell_slice(i).start, cell_slice(ni).start), max(cell_slice(i).stop, cell_slice(ni).stop))
-        cols = slice(min(cell_slice(j).start, cell_slice(nj).start), max(cell_slice(j).stop, cell_slice(nj).stop))
+        rows = slice(
+            min(cell_slice(i).start, cell_slice(ni).start), max(cell_slice(i).stop, cell_slice(ni).stop)
+        )
+        cols = slice(
+            min(cell_slice(j).start, cell_slice(nj).start), max(cell_slice(j).stop, cell_slice(nj).stop)
+        )
         blocked[rows, cols] = False  # knock down the wall between the two cells
         stack.append((ni, nj))
     return blocked
@@ -81,7 +85,11 @@ def generate_maze_scene(
 ) -> Scenario | None:
     """A maze scene (``passage_px`` overrides the drawn width), or None: retry."""
     cell = lattice_cell_m(rng, inflate_m)
-    width = int(config.passage_px[int(rng.integers(len(config.passage_px)))]) if passage_px is None else passage_px
+    width = (
+        int(config.passage_px[int(rng.integers(len(config.passage_px)))])
+        if passage_px is None
+        else passage_px
+    )
     wall = int(rng.integers(config.wall_cells[0], config.wall_cells[1] + 1))
     blocked = maze_lattice(rng, width, wall)
     pair = pick_start_goal(planning_free(blocked), rng, 0.5 * LATTICE_CELLS)

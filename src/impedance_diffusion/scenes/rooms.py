@@ -30,7 +30,9 @@ class OneDoorRoomConfig:
 
     def __post_init__(self) -> None:
         if not 10 <= self.room_cells[0] <= self.room_cells[1] <= 48:
-            raise field_error("OneDoorRoomConfig", "room_cells", self.room_cells, "need 10 <= min <= max <= 48")
+            raise field_error(
+                "OneDoorRoomConfig", "room_cells", self.room_cells, "need 10 <= min <= max <= 48"
+            )
         if not 1 <= self.door_px[0] <= self.door_px[1] <= 8:
             raise field_error("OneDoorRoomConfig", "door_px", self.door_px, "need 1 <= min <= max <= 8")
 

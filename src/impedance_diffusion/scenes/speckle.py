@@ -29,7 +29,9 @@ class SpeckleConfig:
 
     def __post_init__(self) -> None:
         if not 0 <= self.speck_density[0] <= self.speck_density[1] <= 0.1:
-            raise field_error("SpeckleConfig", "speck_density", self.speck_density, "need 0 <= min <= max <= 0.1")
+            raise field_error(
+                "SpeckleConfig", "speck_density", self.speck_density, "need 0 <= min <= max <= 0.1"
+            )
 
 
 def speckle_lattice(rng: np.random.Generator, config: SpeckleConfig = SpeckleConfig()) -> np.ndarray:

@@ -320,7 +320,11 @@ class DiffusionPlanner:
             ]
             chunks.append(
                 sample_masks(
-                    self._denoiser, images[i : i + per_chunk], endpoints[i : i + per_chunk], sampler, generators
+                    self._denoiser,
+                    images[i : i + per_chunk],
+                    endpoints[i : i + per_chunk],
+                    sampler,
+                    generators,
                 )
             )
         return torch.cat(chunks)
