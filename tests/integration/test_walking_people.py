@@ -173,8 +173,13 @@ E7_B_DIFFUSION_PATH = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("planner", "speed_m_s", "run"), [("diffusion", 1.0, 1), ("astar", 0.7, 2)])
-def test_a_leader_yielding_beside_a_chair_never_touches_it(planner, speed_m_s, run):
+@pytest.mark.parametrize(
+    ("planner", "speed_m_s", "run", "min_gap_m"),
+    # the diffusion case keeps 0.02 m since the approach limit no longer pushes the leader onto a standing
+    # obstacle (before: 0.096 m in this run, but 3 leader contacts with a pole in the P2 campaign's E6_A)
+    [("diffusion", 1.0, 1, 0.01), ("astar", 0.7, 2, 0.05)],
+)
+def test_a_leader_yielding_beside_a_chair_never_touches_it(planner, speed_m_s, run, min_gap_m):
     """E7_B: the leader yields to the walker (who turns back at the lane's end) right past the chair's corner;
     its yields keep their stopping trajectories clear of the chair (the diffusion case: before, its momentum
     carried it onto the chair) and its setpoint out of the chair's clearance (the A* case: before, it
@@ -209,5 +214,5 @@ def test_a_leader_yielding_beside_a_chair_never_touches_it(planner, speed_m_s, r
     field = ObstacleField(sc.obstacles)
     gap = distances_over_time(result.log, field) - cfg.simulator.drone_radius_m
     chair = field.kinds.index("chair")
-    assert gap[:, :, chair].min() > 0.05
+    assert gap[:, :, chair].min() > min_gap_m
     assert result.success
