@@ -43,6 +43,8 @@ OPTIONS = {
     "onnx_ddim10_k2_t1": (10, 2, "onnx", 1, False),
     "onnx_ddim8_k2_t2": (8, 2, "onnx", 2, False),
     "onnx_ddim6_k2_t2": (6, 2, "onnx", 2, False),
+    "onnx_ddim6_k2_t1": (6, 2, "onnx", 1, False),
+    "onnx_ddim4_k2_t2": (4, 2, "onnx", 2, False),
 }
 KEYS = (
     "generation_rate",

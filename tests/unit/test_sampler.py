@@ -1,5 +1,8 @@
 """The denoising loop: schedulers, reproducibility, and inpainting at the level of the step produced."""
 
+import subprocess
+import sys
+
 import pytest
 import torch
 
@@ -131,6 +134,25 @@ def test_schedulers():
     assert scheduler_name(SamplerConfig(scheduler="dpm_solver")) == "DPMSolverMultistepScheduler"
     with pytest.raises(ConfigError, match="num_train_timesteps"):
         make_scheduler(TINY, SamplerConfig(scheduler="ddpm", num_steps=101))
+
+
+def test_ddim_scheduler_is_the_training_schedule_without_importing_other_schedulers():
+    """DDIM is built straight from the shared schedule: the same config ``from_config`` gives, and no
+    scipy.stats (which ``from_config`` pulls in through the other compatible schedulers) in a fresh process."""
+    from diffusers import DDIMScheduler
+
+    ddim = make_scheduler(TINY, SamplerConfig(scheduler="ddim", num_steps=10))
+    reference = DDIMScheduler.from_config(make_train_scheduler(TINY).config, set_alpha_to_one=True)
+    assert dict(ddim.config) == dict(reference.config)
+    code = (
+        "import sys\n"
+        "from impedance_diffusion.planning.diffusion.config import DiffusionModelConfig, SamplerConfig\n"
+        "from impedance_diffusion.planning.diffusion.sampler import make_scheduler\n"
+        "make_scheduler(DiffusionModelConfig(), SamplerConfig(scheduler='ddim', num_steps=4))\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    assert out.stdout.strip() == "False"
 
 
 def _timesteps(cfg):

@@ -27,20 +27,25 @@ SCHEDULER_NAMES = {
 }
 
 
+def _schedule_settings(config: DiffusionModelConfig) -> dict:
+    """The noise schedule every scheduler of a model shares (training and inference)."""
+    return {
+        "num_train_timesteps": config.num_train_timesteps,
+        "beta_schedule": config.beta_schedule,
+        "prediction_type": "sample",
+        "clip_sample": True,
+        "clip_sample_range": config.clip_sample_range,
+        "timestep_spacing": "trailing",
+    }
+
+
 def make_train_scheduler(config: DiffusionModelConfig) -> DDPMScheduler:
     """The training (forward-process) schedule, also the 100-step DDPM reference sampler.
 
     ``timestep_spacing="trailing"`` makes every sampler start at the last training timestep (T - 1)
     whatever the number of steps; with all T steps it is the plain DDPM schedule T-1, ..., 0.
     """
-    return DDPMScheduler(
-        num_train_timesteps=config.num_train_timesteps,
-        beta_schedule=config.beta_schedule,
-        prediction_type="sample",
-        clip_sample=True,
-        clip_sample_range=config.clip_sample_range,
-        timestep_spacing="trailing",
-    )
+    return DDPMScheduler(**_schedule_settings(config))
 
 
 def make_scheduler(config: DiffusionModelConfig, sampler: SamplerConfig) -> SchedulerMixin:
@@ -56,15 +61,15 @@ def make_scheduler(config: DiffusionModelConfig, sampler: SamplerConfig) -> Sche
             sampler.num_steps,
             f"exceeds the model's num_train_timesteps ({config.num_train_timesteps})",
         )
-    train = make_train_scheduler(config)
     if sampler.scheduler == "ddpm":
-        return train
+        return make_train_scheduler(config)
     if sampler.scheduler == "ddim":
-        return DDIMScheduler.from_config(train.config, set_alpha_to_one=True)
+        # built directly: ``from_config`` imports every compatible scheduler class (and scipy.stats with them)
+        return DDIMScheduler(**_schedule_settings(config), set_alpha_to_one=True)
     from diffusers import DPMSolverMultistepScheduler  # its module imports scipy.stats: only when asked for
 
     return DPMSolverMultistepScheduler.from_config(
-        train.config, algorithm_type="dpmsolver++", solver_order=2, final_sigmas_type="zero"
+        make_train_scheduler(config).config, algorithm_type="dpmsolver++", solver_order=2, final_sigmas_type="zero"
     )
 
 
