@@ -87,8 +87,9 @@ def test_weights_digest_changes_with_the_weights(model):
     assert weights_digest(model) != weights_digest(other)
 
 
-@pytest.mark.skipif(onnx_runtime_available(), reason="onnxruntime is installed")
-def test_onnx_backend_without_onnxruntime_is_one_config_error_and_auto_falls_back(model):
+def test_onnx_backend_without_onnxruntime_is_one_config_error_and_auto_falls_back(model, monkeypatch):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import onnxruntime now raises ImportError
+    assert not onnx_runtime_available()
     with pytest.raises(ConfigError, match=r"backend 'onnx' is unavailable.*\[onnx\] extra"):
         DiffusionPlanner(model, SAMPLER, runtime=RuntimeConfig(threads=1, backend="onnx"))
     auto = DiffusionPlanner(model, SAMPLER, runtime=RuntimeConfig(threads=1, backend="auto"))
