@@ -19,6 +19,7 @@ from impedance_diffusion.planning.validity import (
     ValidityConfig,
     judge,
     path_collides,
+    release_endpoints,
     segment_cells,
 )
 
@@ -216,6 +217,34 @@ def test_extraction_keeps_to_free_cells_when_an_occupancy_is_given():
     walled[:, 15:17] = True
     boxed = extract_path(p, (2.0, 16.0), (29.0, 16.0), blocked=walled)  # no free route: the plain one
     np.testing.assert_allclose(boxed.path_px, straight.path_px)
+
+
+def test_an_endpoint_in_the_inflation_halo_gets_the_shortest_way_out_and_no_more():
+    occupancy = np.zeros((24, 24), dtype=bool)
+    occupancy[8:16, 14:24] = True  # an inflated footprint; the goal 2 cells from free space
+    goal, start = (15.0, 12.0), (2.0, 12.0)
+    assert path_collides(np.array([start, goal]), occupancy)  # every path to the goal "collides"
+    released = release_endpoints(occupancy, np.array([start, goal]))
+    assert not path_collides(np.array([start, goal]), released)
+    freed = occupancy & ~released
+    rows, cols = np.nonzero(freed)
+    assert np.hypot(rows - 12, cols - 15).max() <= 2.0 + 1e-9  # nothing beyond the distance to free space
+    assert released[12, 19] and released[8, 20]  # the rest of the footprint stays blocked
+    assert release_endpoints(occupancy, np.array([start])) is occupancy  # a free endpoint changes nothing
+    deep = release_endpoints(occupancy, np.array([[19.0, 12.0]]))  # 4 cells from free space: inside
+    np.testing.assert_array_equal(deep, occupancy)
+
+
+def test_a_goal_next_to_an_obstacle_is_not_invalid_for_its_inflation():
+    images, starts, goals = _queries()
+    occupancy = np.zeros((24, 24), dtype=bool)
+    gu, gv = (int(round(c)) for c in goals[0])
+    occupancy[max(gv - 6, 0) : gv + 7, gu - 1 : gu + 6] = True  # the goal 2 cells inside a footprint's edge
+    planner = _tiny_planner(min_probability=0.0, max_candidates=2)
+    plan = planner.plan(images[0], starts[0], goals[0], occupancy=occupancy)
+    assert plan.valid and plan.planner == "diffusion", plan.failure_reason
+    assert not path_collides(plan.path_px, release_endpoints(occupancy, np.array([starts[0], goals[0]])))
+    np.testing.assert_allclose(plan.path_px[[0, -1]], [starts[0], goals[0]])
 
 
 def test_crop_around_holds_both_cells_at_an_odd_distance(tmp_path):

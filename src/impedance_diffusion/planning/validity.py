@@ -144,6 +144,52 @@ def path_collides(path_px: np.ndarray, occupied: np.ndarray) -> bool:
     return bool(occ[cells[:, 0], cells[:, 1]].any())
 
 
+#: An endpoint (start or goal) this close to the free cells of an occupancy estimate, pixels, may leave its
+#: blocked cells: the estimate's inflation halo round an obstacle next to a mission's start or goal.
+ENDPOINT_RELEASE_PX = 3.0
+
+
+def release_endpoints(
+    occupancy: np.ndarray, endpoints_px: np.ndarray, max_radius_px: float = ENDPOINT_RELEASE_PX
+) -> np.ndarray:
+    """The occupancy estimate with a way out of each endpoint that lies in a blocked cell.
+
+    A start or goal inside the estimate's inflation (closer to an obstacle than the estimate's margin, which
+    a user's goal may well be) would make every path to it "collide" and A* refuse it. For such an endpoint
+    the blocked cells within ``r`` of it are freed, ``r`` = the distance from its cell to the nearest free
+    cell (centre to centre), so that the shortest way out is open and no cell farther away. An endpoint more
+    than ``max_radius_px`` from any free cell lies inside an obstacle: its cells stay blocked.
+
+    Args:
+        occupancy: (H, W) bool, True = blocked.
+        endpoints_px: (K, 2) points ``(u, v)`` in the grid's pixels.
+        max_radius_px: the farthest release, pixels.
+
+    Returns:
+        (H, W) bool: ``occupancy`` itself when no endpoint is blocked, else a released copy.
+    """
+    occ = np.asarray(occupancy, dtype=bool)
+    h, w = occ.shape
+    free_rc = None
+    out = occ
+    for u, v in np.asarray(endpoints_px, dtype=np.float64).reshape(-1, 2):
+        row, col = int(np.clip(np.rint(v), 0, h - 1)), int(np.clip(np.rint(u), 0, w - 1))
+        if not occ[row, col]:
+            continue
+        if free_rc is None:
+            free_rc = np.argwhere(~occ)
+            if len(free_rc) == 0:
+                return occ
+        dist = np.hypot(free_rc[:, 0] - row, free_rc[:, 1] - col)
+        radius = float(dist.min())
+        if radius > max_radius_px:
+            continue
+        rows, cols = np.ogrid[:h, :w]
+        disc = (rows - row) ** 2 + (cols - col) ** 2 <= radius**2 + 1e-9
+        out = out & ~disc
+    return out
+
+
 def route_min_probability(probability: np.ndarray, route_px: np.ndarray, reach_px: int = 1) -> float:
     """Smallest model support along an (M, 2) integer pixel route ``(u, v)`` on an (H, W) probability map.
 

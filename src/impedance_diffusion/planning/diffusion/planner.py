@@ -45,6 +45,7 @@ from impedance_diffusion.planning.validity import (
     ValidityConfig,
     calibrated_confidence,
     judge,
+    release_endpoints,
     route_min_probability,
 )
 
@@ -216,7 +217,8 @@ class DiffusionPlanner:
             starts: Q start points ``(u, v)`` in input-image pixels.
             goals: Q goal points ``(u, v)`` in input-image pixels.
             occupancies: optional Q occupancy estimates, each None or (H, W) bool at the input image's
-                resolution (True = blocked, inflated by the clearance the path needs).
+                resolution (True = blocked, inflated by the clearance the path needs). A start or goal in a
+                blocked cell near free ones gets the shortest way out (:func:`validity.release_endpoints`).
 
         Returns:
             Q plans; ``path_px`` in input pixels, ``probability`` the (H, W) map at the input resolution,
@@ -260,7 +262,14 @@ class DiffusionPlanner:
         )
         occ = [_check_occupancy(o, wh) for o, wh in zip(occupancies, sizes_wh, strict=True)]
         keys = [stable_seed(im, s, g) for im, s, g in zip(rgb, s_in, g_in, strict=True)]
-        occ_model = [None if o is None else _model_grid_occupancy(o, size) for o in occ]
+        occ_model = [
+            None if o is None else release_endpoints(_model_grid_occupancy(o, size), np.stack([s, g]))
+            for o, s, g in zip(occ, s_model, g_model, strict=True)
+        ]
+        occ = [
+            None if o is None else release_endpoints(o, np.stack([s, g]))
+            for o, s, g in zip(occ, s_in, g_in, strict=True)
+        ]
         q = len(rgb)
         cands: list[list[ExtractedPath]] = [[] for _ in range(q)]
         probs: list[list[np.ndarray]] = [[] for _ in range(q)]
