@@ -48,6 +48,7 @@ from impedance_diffusion.control.apf import (
     LeaderCommand,
     WaypointTracker,
     apf_velocity,
+    compensates_lag,
     goal_safety_radius_m,
     path_safety_radius_m,
 )
@@ -60,6 +61,7 @@ from impedance_diffusion.control.formation import (
     formation_offsets_m,
     min_formation_radius_m,
 )
+from impedance_diffusion.control.gap_acceptance import GapAcceptance
 from impedance_diffusion.control.hysteresis import HysteresisConfig, HysteresisSwitch
 from impedance_diffusion.control.lane_slots import LaneMemory, LaneSlots, candidate_slots_m, slot_margin_m
 from impedance_diffusion.control.obstacle_impedance import (
@@ -270,6 +272,7 @@ class SwarmController:
         self._walking = np.zeros(field_.num_obstacles, dtype=bool)
         self.lanes = LaneMemory(field_.num_obstacles)
         self.lane_slots = LaneSlots(self.angles_rad, self.config.people.lane_slots)
+        self.gaps = GapAcceptance(field_.num_obstacles, 1 + self.num_followers, self.config.people.gap_acceptance)
 
     def _set_path(self, path_m: np.ndarray) -> None:
         self.tracker = WaypointTracker(path_m, self.config.apf.waypoint_spacing_m)
@@ -318,6 +321,7 @@ class SwarmController:
         self.yielding[:] = False
         self.lanes.reset()
         self.lane_slots.reset()
+        self.gaps.reset()
 
     def _leader_velocity(self, leader_m: np.ndarray, t_s: float) -> np.ndarray:
         if self._prev_leader is not None and self._prev_t is not None and t_s > self._prev_t:
@@ -443,6 +447,8 @@ class SwarmController:
         moving = np.hypot(vel[:, 0], vel[:, 1]) > self.config.people.moving_speed_m_s
         self._walking = moving
         self.lanes.update(centres, vel, moving, t_s)
+        if self.config.people.gap_acceptance.enabled:
+            self.gaps.observe(centres, vel, moving, t_s)
         if not moving.any():
             return None
         return np.asarray(centres, float)[moving], vel[moving], self._radius[moving]
@@ -490,6 +496,23 @@ class SwarmController:
         if cap_m_s is None or not np.isfinite(cap_m_s):
             return top
         return min(top, max(cap_m_s, self.config.people.yield_speed_m_s))
+
+    def _gap_velocities(
+        self,
+        xy: np.ndarray,
+        dest: np.ndarray,
+        vel: np.ndarray,
+        centres: np.ndarray,
+        t_s: float,
+        first: int,
+        replace_crossing: bool = False,
+    ) -> np.ndarray:
+        """(N, 2) commands of drones ``first..`` after gap acceptance (``control.gap_acceptance``)."""
+        people = self.config.people
+        walkers = (centres, self.people.velocity_m_s, self._radius)
+        return self.gaps.velocities_m_s(
+            xy, dest, vel, walkers, people.min_separation_m, people.braking_m_s2, t_s, first, replace_crossing
+        )
 
     def _back_direction(self) -> np.ndarray | None:
         """Unit (2,) vector back along the path at the current waypoint (None on a one-point path)."""
@@ -625,8 +648,16 @@ class SwarmController:
             )
         if self.tracker.at_final and cfg.apf.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(dist[1], cfg.apf))
+        lag_free = compensates_lag(dist[0], self._soft, self._speed_radius, cfg.apf)
         desired = apf_velocity(
-            apf_point, waypoint, dist[0], normal[0], cfg.apf, radius, self.tracker.at_final
+            apf_point,
+            waypoint,
+            dist[0],
+            normal[0],
+            cfg.apf,
+            radius,
+            self.tracker.at_final,
+            goal_m=goal if lag_free else None,
         )
         walkers = self._walkers(centres, state.t_s)
         caps = self._speed_caps(dist[[0, *range(2, dist.shape[0])]])  # (1 + F,) leader (APF point), followers
@@ -639,6 +670,8 @@ class SwarmController:
         ):  # each drone's own approach speed within the limit, its speed within the yield's
             swarm_cap = self._yield_cap(float(caps[0])) if np.isfinite(caps[0]) else None
             desired = self._limit_approach(desired[None], dist[:1], normal[:1])[0]
+        if cfg.people.enabled and cfg.people.gap_acceptance.enabled:  # wait before a lane, cross in a gap
+            desired = self._gap_velocities(leader[None, :2], goal[None], desired[None], centres, state.t_s, 0)[0]
         if walkers is not None:
             braking = leader[:2] + np.asarray(state.vel_m_s, float)[0, :2] * 0.25
             desired, yielded = choose_safe_velocity(
@@ -654,8 +687,15 @@ class SwarmController:
                 drone_vel_m_s=np.asarray(state.vel_m_s, float)[0, :2],
             )
         self.yielding[0] = yielded
+        still_dist, still_normal = self.field.query(leader[None, :2], centres)  # braking check: standing ones
         sp_xy = self.leader.update(
-            leader[:2], desired, self._yield_cap(swarm_cap) if yielded else swarm_cap, yielding=yielded
+            leader[:2],
+            desired,
+            self._yield_cap(swarm_cap) if yielded else swarm_cap,
+            yielding=yielded,
+            compensate_lag=lag_free,
+            still_dist_m=still_dist[0][~self._walking],
+            still_normal=still_normal[0][~self._walking],
         )
         if yielded:  # a yield's setpoint keeps clear of the static obstacles (the drone follows it)
             sp_xy = self._reference_clear(sp_xy, centres)
@@ -705,6 +745,10 @@ class SwarmController:
         assignment = self.slot_assignment
         if assignment is not None and assignment.active and (goal_reached or assignment.latched):
             xy, slot_offset, pair_sep = self._assigned_slot_targets(pos, centres, sep)
+        if cfg.people.enabled and cfg.people.gap_acceptance.enabled and self.field.num_obstacles:
+            lead = cfg.people.follower_lead_s
+            x_f = pos[1:, :2]
+            xy = x_f + self._gap_velocities(x_f, xy, (xy - x_f) / lead, centres, state.t_s, 1, True) * lead
         wanted = xy
         xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
         if self.escape is not None:  # a follower blocked for a while takes a grid path around

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from impedance_diffusion.control.gap_acceptance import GapAcceptanceConfig
 from impedance_diffusion.control.lane_slots import LaneSlotConfig
 from impedance_diffusion.validation import (
     check_bool,
@@ -89,6 +90,8 @@ class PeopleConfig:
             :func:`stopping_trajectories_m`).
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
             (:mod:`~impedance_diffusion.control.lane_slots`).
+        gap_acceptance: a drone that must cross a walker's lane waits outside it and crosses when the
+            prediction leaves a gap (:mod:`~impedance_diffusion.control.gap_acceptance`).
     """
 
     enabled: bool = True
@@ -110,6 +113,7 @@ class PeopleConfig:
     static_clearance_min_m: float = 0.08
     yield_accel_m_s2: float = 2.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
+    gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled", "speed_limits"))
@@ -132,6 +136,7 @@ class PeopleConfig:
         check_fields(self, check_positive, positive)
         check_fields(self, check_range, ("velocity_smoothing",), 0.0, 1.0)
         check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
+        check_fields(self, check_instance, ("gap_acceptance",), GapAcceptanceConfig)
         check_choice("PeopleConfig", "speed_limit_mode", self.speed_limit_mode, SPEED_LIMIT_MODES)
 
 
