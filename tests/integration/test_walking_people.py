@@ -216,3 +216,36 @@ def test_a_leader_yielding_beside_a_chair_never_touches_it(planner, speed_m_s, r
     chair = field.kinds.index("chair")
     assert gap[:, :, chair].min() > min_gap_m
     assert result.success
+
+
+def _lane_walker(x_m: float, speed_m_s: float) -> Scenario:
+    """A person walking back and forth across the path at ``x_m`` (y from 4.6 m to 1.4 m and back)."""
+    person = Obstacle(
+        "person", "human", x_m, 4.6, radius_m=0.25, motion=Motion(((x_m, 1.4),), speed_m_s, loop=True)
+    )
+    return Scenario("lane", ARENA, (person,), (0.5, PATH_Y_M), (3.4, PATH_Y_M), SwarmSettings(num_followers=2))
+
+
+def _gap_acceptance(enabled: bool) -> FlightConfig:
+    people = CONFIG.controller.people
+    people = replace(people, gap_acceptance=replace(people.gap_acceptance, enabled=enabled))
+    return replace(CONFIG, max_time_s=40.0, controller=replace(CONFIG.controller, people=people))
+
+
+def test_followers_cross_a_fast_walkers_lane_in_a_gap_and_arrive():
+    sc = _lane_walker(2.4, 1.4)  # the goal 1.0 m past the lane: the followers cross after the leader
+    path = np.array([sc.start_m, sc.goal_m])
+    result = fly(sc, path, default_parameter_table(), _gap_acceptance(True), rng=np.random.default_rng(0))
+    assert result.success, result.metrics["failure_reason"]
+    assert result.collisions == []
+    gap = distances_over_time(result.log, ObstacleField(sc.obstacles)) - CONFIG.simulator.drone_radius_m
+    assert gap.min() > 0.15  # every drone waited outside the lane and crossed with room to spare
+    assert (result.log.pos_m[-1, 1:, 0] > 2.4 + 0.55).all()  # both followers are past the walker's band
+
+
+def test_without_gap_acceptance_a_follower_does_not_get_across():
+    sc = _lane_walker(2.4, 1.4)
+    path = np.array([sc.start_m, sc.goal_m])
+    result = fly(sc, path, default_parameter_table(), _gap_acceptance(False), rng=np.random.default_rng(0))
+    assert not result.success  # the test above is not vacuous
+    assert result.collisions == []

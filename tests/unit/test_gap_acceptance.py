@@ -1,0 +1,115 @@
+"""Gap acceptance: wait outside a walker's lane while the prediction closes the gap, cross when it opens."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impedance_diffusion.control.gap_acceptance import (
+    CROSS,
+    FREE,
+    WAIT,
+    GapAcceptance,
+    GapAcceptanceConfig,
+    WalkerLanes,
+    band_interval,
+    crossing_time_s,
+    crossing_window_clear,
+    hold_velocity_m_s,
+)
+from impedance_diffusion.errors import ImpedanceDiffusionError
+
+RADIUS = np.array([0.25])
+SEP = 0.30
+DT = 0.05
+
+
+def _tracked(gaps: GapAcceptance, y0: float, vy: float, steps: int = 6) -> float:
+    """Feed a walker on the lane x = 2 walking along y at ``vy`` from ``y0``; return the time of the last step."""
+    t = 0.0
+    for k in range(steps):
+        t = k * DT
+        gaps.observe(np.array([[2.0, y0 + vy * t]]), np.array([[0.0, vy]]), np.array([True]), t)
+    return t
+
+
+def _decide(gaps: GapAcceptance, drone, dest, walker_xy, walker_v, t):
+    return gaps.decide(np.array([drone]), np.array([dest]), np.array([walker_xy]), np.array([walker_v]), RADIUS, SEP, t)
+
+
+def test_a_drone_waits_outside_the_band_while_a_walker_approaches_its_crossing():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(gaps, 4.0, -1.4)  # coming down towards y = 3
+    walker = (2.0, 4.0 - 1.4 * t)
+    state, point = _decide(gaps, (1.2, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
+    assert state[0] == WAIT
+    half = 0.25 + SEP
+    assert point[0, 0] == pytest.approx(2.0 - half - 0.1)  # at the standoff, never inside the swept band
+    # the same drone farther back: by the time it is at the lane the walker has gone by, so it may go on
+    later = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(later, 4.0, -1.4)
+    state, _ = _decide(later, (0.3, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
+    assert state[0] == CROSS
+
+
+def test_a_drone_crosses_when_the_walker_has_passed_and_the_window_is_clear():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(gaps, 2.4, -1.4)  # already below y = 3 and walking away
+    walker = (2.0, 2.4 - 1.4 * t)
+    state, point = _decide(gaps, (1.3, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
+    assert state[0] == CROSS
+    assert point[0, 0] == pytest.approx(2.0 + 0.25 + SEP + 0.1)  # the far edge of the band, square across
+    # committed: the next step keeps crossing even though the walker has not moved on
+    state, _ = _decide(gaps, (1.6, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t + DT)
+    assert state[0] == CROSS
+
+
+def test_a_drone_whose_way_misses_the_lanes_flies_freely():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(gaps, 4.0, -1.4)
+    state, point = _decide(gaps, (0.5, 3.0), (1.2, 3.5), (2.0, 3.8), (0.0, -1.4), t)
+    assert state[0] == FREE
+    np.testing.assert_allclose(point[0], (1.2, 3.5))
+
+
+def test_a_walker_seen_turning_back_is_predicted_to_turn_there_again():
+    lanes = WalkerLanes(1)
+    t, y, v = 0.0, 3.0, -1.4
+    for _ in range(200):  # walks down to y = 1 and back up: the low end is remembered
+        lanes.update(np.array([[2.0, y]]), np.array([[0.0, v]]), np.array([True]), t, 0.3)
+        t, y = t + DT, y + v * DT
+        if y <= 1.0:
+            v = 1.4
+        if y >= 2.0 and v > 0:
+            break
+    going_down = lanes.predict_m(np.array([[2.0, 1.5]]), np.array([[0.0, -1.4]]), np.array([0.0, 1.0]))
+    assert going_down[1, 0, 1] > 1.0 - 0.05  # reflected at the end, not walking on to y = 0.1
+    assert going_down[1, 0, 1] == pytest.approx(1.0 + (1.4 - 0.5), abs=0.1)
+
+
+def test_the_window_check_against_a_walker_coming_and_going():
+    times = np.arange(0.0, 2.0, DT)
+    towards = np.stack([np.full_like(times, 2.0), 4.0 - 1.4 * times], axis=1)[:, None, :]
+    away = np.stack([np.full_like(times, 2.0), 2.2 - 1.4 * times], axis=1)[:, None, :]
+    start, end = np.array([1.3, 3.0]), np.array([2.7, 3.0])
+    assert not crossing_window_clear(start, end, towards, RADIUS, times, 1.0, 2.0, SEP)
+    assert crossing_window_clear(start, end, away, RADIUS, times, 1.0, 2.0, SEP)
+
+
+def test_band_interval_and_crossing_time():
+    iv = band_interval(np.array([0.0, 0.0]), np.array([4.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5)
+    assert iv == pytest.approx((0.375, 0.625))
+    short = band_interval(np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5)
+    assert short is None
+    assert crossing_time_s(1.25, 1.0, 2.0) == pytest.approx(0.5 + 1.0)  # 0.25 m speeding up, 1 m at speed
+
+
+def test_a_hold_stops_at_the_wait_point():
+    v = hold_velocity_m_s(np.array([0.0, 0.0]), np.array([0.06, 0.0]), np.array([1.0, 0.3]), 1.5)
+    assert v[0] == pytest.approx(np.sqrt(2 * 1.5 * 0.06))
+    assert v[1] == pytest.approx(0.3)  # motion along the lane is kept
+
+
+def test_the_config_names_a_bad_field():
+    with pytest.raises(ImpedanceDiffusionError, match="standoff_m"):
+        GapAcceptanceConfig(standoff_m=-0.1)
