@@ -113,3 +113,21 @@ def test_a_hold_stops_at_the_wait_point():
 def test_the_config_names_a_bad_field():
     with pytest.raises(ImpedanceDiffusionError, match="standoff_m"):
         GapAcceptanceConfig(standoff_m=-0.1)
+
+
+def test_a_slow_walkers_lane_is_left_to_the_yield_check():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))  # min_walker_speed_m_s = 1.2
+    t = _tracked(gaps, 3.4, -0.7)  # coming down at 0.7 m/s: a drone outpaces it
+    state, _ = _decide(gaps, (1.2, 3.0), (3.4, 3.0), (2.0, 3.4 - 0.7 * t), (0.0, -0.7), t)
+    assert state[0] == FREE
+
+
+def test_a_crossing_not_yet_in_the_band_is_called_off_when_the_walker_comes_back():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(gaps, 2.4, -1.4)
+    state, _ = _decide(gaps, (1.3, 3.0), (3.4, 3.0), (2.0, 2.4 - 1.4 * t), (0.0, -1.4), t)
+    assert state[0] == CROSS
+    # still before the band, the walker now walking back up towards y = 3: wait again
+    state, point = _decide(gaps, (1.3, 3.0), (3.4, 3.0), (2.0, 2.6), (0.0, 1.4), t + DT)
+    assert state[0] == WAIT
+    assert point[0, 0] <= 2.0 - 0.25 - SEP

@@ -11,15 +11,19 @@ never gets across. With gap acceptance each drone decides *when* to cross:
 * **the swept band** of a lane: the strip of half-width ``radius + min_separation_m`` around the line, where
   a drone's centre comes closer than the required separation to the walker's footprint when the walker
   passes. A drone whose destination (the leader: the goal; a follower: its formation target) lies across
-  the band or inside it *must cross*; it waits at ``standoff_m`` outside the band (never inside it);
+  the band or inside it *must cross*; it waits at ``standoff_m`` outside the band (never inside it). Only
+  the lanes of walkers seen walking at least ``min_walker_speed_m_s`` count: a slower walker is outpaced by
+  the drone and left to the yield check;
 * **the window** (:func:`crossing_window_clear`): the crossing is accepted when the walkers' predicted
   positions keep ``min_separation_m + clearance_margin_m`` from the drone flying straight from where it is
   to the far side of the band (or to its destination, inside the band) at ``crossing_speed_m_s`` (after
   speeding up at ``accel_m_s2``), plus ``margin_s`` held at the end. The prediction is constant velocity
   from the tracked state, reflected at a remembered end of the walk (a walker seen to turn back there is
   expected to turn there again);
-* **crossing**: once accepted, the drone is committed: its command is the crossing speed towards its
-  destination until it is past the band. The yield check, the stopping-trajectory check against the static
+* **crossing**: once accepted, the drone flies at the crossing speed square across the lane (the shortest
+  way through the band) to its far edge, then on to its destination. While it is still outside the band
+  the window is checked again at every step (a walker turning back calls the crossing off); inside the
+  band it is committed. The yield check, the stopping-trajectory check against the static
   obstacles and the target projections still apply after this layer: gap acceptance decides when a drone
   enters a lane, never how close it comes to anyone.
 
@@ -33,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from impedance_diffusion.validation import check_bool, check_fields, check_positive
+from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
 
 #: Drone states reported by :meth:`GapAcceptance.decide`.
 FREE, WAIT, CROSS = 0, 1, 2
@@ -57,6 +61,10 @@ class GapAcceptanceConfig:
             it turns) above this speed.
         square_crossing: a crossing goes square across the lane (the shortest way through the band) rather
             than along the way to the destination, which may run along the walker's path.
+        wait_for_destination_in_band: a drone whose destination lies inside a band (E7_B's goal is 0.20 m
+            from the walker's lane) also waits for a window to fly there (False: it flies freely).
+        min_walker_speed_m_s: only the lanes of walkers seen walking at least this fast are waited for (a
+            slower walker is left to the yield check: a drone outpaces it).
     """
 
     enabled: bool = False
@@ -69,9 +77,11 @@ class GapAcceptanceConfig:
     memory_s: float = 10.0
     moving_speed_m_s: float = 0.3
     square_crossing: bool = True
+    wait_for_destination_in_band: bool = True
+    min_walker_speed_m_s: float = 1.2
 
     def __post_init__(self) -> None:
-        check_fields(self, check_bool, ("enabled", "square_crossing"))
+        check_fields(self, check_bool, ("enabled", "square_crossing", "wait_for_destination_in_band"))
         positive = (
             "standoff_m",
             "clearance_margin_m",
@@ -83,6 +93,7 @@ class GapAcceptanceConfig:
             "moving_speed_m_s",
         )
         check_fields(self, check_positive, positive)
+        check_fields(self, check_non_negative, ("min_walker_speed_m_s",))
 
 
 class WalkerLanes:
@@ -98,6 +109,7 @@ class WalkerLanes:
         self.low_end_m = np.full(num_obstacles, -np.inf)
         self.high_end_m = np.full(num_obstacles, np.inf)
         self.last_moving_s = np.full(num_obstacles, -np.inf)
+        self.top_speed_m_s = np.zeros(num_obstacles)
         self._sign = np.zeros(num_obstacles)
         self._extent = np.zeros((num_obstacles, 2))
 
@@ -137,6 +149,7 @@ class WalkerLanes:
                 self._extent[k, 1] = s[k]
         self._sign = np.where(sign != 0.0, sign, self._sign)
         self.last_moving_s[m] = float(t_s)
+        self.top_speed_m_s = np.maximum(self.top_speed_m_s, np.where(m, np.hypot(v[:, 0], v[:, 1]), 0.0))
 
     def known(self, t_s: float, memory_s: float) -> np.ndarray:
         """(O,) bool: the obstacle has a lane (it moved within ``memory_s``)."""
@@ -288,7 +301,8 @@ class GapAcceptance:
         dest = np.asarray(dest_m, float).reshape(-1, 2)
         state = np.full(x.shape[0], FREE)
         point = dest.copy()
-        known = np.flatnonzero(self.lanes.known(t_s, cfg.memory_s))
+        fast = self.lanes.top_speed_m_s >= cfg.min_walker_speed_m_s
+        known = np.flatnonzero(self.lanes.known(t_s, cfg.memory_s) & fast)
         crossing = self.crossing[first : first + x.shape[0]]  # a view: the commitments are kept here
         if known.size == 0:
             crossing[:] = False
@@ -318,6 +332,9 @@ class GapAcceptance:
             for lo, hi in spans[1:]:
                 if lo <= leave + 1e-9:
                     leave = max(leave, hi)
+            if leave >= 1.0 - 1e-9 and not cfg.wait_for_destination_in_band:
+                crossing[n] = False  # its destination is in the lane: the yield check's business
+                continue
             end = x[n] + (dest[n] - x[n]) * leave
             if cfg.square_crossing and leave < 1.0 - 1e-9:  # across the lane the short way, then on
                 end = self._square_end_m(x[n], end, known, centres, radius, min_separation_m)
@@ -339,15 +356,17 @@ class GapAcceptance:
                     required,
                 )
 
-            if not crossing[n]:
+            rel = x[n][None] - centres[known]
+            axes = self.lanes.axis[known]
+            off = np.abs(axes[:, 0] * rel[:, 1] - axes[:, 1] * rel[:, 0]) - radius[known]
+            in_band = bool((off < min_separation_m).any())
+            through = leave < 1.0 - 1e-9  # across the band (not into it, to a destination inside)
+            if not crossing[n] or (through and not in_band):  # a crossing holds inside the band
                 crossing[n] = clear(end)
             if crossing[n]:
                 state[n], point[n] = CROSS, end
             elif inside:  # in the standoff strip: hold here; pushed into the band: the yield check's business
-                axis = self.lanes.axis[known]
-                rel = x[n][None] - centres[known]
-                off = np.abs(axis[:, 0] * rel[:, 1] - axis[:, 1] * rel[:, 0]) - radius[known]
-                if (off >= min_separation_m).all():
+                if not in_band:
                     state[n], point[n] = WAIT, x[n]
             else:
                 state[n], point[n] = WAIT, x[n] + (dest[n] - x[n]) * enter
