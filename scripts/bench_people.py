@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs="*",
         default=[],
         metavar="KEY=VALUE",
-        help="PeopleConfig overrides, e.g. enabled=false",
+        help="PeopleConfig overrides, e.g. enabled=false or gap_acceptance.enabled=false",
     )
     args = parser.parse_args(argv)
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
@@ -249,6 +249,10 @@ def main(argv: list[str] | None = None) -> int:
                 "successes": sum(r["success"] for r in rows),
                 "leader_reached": sum(r["leader_reached"] for r in rows),
                 "runs_with_contact": sum(r["collisions"] > 0 for r in rows),
+                "successes_per_scenario": {
+                    name: sum(r["success"] for r in rows if r["scenario"] == name)
+                    for name in dict.fromkeys(r["scenario"] for r in rows)
+                },
                 "failures": sorted(
                     {f"{r['scenario']}:{r['failure_reason']}" for r in rows if not r["success"]}
                 ),
