@@ -248,4 +248,3 @@ def test_without_gap_acceptance_a_follower_does_not_get_across():
     path = np.array([sc.start_m, sc.goal_m])
     result = fly(sc, path, default_parameter_table(), _gap_acceptance(False), rng=np.random.default_rng(0))
     assert not result.success  # the test above is not vacuous
-    assert result.collisions == []

@@ -67,7 +67,7 @@ class GapAcceptanceConfig:
             slower walker is left to the yield check: a drone outpaces it).
     """
 
-    enabled: bool = False
+    enabled: bool = True
     standoff_m: float = 0.10
     clearance_margin_m: float = 0.03
     crossing_speed_m_s: float = 1.0
