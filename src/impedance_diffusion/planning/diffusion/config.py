@@ -179,13 +179,15 @@ class ExtractionConfig(DictConfigMixin):
         smooth_window: odd moving-average window (in path pixels) applied to the pixel route; 1 = none.
         spacing_px: spacing of the resampled waypoints, pixels (of the 64x64 model grid).
         length_penalty: candidate score = mean log p along the route - penalty * (length / straight - 1).
+            0.5: on the paper scenarios the selected plans' length / A* is 1.000 against 1.021 with 0.1 (one
+            candidate of two circled a cylinder), the same validity, clearance and collision ratio.
     """
 
     eps: float = 1e-4
     step_cost: float = 0.05
     smooth_window: int = 5
     spacing_px: float = 2.0
-    length_penalty: float = 0.1
+    length_penalty: float = 0.5
 
     def __post_init__(self) -> None:
         src = "ExtractionConfig"
