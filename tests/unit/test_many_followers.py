@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from impedance_diffusion.control.apf import APFConfig
 from impedance_diffusion.control.controller import ControllerConfig
 from impedance_diffusion.control.formation import formation_offsets_m
 from impedance_diffusion.control.slot_assignment import (
@@ -144,9 +145,20 @@ def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal():
     assert result.success, m["failed_drones"]
     assert m["drone_contacts"] == 0 and m["collisions"] == 0
     assert not [d for d in m["drones"] if d["reason"] == "stalled"]
-    # each follower on its own impedance-moved slot instead: some stall behind a pole
+    # each follower on its own impedance-moved slot instead: some stall behind a pole (with the leader that
+    # tracks its reference with the drone's lag; the lag-free leader happens to bring all 8 in here)
+    lagging = APFConfig(
+        reference_feedforward_s=0.0,
+        goal_braking_m_s2=None,
+        stopping_decel_m_s2=None,
+        max_accel_m_s2=3.0,
+        max_reference_lead_m=0.6,
+    )
     off = replace(
-        QUIET, controller=replace(ControllerConfig(), slot_assignment=SlotAssignmentConfig(enabled=False))
+        QUIET,
+        controller=replace(
+            ControllerConfig(), apf=lagging, slot_assignment=SlotAssignmentConfig(enabled=False)
+        ),
     )
     baseline = paper_flight("E6_B", 8, off)
     assert not baseline.success

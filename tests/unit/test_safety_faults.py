@@ -25,7 +25,8 @@ from impedance_diffusion.backends.base import (
     SafetyStopError,
     safe_flight,
 )
-from impedance_diffusion.control.controller import SwarmController
+from impedance_diffusion.control.apf import APFConfig
+from impedance_diffusion.control.controller import ControllerConfig, SwarmController
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
@@ -44,9 +45,22 @@ def table() -> ParameterTable:
     return ParameterTable({"cylinder": link})
 
 
+#: The leader of these flights tracks its reference with the drone's lag, so the normal flight lasts long
+#: enough (> FAULT_AT_S + 2 s) for every fault to happen well before its landing.
+LAGGING = ControllerConfig(
+    apf=APFConfig(
+        reference_feedforward_s=0.0, goal_braking_m_s2=None, max_accel_m_s2=3.0, max_reference_lead_m=0.6
+    )
+)
+
+
 def config(**safety) -> FlightConfig:
     return FlightConfig(
-        write_plots=False, write_animation=False, max_time_s=20.0, safety=SafetyConfig(**safety)
+        write_plots=False,
+        write_animation=False,
+        max_time_s=20.0,
+        safety=SafetyConfig(**safety),
+        controller=LAGGING,
     )
 
 

@@ -13,7 +13,13 @@ total artificial force
 Cruise speed: a waypoint inside the path tolerance is close by, so ``k_att d_g`` alone flies at about ``k_att``
 times the tolerance (0.45-0.75 m/s for Table I), half the paper's observed 1.0-1.2 m/s. While the temporary goal
 is not the final one, the attraction's magnitude is therefore floored at ``cruise_speed_m_s`` (its direction is
-the law's); towards the final goal the plain law decelerates the leader onto it.
+the law's); towards the final goal the plain law decelerates the leader onto it, or by default
+(``goal_braking_m_s2``) the floor follows a braking profile ``min(cruise, sqrt(2 a d), k_stop d)`` of the
+distance ``d`` to the goal, so the leader keeps its cruise speed until it must brake.
+
+Near standing obstacles the command passes a braking-distance check (``stopping_decel_m_s2``,
+:mod:`~impedance_diffusion.control.braking`): its approach speed towards each one, and the drone's own
+momentum, must let the drone stop short of the surface.
 
 The force is read as a velocity command (unit mobility: ``k_att`` in 1/s, ``k_rep`` in m^4/s), limited in
 speed and in acceleration, and turned into the leader's position setpoint in one of two ways
@@ -22,7 +28,12 @@ speed and in acceleration, and turned into the leader's position setpoint in one
 * ``"reference"`` (default): the setpoint is a kinematic reference point ``r`` that the APF moves, ``r <- r +
   v(r) dt`` - the literal "setpoint = position + velocity command * dt" with the setpoint as the position -
   and the Crazyflie tracks ``r``. The reference is kept within ``max_reference_lead_m`` of the measured leader
-  so it can never run away from the drone.
+  so it can never run away from the drone. A drone tracking ``r`` lags it by ``2 zeta / w_n * v`` (about
+  0.5 m at 1.1 m/s), so by default the setpoint sent is ``r + v * reference_feedforward_s`` (0.45 s, the lag
+  of 3.3 rad/s, 0.74): the drone flies where the APF was evaluated, at the commanded speed, instead of
+  cutting bends behind it and accelerating slowly from rest. Where a person is within its class's
+  speed-limit radius the feed-forward fades out (``feedforward_near_soft``), so the people layer's limits
+  act on the lagging drone they were set for.
 * ``"measured"``: the APF is evaluated at the measured position ``x`` and the setpoint is ``x + v *
   setpoint_lead_s``. A Crazyflie tracking position setpoints is a second-order loop (w_n, zeta) whose steady
   lag behind a setpoint moving at speed v is ``2 zeta / w_n * v``, so a lead of ``2 zeta / w_n`` (0.45 s for
@@ -50,8 +61,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from impedance_diffusion.control.braking import limit_stopping_velocity
 from impedance_diffusion.errors import field_error
-from impedance_diffusion.validation import check_bool, check_choice, check_fields, check_positive
+from impedance_diffusion.validation import (
+    check_bool,
+    check_choice,
+    check_fields,
+    check_non_negative,
+    check_positive,
+)
 from impedance_diffusion.world.polyline import as_polyline, resample_by_spacing
 
 APF_MODES = ("reference", "measured")
@@ -84,6 +102,29 @@ class APFConfig:
             grazes an obstacle is still corrected.
         cruise_speed_m_s: floor on the attraction's magnitude while the temporary goal is not the final one
             (None: the plain law everywhere); see the module docstring.
+        reference_feedforward_s: ``"reference"`` mode: the setpoint sent is the reference plus the velocity
+            command times this (0: the reference itself); ``2 zeta / w_n`` cancels the drone's steady tracking
+            lag (see the module docstring). The setpoint then moves at most at the step's speed limit, so a
+            backend that tracks faster than the simulator's drone is not driven above it.
+        goal_braking_m_s2: with ``cruise_speed_m_s``, the attraction's floor is lowered to ``sqrt(2 a d)`` of
+            the straight distance ``d`` to the final goal and, at the final goal, the plain law is raised to
+            ``min(cruise, sqrt(2 a d), goal_stop_gain_per_s d)``: a braking profile onto the goal instead of
+            the plain law's exponential approach (None: the plain law).
+        goal_stop_gain_per_s: slope of the braking profile's last centimetres (keeps it Lipschitz at the goal).
+        feedforward_ramp_s: the feed-forward fades in and out over this time when
+            :meth:`LeaderCommand.update` is told to compensate the lag or not (no setpoint jumps).
+        stopping_decel_m_s2: braking-distance check of the command near standing obstacles
+            (:mod:`~impedance_diffusion.control.braking`): the drone must be able to stop at this deceleration
+            within the clearance (None: no check).
+        stopping_margin_m: surface distance of the drone's centre that the braking check leaves.
+        stopping_reaction_s: time the drone flies on before it brakes, in the braking check (its tracking
+            lag).
+        feedforward_near_soft: keep the feed-forward (and the goal braking profile) where a soft obstacle
+            (a person) is within its class's speed-limit radius plus ``feedforward_soft_margin_m`` of the APF
+            point; False: there the reference is tracked with the drone's lag, as the people layer's limits
+            assume (see :func:`compensates_lag`).
+        feedforward_soft_margin_m: distance beyond a soft class's speed-limit radius at which the
+            feed-forward starts to fade out.
     """
 
     attraction_gain_per_s: float = 1.5
@@ -91,18 +132,27 @@ class APFConfig:
     safety_radius_m: float = 0.45
     min_distance_m: float = 0.02
     max_speed_m_s: float = 1.5
-    max_accel_m_s2: float = 3.0
+    max_accel_m_s2: float = 4.5
     goal_tolerance_m: float = 0.10
     waypoint_spacing_m: float = 0.10
     setpoint_lead_s: float = 0.45
     mode: str = "reference"
-    max_reference_lead_m: float = 0.60
+    max_reference_lead_m: float = 0.50
     cap_safety_radius_at_goal: bool = True
     cap_safety_radius_at_path: bool = True
     path_cap_factor: float = 0.9
     path_cap_lookahead_m: float = 0.6
     path_cap_min_m: float = 0.15
     cruise_speed_m_s: float | None = 1.1
+    reference_feedforward_s: float = 0.45
+    goal_braking_m_s2: float | None = 2.0
+    goal_stop_gain_per_s: float = 6.0
+    feedforward_ramp_s: float = 0.4
+    stopping_decel_m_s2: float | None = 2.0
+    stopping_margin_m: float = 0.10
+    stopping_reaction_s: float = 0.45
+    feedforward_near_soft: bool = False
+    feedforward_soft_margin_m: float = 0.3
 
     def __post_init__(self) -> None:
         positive = (
@@ -119,9 +169,21 @@ class APFConfig:
             "path_cap_factor",
             "path_cap_lookahead_m",
             "path_cap_min_m",
+            "goal_stop_gain_per_s",
+            "feedforward_ramp_s",
+            "stopping_margin_m",
         )
         check_fields(self, check_positive, positive)
-        check_fields(self, check_bool, ("cap_safety_radius_at_goal", "cap_safety_radius_at_path"))
+        check_fields(self, check_non_negative, ("reference_feedforward_s",))
+        for name in ("goal_braking_m_s2", "stopping_decel_m_s2"):
+            if getattr(self, name) is not None:
+                check_fields(self, check_positive, (name,))
+        check_fields(
+            self,
+            check_bool,
+            ("cap_safety_radius_at_goal", "cap_safety_radius_at_path", "feedforward_near_soft"),
+        )
+        check_fields(self, check_non_negative, ("feedforward_soft_margin_m", "stopping_reaction_s"))
         check_choice("APFConfig", "mode", self.mode, APF_MODES)
         if self.cruise_speed_m_s is not None:  # the speed limit still applies after it
             check_fields(self, check_positive, ("cruise_speed_m_s",))
@@ -233,18 +295,57 @@ def apf_velocity(
     config: APFConfig,
     safety_radius_m: float | np.ndarray | None = None,
     at_final: bool = True,
+    goal_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Unlimited (2,) velocity command ``F_att + F_rep`` at ``position_m``.
 
     ``safety_radius_m`` overrides ``config.safety_radius_m`` (scalar or (O,) per obstacle). Unless
-    ``at_final`` (the waypoint is the final goal), the attraction is floored at ``config.cruise_speed_m_s``.
+    ``at_final`` (the waypoint is the final goal), the attraction is floored at ``config.cruise_speed_m_s``;
+    with ``config.goal_braking_m_s2`` and ``goal_m`` (2,) the floor follows the braking profile
+    :func:`goal_braking_speed_m_s` of the distance to the goal, at the final goal too.
     """
     radius = config.safety_radius_m if safety_radius_m is None else safety_radius_m
     rep = repulsive_force(dist_m, normal, config.repulsion_gain_m4_per_s, radius, config.min_distance_m)
     att = attractive_force(position_m, waypoint_m, config.attraction_gain_per_s)
-    if not at_final and config.cruise_speed_m_s is not None:
-        att = cruise_attraction(att, config.cruise_speed_m_s)
+    cruise = config.cruise_speed_m_s
+    if cruise is not None and config.goal_braking_m_s2 is not None and goal_m is not None:
+        g = np.asarray(goal_m, float)[:2] - np.asarray(position_m, float)[:2]
+        floor = goal_braking_speed_m_s(float(np.hypot(g[0], g[1])), cruise, config)
+        att = cruise_attraction(att, floor)
+    elif not at_final and cruise is not None:
+        att = cruise_attraction(att, cruise)
     return att + rep
+
+
+def goal_braking_speed_m_s(goal_distance_m: float, cruise_speed_m_s: float, config: APFConfig) -> float:
+    """Speed from which the leader stops at the goal ``goal_distance_m`` ahead at ``goal_braking_m_s2``.
+
+    ``min(cruise, sqrt(2 a d), goal_stop_gain_per_s d)`` (m/s); ``goal_braking_m_s2`` must be set.
+    """
+    a = float(config.goal_braking_m_s2)
+    d = max(goal_distance_m, 0.0)
+    return float(min(cruise_speed_m_s, np.sqrt(2.0 * a * d), config.goal_stop_gain_per_s * d))
+
+
+def compensates_lag(
+    dist_m: np.ndarray, soft: np.ndarray, speed_limit_radius_m: np.ndarray, config: APFConfig
+) -> bool:
+    """Whether the leader flies the feed-forward and the goal braking profile this step.
+
+    Args:
+        dist_m: (O,) surface distances of the APF point from every obstacle.
+        soft: (O,) bool, the obstacle's class is soft (a person).
+        speed_limit_radius_m: (O,) radius of each obstacle's class speed limit (0: none).
+        config: APF settings.
+
+    Returns:
+        False where ``config.feedforward_near_soft`` is off and a soft obstacle lies within its radius plus
+        ``feedforward_soft_margin_m``; True otherwise.
+    """
+    if config.feedforward_near_soft:
+        return True
+    reach = np.asarray(speed_limit_radius_m, float) + config.feedforward_soft_margin_m
+    return not bool((np.asarray(soft, bool) & (np.asarray(dist_m, float) < reach)).any())
 
 
 def cruise_attraction(attraction_m_s: np.ndarray, cruise_speed_m_s: float) -> np.ndarray:
@@ -291,9 +392,13 @@ class LeaderCommand:
         self.dt_s = dt_s
         self.velocity_m_s = np.zeros(2)
         self.reference_m = np.zeros(2)
+        self.feedforward_share = 1.0
+        self._setpoint_m: np.ndarray | None = None
 
     def reset(self, leader_xy_m: np.ndarray) -> None:
         self.velocity_m_s = np.zeros(2)
+        self.feedforward_share = 1.0
+        self._setpoint_m = None
         self.reference_m = np.asarray(leader_xy_m, float)[:2].copy()
 
     def apf_point(self, leader_xy_m: np.ndarray) -> np.ndarray:
@@ -308,12 +413,37 @@ class LeaderCommand:
         top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
         return limit_velocity(desired_m_s, self.velocity_m_s, top, cfg.max_accel_m_s2, self.dt_s)
 
+    def _stopping_checked(
+        self,
+        velocity_m_s: np.ndarray,
+        still_dist_m: np.ndarray | None,
+        still_normal: np.ndarray | None,
+        drone_velocity_m_s: np.ndarray | None,
+    ) -> np.ndarray:
+        """(2,) the command after the braking-distance check (unchanged without the check or the geometry)."""
+        cfg = self.config
+        if cfg.stopping_decel_m_s2 is None or still_dist_m is None or still_normal is None:
+            return velocity_m_s
+        return limit_stopping_velocity(
+            velocity_m_s,
+            still_dist_m,
+            still_normal,
+            cfg.stopping_decel_m_s2,
+            cfg.stopping_margin_m,
+            drone_velocity_m_s,
+            cfg.stopping_reaction_s,
+        )
+
     def update(
         self,
         leader_xy_m: np.ndarray,
         desired_m_s: np.ndarray,
         max_speed_m_s: float | None = None,
         yielding: bool = False,
+        compensate_lag: bool = True,
+        still_dist_m: np.ndarray | None = None,
+        still_normal: np.ndarray | None = None,
+        drone_velocity_m_s: np.ndarray | None = None,
     ) -> np.ndarray:
         """Limit ``desired_m_s`` (2,), advance the setpoint and return it (2,).
 
@@ -322,20 +452,27 @@ class LeaderCommand:
         so the drone itself slows down, not only its reference. ``yielding``: the command is a yield to a
         person (``control.people``): it is taken as it is, without the acceleration limit, and the setpoint is
         pulled back to the measured leader (``x + v * setpoint_lead_s``), so the drone cannot go on towards a
-        reference that ran ahead into the person's path.
+        reference that ran ahead into the person's path. ``compensate_lag``: the share of
+        ``reference_feedforward_s`` applied moves towards 1 (True) or 0 (False) by ``dt / feedforward_ramp_s``
+        per step. ``still_dist_m`` (O,) and ``still_normal`` (O, 2): the measured leader's surface distances and
+        outward normals of the standing obstacles; with ``stopping_decel_m_s2`` the limited command passes the
+        braking-distance check (:func:`~impedance_diffusion.control.braking.limit_stopping_velocity`), also
+        against the momentum of ``drone_velocity_m_s`` (2,), the drone's measured velocity.
         """
         cfg = self.config
         x = np.asarray(leader_xy_m, float)[:2]
         if yielding:
+            self._setpoint_m = None
             v = np.asarray(desired_m_s, float)[:2].copy()
             top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
             speed = float(np.hypot(v[0], v[1]))
             if speed > top:
                 v *= top / speed
-            self.velocity_m_s = v
+            self.velocity_m_s = self._stopping_checked(v, still_dist_m, still_normal, drone_velocity_m_s)
             self.reference_m = x + v * cfg.setpoint_lead_s
             return self.reference_m.copy()
-        self.velocity_m_s = self.limited(desired_m_s, max_speed_m_s)
+        v = self.limited(desired_m_s, max_speed_m_s)
+        self.velocity_m_s = self._stopping_checked(v, still_dist_m, still_normal, drone_velocity_m_s)
         if cfg.mode == "measured":
             return x + self.velocity_m_s * cfg.setpoint_lead_s
         r = self.reference_m + self.velocity_m_s * self.dt_s
@@ -347,4 +484,25 @@ class LeaderCommand:
         if dist > lead:
             r = x + gap * (lead / dist)
         self.reference_m = r
-        return r.copy()
+        step = self.dt_s / cfg.feedforward_ramp_s
+        target = 1.0 if compensate_lag else 0.0
+        self.feedforward_share = float(
+            np.clip(target, self.feedforward_share - step, self.feedforward_share + step)
+        )
+        ff = cfg.reference_feedforward_s * self.feedforward_share
+        if ff <= 0.0:
+            self._setpoint_m = r.copy()
+            return r.copy()
+        sp = r + self.velocity_m_s * ff  # cancels the drone's tracking lag
+        top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
+        if self._setpoint_m is not None:  # the setpoint itself moves no faster than the speed limit
+            step = sp - self._setpoint_m
+            size = float(np.hypot(step[0], step[1]))
+            if size > top * self.dt_s:
+                sp = self._setpoint_m + step * (top * self.dt_s / size)
+        gap = sp - x
+        dist = float(np.hypot(gap[0], gap[1]))
+        if dist > lead:
+            sp = x + gap * (lead / dist)
+        self._setpoint_m = sp.copy()
+        return sp

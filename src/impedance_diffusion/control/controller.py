@@ -48,6 +48,7 @@ from impedance_diffusion.control.apf import (
     LeaderCommand,
     WaypointTracker,
     apf_velocity,
+    compensates_lag,
     goal_safety_radius_m,
     path_safety_radius_m,
 )
@@ -647,8 +648,16 @@ class SwarmController:
             )
         if self.tracker.at_final and cfg.apf.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(dist[1], cfg.apf))
+        lag_free = compensates_lag(dist[0], self._soft, self._speed_radius, cfg.apf)
         desired = apf_velocity(
-            apf_point, waypoint, dist[0], normal[0], cfg.apf, radius, self.tracker.at_final
+            apf_point,
+            waypoint,
+            dist[0],
+            normal[0],
+            cfg.apf,
+            radius,
+            self.tracker.at_final,
+            goal_m=goal if lag_free else None,
         )
         walkers = self._walkers(centres, state.t_s)
         caps = self._speed_caps(dist[[0, *range(2, dist.shape[0])]])  # (1 + F,) leader (APF point), followers
@@ -679,8 +688,16 @@ class SwarmController:
                 drone_vel_m_s=np.asarray(state.vel_m_s, float)[0, :2],
             )
         self.yielding[0] = yielded
+        still_dist, still_normal = self.field.query(leader[None, :2], centres)  # braking check: standing ones
         sp_xy = self.leader.update(
-            leader[:2], desired, self._yield_cap(swarm_cap) if yielded else swarm_cap, yielding=yielded
+            leader[:2],
+            desired,
+            self._yield_cap(swarm_cap) if yielded else swarm_cap,
+            yielding=yielded,
+            compensate_lag=lag_free,
+            still_dist_m=still_dist[0][~self._walking],
+            still_normal=still_normal[0][~self._walking],
+            drone_velocity_m_s=np.asarray(state.vel_m_s, float)[0, :2],
         )
         if yielded:  # a yield's setpoint keeps clear of the static obstacles (the drone follows it)
             sp_xy = self._reference_clear(sp_xy, centres)
