@@ -17,7 +17,7 @@ the law's); towards the final goal the plain law decelerates the leader onto it,
 (``goal_braking_m_s2``) the floor follows a braking profile ``min(cruise, sqrt(2 a d), k_stop d)`` of the
 distance ``d`` to the goal, so the leader keeps its cruise speed until it must brake.
 
-Near standing obstacles the command passes a braking-distance check (``stopping_decel_m_s2``,
+Near standing obstacles other than people the command passes a braking-distance check (``stopping_decel_m_s2``,
 :mod:`~impedance_diffusion.control.braking`): its approach speed towards each one, and the drone's own
 momentum, must let the drone stop short of the surface.
 

@@ -10,8 +10,9 @@ the clearance left above a margin:
 where ``d_i`` is the surface distance of the drone's centre from obstacle ``i`` and ``n_i`` the unit normal
 pointing away from it. The excess approach speed is removed along ``n_i`` (the drone keeps sliding along the
 surface at its tangential speed); where that leaves another obstacle's bound broken (a narrow gap), the whole
-command is scaled down until every bound holds. Moving obstacles (walkers) are the people layer's
-(:mod:`~impedance_diffusion.control.people`) and are not passed here.
+command is scaled down until every bound holds. People, walking or standing, are the people layer's
+(:mod:`~impedance_diffusion.control.people`) and are not passed here (a plan through a narrow gap beside a
+standing person would otherwise be held at its entrance).
 """
 
 from __future__ import annotations

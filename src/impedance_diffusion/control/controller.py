@@ -648,7 +648,10 @@ class SwarmController:
             )
         if self.tracker.at_final and cfg.apf.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(dist[1], cfg.apf))
-        lag_free = compensates_lag(dist[0], self._soft, self._speed_radius, cfg.apf)
+        reach = np.where(  # a walker's class without a speed-limit radius: its deflection radius
+            self._walking, np.maximum(self._speed_radius, self.deflection_radius_m), self._speed_radius
+        )
+        lag_free = compensates_lag(dist[0], self._soft, reach, cfg.apf)
         desired = apf_velocity(
             apf_point,
             waypoint,
@@ -688,15 +691,15 @@ class SwarmController:
                 drone_vel_m_s=np.asarray(state.vel_m_s, float)[0, :2],
             )
         self.yielding[0] = yielded
-        still_dist, still_normal = self.field.query(leader[None, :2], centres)  # braking check: standing ones
+        still_dist, still_normal = self.field.query(leader[None, :2], centres)  # for the braking check
         sp_xy = self.leader.update(
             leader[:2],
             desired,
             self._yield_cap(swarm_cap) if yielded else swarm_cap,
             yielding=yielded,
             compensate_lag=lag_free,
-            still_dist_m=still_dist[0][~self._walking],
-            still_normal=still_normal[0][~self._walking],
+            still_dist_m=still_dist[0][~(self._walking | self._soft)],
+            still_normal=still_normal[0][~(self._walking | self._soft)],
             drone_velocity_m_s=np.asarray(state.vel_m_s, float)[0, :2],
         )
         if yielded:  # a yield's setpoint keeps clear of the static obstacles (the drone follows it)
