@@ -33,8 +33,11 @@ from impedance_diffusion.planning.diffusion.runtime import (
     onnx_runtime_available,
 )
 
-# name: (scheduler steps, candidates, backend, threads, channels_last)
+# name: (scheduler steps, candidates, backend, threads, channels_last[, steps of the retry rounds])
 OPTIONS = {
+    "onnx_ddim4r10_k2_t2": (4, 2, "onnx", 2, False, 10),
+    "onnx_ddim4r10_k2_t1": (4, 2, "onnx", 1, False, 10),
+    "torch_ddim4r10_k2_t2": (4, 2, "torch", 2, False, 10),
     "torch_ddim10_k2_t2": (10, 2, "torch", 2, False),
     "torch_ddim10_k2_t1": (10, 2, "torch", 1, False),
     "torch_cl_ddim10_k2_t2": (10, 2, "torch", 2, True),
@@ -72,8 +75,10 @@ def main() -> None:
     cases = cases_from_scenarios(args.scenarios)
     planners = {}
     for name in names:
-        steps, k, backend, threads, cl = OPTIONS[name]
-        sampler = SamplerConfig(scheduler="ddim", num_steps=steps, num_candidates=k)
+        steps, k, backend, threads, cl, *retry = OPTIONS[name]
+        sampler = SamplerConfig(
+            scheduler="ddim", num_steps=steps, num_candidates=k, retry_num_steps=retry[0] if retry else None
+        )
         runtime = RuntimeConfig(threads=threads, backend=backend, channels_last=cl)
         planners[name] = DiffusionPlanner.from_pretrained(args.checkpoint, sampler=sampler, runtime=runtime)
     astar = AStarPlanner()

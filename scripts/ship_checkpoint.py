@@ -41,6 +41,10 @@ RUNS = {
         "steps_planned": 3744,
         "train_samples": 10000,
         "val_samples": 1500,
+        # 4 DDIM steps for the first round, 10 for the retries: the single query within 100 ms with the
+        # 10-step validity (docs/benchmarks.md, "Single-query latency")
+        "sampler": {"num_steps": 4, "retry_num_steps": 10},
+        "initialized_from": "the previously shipped top-view checkpoint (8 epochs on data/topview, no EMA)",
     },
 }
 DATE = "2026-12-16"
@@ -80,9 +84,12 @@ def main(kind: str, run: Path, dest: Path) -> dict:
             "date": DATE,
         },
     }
+    if "initialized_from" in spec:
+        extra["training"]["initialized_from"] = spec["initialized_from"]
     tmp = dest.with_name(dest.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    model.save_pretrained(tmp, sampler=SamplerConfig(**meta["sampler"]), extra=extra)
+    sampler = SamplerConfig(**{**meta["sampler"], **spec.get("sampler", {})})
+    model.save_pretrained(tmp, sampler=sampler, extra=extra)
     shutil.rmtree(dest, ignore_errors=True)
     tmp.rename(dest)
     return extra

@@ -85,7 +85,10 @@ def test_cli_plans_an_rgba_or_16_bit_image_of_any_size(tmp_path):
         assert main(args) == 0
         summary = json.loads((out / "plan.json").read_text())
         assert (
-            summary["num_steps"] == 10 and summary["num_candidates"] == 1 and 0 < summary["confidence"] <= 1
+            summary["num_steps"] == 4  # the checkpoint's first round; its retries take 10
+            and summary["retry_num_steps"] == 10
+            and summary["num_candidates"] == 1
+            and 0 < summary["confidence"] <= 1
         )
         rows = (out / "path.csv").read_text().splitlines()[1:]
         last = [float(v) for v in rows[-1].split(",")[:2]]

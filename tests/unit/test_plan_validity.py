@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 from impedance_diffusion.cli.main import main
 from impedance_diffusion.errors import ConfigError
@@ -135,6 +136,32 @@ def test_invalid_candidates_are_resampled_up_to_the_budget_then_reported():
     assert (
         first_two.info["candidate_scores"] == plan.info["candidate_scores"][:2]
     )  # rounds extend the sequence
+
+
+def test_retry_rounds_denoise_with_their_own_step_count():
+    planner = _tiny_planner(min_probability=0.99, max_candidates=6)  # 3 rounds of 2, none valid
+    planner.sampler = SamplerConfig(
+        scheduler="ddim", num_steps=2, num_candidates=2, max_batch_size=4, retry_num_steps=5
+    )
+    calls = []
+
+    class Counting(torch.nn.Module):
+        def __init__(self, network):
+            super().__init__()
+            self.network, self.config = network, network.config
+
+        def forward(self, *args):
+            calls.append(args[0].shape[0])
+            return self.network(*args)
+
+    planner._denoiser = Counting(planner._denoiser)
+    images, starts, goals = _queries()
+    plan = planner.plan(images[0], starts[0], goals[0])
+    assert plan.info["num_candidates_tried"] == 6
+    assert len(calls) == 2 + 5 + 5  # the first round 2 steps, each retry 5
+    assert plan.info["num_steps"] == 2 and plan.info["retry_num_steps"] == 5
+    with pytest.raises(ConfigError, match="retry_num_steps"):
+        SamplerConfig(retry_num_steps=0)
 
 
 def test_fallback_astar_is_labelled_and_valid():

@@ -140,7 +140,11 @@ def add_diffusion_arguments(parser: argparse.ArgumentParser, *, seed_option: str
         help="denoising scheduler (default: the checkpoint's)",
     )
     group.add_argument(
-        "--steps", type=int, default=None, help="denoising steps (default: the checkpoint's; ddpm: 100)"
+        "--steps",
+        type=int,
+        default=None,
+        help="denoising steps of every round (default: the checkpoint's, which may take more for the "
+        "retries; ddpm: 100)",
     )
     group.add_argument(
         "--candidates",
@@ -184,12 +188,14 @@ def diffusion_sampler(args: argparse.Namespace, checkpoint=None):
     overrides: dict[str, Any] = {}
     if args.sampler_seed is not None:
         overrides["seed"] = args.sampler_seed
-    if args.scheduler is not None:
+    if args.scheduler is not None:  # the checkpoint's step counts are its scheduler's
         overrides["scheduler"] = args.scheduler
+        overrides["retry_num_steps"] = None
         if args.scheduler == "ddpm" and args.steps is None:
             overrides["num_steps"] = 100
-    if args.steps is not None:
+    if args.steps is not None:  # every round, the retries included
         overrides["num_steps"] = args.steps
+        overrides["retry_num_steps"] = None
     if args.candidates is not None:
         overrides["num_candidates"] = args.candidates
     try:

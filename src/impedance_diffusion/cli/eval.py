@@ -154,6 +154,7 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         result["sampler"] = {
             "scheduler": planner.sampler.scheduler,
             "num_steps": planner.sampler.num_steps,
+            "retry_num_steps": planner.sampler.for_retries().num_steps,
             "num_candidates": planner.sampler.num_candidates,
             "seed": planner.sampler.seed,
             "checkpoint": str(_checkpoint_used(args)),

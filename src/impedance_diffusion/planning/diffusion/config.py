@@ -7,7 +7,7 @@ resulting probability map into a path. All are frozen and validated on construct
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from impedance_diffusion.errors import field_error
 from impedance_diffusion.validation import (
@@ -17,6 +17,7 @@ from impedance_diffusion.validation import (
     check_fields,
     check_int,
     check_non_negative,
+    check_optional,
     check_positive,
     check_range,
     check_tuple,
@@ -143,6 +144,9 @@ class SamplerConfig(DictConfigMixin):
         eta: DDIM stochasticity (0 = deterministic DDIM); ignored by the other schedulers.
         inpaint: replace the start/goal channels by the known ones at every step.
         max_batch_size: largest network batch (queries x candidates); larger requests are chunked.
+        retry_num_steps: denoising steps of the candidates sampled after the first round, for the queries
+            with no valid candidate yet (see ``ValidityConfig.max_candidates``); None: ``num_steps``. Few
+            steps for the first round and more for the hard queries keep the common query fast.
     """
 
     scheduler: str = "ddim"
@@ -152,16 +156,24 @@ class SamplerConfig(DictConfigMixin):
     eta: float = 0.0
     inpaint: bool = True
     max_batch_size: int = 256
+    retry_num_steps: int | None = None
 
     def __post_init__(self) -> None:
         src = "SamplerConfig"
         check_choice(src, "scheduler", self.scheduler, SCHEDULERS)
         check_int(src, "num_steps", self.num_steps, 1, MAX_SAMPLER_STEPS)
+        check_optional(check_int, src, "retry_num_steps", self.retry_num_steps, 1, MAX_SAMPLER_STEPS)
         check_int(src, "num_candidates", self.num_candidates, 1, MAX_CANDIDATES)
         check_int(src, "max_batch_size", self.max_batch_size, 1, MAX_BATCH_SIZE)
         check_int(src, "seed", self.seed, 0)
         check_fields(self, check_range, ("eta",), 0.0, 1.0)
         check_bool(src, "inpaint", self.inpaint)
+
+    def for_retries(self) -> SamplerConfig:
+        """The settings of the rounds after the first (``retry_num_steps`` steps)."""
+        if self.retry_num_steps is None or self.retry_num_steps == self.num_steps:
+            return self
+        return replace(self, num_steps=self.retry_num_steps)
 
     @classmethod
     def reference(cls, num_candidates: int = 1, seed: int = 0) -> SamplerConfig:

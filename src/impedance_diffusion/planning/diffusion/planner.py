@@ -137,6 +137,7 @@ class DiffusionPlanner:
         self.pixels_to_metres = pixels_to_metres
         self.validity = validity or ValidityConfig()
         make_scheduler(model.config, self.sampler)  # fail now on steps > T
+        make_scheduler(model.config, self.sampler.for_retries())
         self.runtime: RuntimeConfig | None = None
         self._denoiser: torch.nn.Module = self.model
         if runtime is not None:
@@ -317,8 +318,10 @@ class DiffusionPlanner:
     def _sample(
         self, images: torch.Tensor, endpoints: torch.Tensor, keys: Sequence[int], first: int, count: int
     ) -> torch.Tensor:
-        """(Q, count, 3, S, S) masks: candidates ``first .. first + count - 1`` of each keyed query."""
-        sampler = replace(self.sampler, num_candidates=count)
+        """(Q, count, 3, S, S) masks: candidates ``first .. first + count - 1`` of each keyed query (the
+        first round with ``sampler.num_steps``, later rounds with ``sampler.retry_num_steps``)."""
+        base = self.sampler if first == 0 else self.sampler.for_retries()
+        sampler = replace(base, num_candidates=count)
         per_chunk = max(1, self.sampler.max_batch_size // count)
         chunks = []
         for i in range(0, len(images), per_chunk):
@@ -361,6 +364,7 @@ class DiffusionPlanner:
         )
         info = {
             "num_steps": self.sampler.num_steps,
+            "retry_num_steps": self.sampler.for_retries().num_steps,
             "num_candidates": self.sampler.num_candidates,
             "scheduler": scheduler_name(self.sampler),
             "seed": self.sampler.seed,
