@@ -22,6 +22,7 @@ from impedance_diffusion.planning.validity import (
     path_collides,
     release_endpoints,
     segment_cells,
+    square_max_filter,
 )
 
 from ..conftest import TINY_MODEL_CONFIG as TINY
@@ -244,6 +245,15 @@ def test_extraction_keeps_to_free_cells_when_an_occupancy_is_given():
     walled[:, 15:17] = True
     boxed = extract_path(p, (2.0, 16.0), (29.0, 16.0), blocked=walled)  # no free route: the plain one
     np.testing.assert_allclose(boxed.path_px, straight.path_px)
+
+
+def test_square_max_filter_is_scipys_maximum_filter():
+    from scipy.ndimage import maximum_filter
+
+    values = np.random.default_rng(1).random((9, 13))
+    for reach in (1, 2):
+        expected = maximum_filter(values, size=2 * reach + 1, mode="nearest")
+        np.testing.assert_array_equal(square_max_filter(values, reach), expected)
 
 
 def test_an_endpoint_in_the_inflation_halo_gets_the_shortest_way_out_and_no_more():

@@ -199,12 +199,18 @@ def route_min_probability(probability: np.ndarray, route_px: np.ndarray, reach_p
     window): a route pushed one pixel off the model's thin line (round an occupied cell) keeps its support,
     a route across a gap in the line (a wall the model found no way round) does not.
     """
-    from scipy.ndimage import maximum_filter
-
     route = np.asarray(route_px, dtype=np.int64).reshape(-1, 2)
     p = np.asarray(probability, dtype=np.float64)
-    support = maximum_filter(p, size=2 * int(reach_px) + 1, mode="nearest") if reach_px > 0 else p
+    support = square_max_filter(p, int(reach_px)) if reach_px > 0 else p
     return float(np.min(support[route[:, 1], route[:, 0]]))
+
+
+def square_max_filter(values: np.ndarray, reach_px: int) -> np.ndarray:
+    """(H, W) largest value within ``reach_px`` pixels (a (2r+1)^2 square), edges extended; in numpy, so a
+    plan process does not import scipy.ndimage for it (about 0.2 s)."""
+    padded = np.pad(values, reach_px, mode="edge")
+    side = 2 * reach_px + 1
+    return np.lib.stride_tricks.sliding_window_view(padded, (side, side)).max(axis=(-2, -1))
 
 
 def judge(
