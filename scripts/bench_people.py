@@ -163,6 +163,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="PeopleConfig overrides, e.g. enabled=false or gap_acceptance.enabled=false",
     )
+    parser.add_argument(
+        "--apf",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="APFConfig (leader) overrides, e.g. reference_feedforward_s=0 max_accel_m_s2=3",
+    )
     args = parser.parse_args(argv)
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
     seed_index = {
@@ -192,9 +199,14 @@ def main(argv: list[str] | None = None) -> int:
             people = replace(people, **{outer: replace(getattr(people, outer), **{inner: value})})
         else:
             people = replace(people, **{key: value})
+    apf = campaign.flight.controller.apf
+    for item in args.apf:
+        key, _, text = item.partition("=")
+        value = None if text.lower() == "none" else _parse_value(text)
+        apf = replace(apf, **{key: value})
     cfg = replace(
         campaign.flight,
-        controller=replace(campaign.flight.controller, people=people),
+        controller=replace(campaign.flight.controller, people=people, apf=apf),
         start_jitter_m=campaign.start_jitter_m,
         simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
         write_plots=False,

@@ -34,7 +34,9 @@ def _tracked(gaps: GapAcceptance, y0: float, vy: float, steps: int = 6) -> float
 
 
 def _decide(gaps: GapAcceptance, drone, dest, walker_xy, walker_v, t):
-    return gaps.decide(np.array([drone]), np.array([dest]), np.array([walker_xy]), np.array([walker_v]), RADIUS, SEP, t)
+    return gaps.decide(
+        np.array([drone]), np.array([dest]), np.array([walker_xy]), np.array([walker_v]), RADIUS, SEP, t
+    )
 
 
 def test_a_drone_waits_outside_the_band_while_a_walker_approaches_its_crossing():
@@ -97,9 +99,13 @@ def test_the_window_check_against_a_walker_coming_and_going():
 
 
 def test_band_interval_and_crossing_time():
-    iv = band_interval(np.array([0.0, 0.0]), np.array([4.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5)
+    iv = band_interval(
+        np.array([0.0, 0.0]), np.array([4.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5
+    )
     assert iv == pytest.approx((0.375, 0.625))
-    short = band_interval(np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5)
+    short = band_interval(
+        np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([2.0, 5.0]), np.array([0.0, 1.0]), 0.5
+    )
     assert short is None
     assert crossing_time_s(1.25, 1.0, 2.0) == pytest.approx(0.5 + 1.0)  # 0.25 m speeding up, 1 m at speed
 
@@ -131,3 +137,39 @@ def test_a_crossing_not_yet_in_the_band_is_called_off_when_the_walker_comes_back
     state, point = _decide(gaps, (1.3, 3.0), (3.4, 3.0), (2.0, 2.6), (0.0, 1.4), t + DT)
     assert state[0] == WAIT
     assert point[0, 0] <= 2.0 - 0.25 - SEP
+
+
+def test_a_walker_standing_on_its_lane_may_set_off_again_either_way():
+    lanes = WalkerLanes(2)
+    for k in range(6):  # obstacle 1 walks along y at 1.4 m/s; obstacle 0 never moves
+        t = k * DT
+        lanes.update(
+            np.array([[0.0, 0.0], [2.0, 1.0 + 1.4 * t]]),
+            np.array([[0.0, 0.0], [0.0, 1.4]]),
+            np.array([False, True]),
+            t,
+            0.3,
+        )
+    times = np.array([0.0, 1.0])
+    idx = np.array([1])
+    walking, rows = lanes.predict_resuming_m(np.array([[2.0, 2.0]]), np.array([[0.0, 1.4]]), times, idx, 0.3)
+    assert rows.tolist() == [1]  # walking: its own prediction only
+    assert walking[1, 0, 1] == pytest.approx(3.4)
+    paused, rows = lanes.predict_resuming_m(np.array([[2.0, 2.0]]), np.array([[0.0, 0.0]]), times, idx, 0.3)
+    assert rows.tolist() == [1, 1, 1]  # standing, and setting off up or down the lane at its top speed
+    np.testing.assert_allclose(sorted(paused[1, :, 1]), [0.6, 2.0, 3.4], atol=1e-9)
+    # the rows are the walker's own lane data, whatever its index among the obstacles
+    np.testing.assert_allclose(
+        lanes.predict_m(np.array([[2.0, 2.0]]), np.array([[0.0, 1.4]]), times, idx)[1, 0], (2.0, 3.4)
+    )
+
+
+def test_a_crossing_is_refused_while_a_fast_walker_stands_just_beside_the_way():
+    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    t = _tracked(gaps, 4.6, -1.4, steps=8)  # seen walking down at 1.4 m/s
+    standing = (2.0, 3.6)  # now stopped 0.6 m up the lane from the crossing at y = 3
+    state, _ = _decide(gaps, (1.2, 3.0), (3.4, 3.0), standing, (0.0, 0.0), t + DT)
+    assert state[0] == WAIT
+    far = (2.0, 7.5)  # stopped far up the lane: it cannot reach the crossing in time
+    state, _ = _decide(gaps, (1.2, 3.0), (3.4, 3.0), far, (0.0, 0.0), t + 2 * DT)
+    assert state[0] == CROSS

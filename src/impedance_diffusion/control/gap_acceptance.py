@@ -52,7 +52,10 @@ class GapAcceptanceConfig:
             takes them there).
         standoff_m: a waiting drone keeps this far outside the swept band.
         clearance_margin_m: the window must keep this much more than the people layer's separation.
-        crossing_speed_m_s: speed a crossing is flown at (and assumed in the window check).
+        crossing_speed_m_s: speed a crossing is flown at (and assumed in the window check). 0.8: a crossing
+            square to a lane closes on the walker, whose approach limit (0.6 m/s within 1.0 m) holds the drone
+            below 1.0 m/s; assuming 1.0 left followers stalled in the band when the walker came back (E8_B at
+            1.4 m/s: 2 of 5 runs touched the walker), 0.6 waits so long that E7 crossings time out.
         accel_m_s2: acceleration assumed from rest to the crossing speed in the window check.
         margin_s: the window must stay clear this long after the crossing ends.
         sample_s: time step of the window check.
@@ -70,7 +73,7 @@ class GapAcceptanceConfig:
     enabled: bool = True
     standoff_m: float = 0.10
     clearance_margin_m: float = 0.03
-    crossing_speed_m_s: float = 1.0
+    crossing_speed_m_s: float = 0.8
     accel_m_s2: float = 2.0
     margin_s: float = 0.3
     sample_s: float = 0.05
@@ -155,20 +158,33 @@ class WalkerLanes:
         """(O,) bool: the obstacle has a lane (it moved within ``memory_s``)."""
         return np.any(self.axis, axis=1) & ((float(t_s) - self.last_moving_s) <= memory_s)
 
-    def predict_m(self, centres_m: np.ndarray, velocity_m_s: np.ndarray, times_s: np.ndarray) -> np.ndarray:
-        """(T, O, 2) predicted centres at the (T,) times: constant velocity, reflected at remembered ends.
+    def predict_m(
+        self,
+        centres_m: np.ndarray,
+        velocity_m_s: np.ndarray,
+        times_s: np.ndarray,
+        index: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(T, K, 2) predicted centres at the (T,) times: constant velocity, reflected at remembered ends.
 
         Along its axis a walker's predicted coordinate bounces between its remembered ends (an unknown end is
         open); across the axis it moves at constant velocity.
+
+        Args:
+            centres_m, velocity_m_s: (K, 2) the walkers' centres and velocities.
+            times_s: (T,) times from now.
+            index: (K,) which of the O obstacles each row is (None: all O, in order).
         """
         c = np.asarray(centres_m, float).reshape(-1, 2)
         v = np.asarray(velocity_m_s, float).reshape(-1, 2)
+        k = np.arange(self.axis.shape[0]) if index is None else np.asarray(index, int).reshape(-1)
+        axis, origin = self.axis[k], self.origin_m[k]
         t = np.asarray(times_s, float).reshape(-1, 1, 1)
-        free = c[None] + v[None] * t  # (T, O, 2)
-        s_now = ((c - self.origin_m) * self.axis).sum(axis=1)
-        along = (v * self.axis).sum(axis=1)
-        s = s_now[None] + along[None] * t[..., 0]  # (T, O)
-        lo_raw, hi_raw = self.low_end_m[None], self.high_end_m[None]
+        free = c[None] + v[None] * t  # (T, K, 2)
+        s_now = ((c - origin) * axis).sum(axis=1)
+        along = (v * axis).sum(axis=1)
+        s = s_now[None] + along[None] * t[..., 0]  # (T, K)
+        lo_raw, hi_raw = self.low_end_m[k][None], self.high_end_m[k][None]
         bounded = np.isfinite(lo_raw) & np.isfinite(hi_raw) & (hi_raw > lo_raw)
         lo, hi = np.where(np.isfinite(lo_raw), lo_raw, 0.0), np.where(np.isfinite(hi_raw), hi_raw, 0.0)
         span = np.where(bounded, hi - lo, 1.0)
@@ -176,7 +192,37 @@ class WalkerLanes:
         folded = np.where(bounded, hi - tri, s)
         folded = np.where(~bounded & np.isfinite(hi_raw) & (s > hi), 2 * hi - s, folded)
         folded = np.where(~bounded & np.isfinite(lo_raw) & (folded < lo), 2 * lo - folded, folded)
-        return free + (folded - s)[..., None] * self.axis[None]
+        return free + (folded - s)[..., None] * axis[None]
+
+    def predict_resuming_m(
+        self,
+        centres_m: np.ndarray,
+        velocity_m_s: np.ndarray,
+        times_s: np.ndarray,
+        index: np.ndarray,
+        paused_speed_m_s: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The tracked prediction plus, for each walker standing on its lane, the walks it may resume.
+
+        A walker that paused (speed along its axis below ``paused_speed_m_s``; people stop at the ends of
+        their walk and in between) may set off again at any moment: it is also predicted walking from now at
+        its top seen speed, either way along its lane (reflected at its remembered ends).
+
+        Returns:
+            ``(predicted, rows)``: (T, H, 2) centres and (H,) the obstacle index of each hypothesis, H >= K.
+        """
+        c = np.asarray(centres_m, float).reshape(-1, 2)
+        v = np.asarray(velocity_m_s, float).reshape(-1, 2)
+        k = np.asarray(index, int).reshape(-1)
+        along = (v * self.axis[k]).sum(axis=1)
+        paused = np.abs(along) < paused_speed_m_s
+        rows, cs, vs = [k], [c], [v]
+        for sign in (1.0, -1.0):
+            rows.append(k[paused])
+            cs.append(c[paused])
+            vs.append(sign * self.top_speed_m_s[k[paused], None] * self.axis[k[paused]])
+        rows_all = np.concatenate(rows)
+        return self.predict_m(np.concatenate(cs), np.concatenate(vs), times_s, rows_all), rows_all
 
 
 def crossing_window_clear(
@@ -344,12 +390,14 @@ class GapAcceptance:
                 dist = float(np.hypot(*(to_m - start_m)))
                 dur = crossing_time_s(dist, cfg.crossing_speed_m_s, cfg.accel_m_s2) + cfg.margin_s
                 times = np.arange(0.0, dur + cfg.sample_s, cfg.sample_s)
-                predicted = self.lanes.predict_m(centres[known], vel[known], times)
+                predicted, rows = self.lanes.predict_resuming_m(
+                    centres[known], vel[known], times, known, cfg.moving_speed_m_s
+                )
                 return crossing_window_clear(
                     start_m,
                     to_m,
                     predicted,
-                    radius[known],
+                    radius[rows],
                     times,
                     cfg.crossing_speed_m_s,
                     cfg.accel_m_s2,
