@@ -182,3 +182,26 @@ def test_hard_mix_split_records_its_mix_and_reads_back(tmp_path):
     assert report.ok, report
     items = [TopviewTorchDataset(tmp_path, "val")[i] for i in range(6)]
     assert all(tuple(item["target"].shape) == (3, 64, 64) for item in items)
+
+
+def test_a_split_with_walled_off_goals_is_evaluated_and_they_are_flagged_invalid(tmp_path):
+    from impedance_diffusion.data.generate import GenerateConfig, generate_split
+    from impedance_diffusion.data.sample import TopviewSampleConfig
+    from impedance_diffusion.evaluation.planner_cases import cases_from_split
+    from impedance_diffusion.evaluation.planner_eval import evaluate_planner
+    from impedance_diffusion.planning.diffusion.config import SamplerConfig
+    from impedance_diffusion.planning.diffusion.model import TopViewDiffusionModel
+    from impedance_diffusion.planning.diffusion.planner import DiffusionPlanner
+
+    from ..conftest import TINY_MODEL_CONFIG
+
+    sample = TopviewSampleConfig(scene_mix=(("walled_off", 1.0),), augment_fraction=0.0)
+    generate_split(tmp_path, GenerateConfig("test", 2, shard_size=2, sample=sample), progress=False)
+    cases = cases_from_split(tmp_path, "test")
+    assert all(case.reference_path_m is None for case in cases)  # no A* path: no reference
+    model = TopViewDiffusionModel.from_config(TINY_MODEL_CONFIG, seed=0)
+    planner = DiffusionPlanner(model, SamplerConfig(scheduler="ddim", num_steps=2, num_candidates=1))
+    result = evaluate_planner("diffusion", cases, planner)  # a drawn path on each: metrics without a reference
+    rows = result["per_sample"]
+    assert len(rows) == 2 and all(row["length_ratio_astar"] is None for row in rows)
+    assert all(not row["valid"] for row in rows)  # the estimate walls the goal off: never a valid path

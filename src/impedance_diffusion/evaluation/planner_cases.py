@@ -46,7 +46,7 @@ class PlannerCase:
         pixels_to_metres: (N, 2) pixels -> (N, 2) metres.
         goal_m: goal in metres (for data-set samples: the goal pixel's centre, the query the planner got).
         clearance_fn: signed distance to obstacles (metres).
-        reference_path_m: (N, 2) A* path in metres.
+        reference_path_m: (N, 2) A* path in metres; None where the goal cannot be reached (a walled-off goal).
         inflate_m: obstacle inflation of the collision ratio (0.10 m: drone radius plus margin; 0 for grid
             maps, whose cells are the obstacles).
         obstacles: (H, W) bool, the obstacles themselves (not inflated), for the through-wall test; None: use
@@ -70,7 +70,7 @@ class PlannerCase:
     pixels_to_metres: Callable[[np.ndarray], np.ndarray]
     goal_m: tuple[float, float]
     clearance_fn: ClearanceFn
-    reference_path_m: np.ndarray
+    reference_path_m: np.ndarray | None
     inflate_m: float = 0.10
     obstacles: np.ndarray | None = None
     image_id: str = ""
@@ -104,7 +104,10 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
                 pixels_to_metres=camera.pixels_to_metres,
                 goal_m=tuple(camera.pixels_to_metres(np.asarray(item["goal_px"], dtype=float)[None])[0]),
                 clearance_fn=scenario.clearance_fn(),
-                reference_path_m=np.asarray(item["paths_m"], dtype=float),
+                # a walled-off goal has no A* path: no reference (no length ratio)
+                reference_path_m=np.asarray(item["paths_m"], dtype=float).reshape(-1, 2)
+                if len(item["paths_m"])
+                else None,
                 obstacles=occupancy_grid(scenario, camera, 0.0),
                 estimate=occupancy_estimate(scenario, camera),
                 image_id=f"{split}/{i}",
