@@ -170,6 +170,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="KEY=VALUE",
         help="APFConfig (leader) overrides, e.g. reference_feedforward_s=0 max_accel_m_s2=3",
     )
+    parser.add_argument(
+        "--slots",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="SlotAssignmentConfig overrides, e.g. static_only=false",
+    )
     args = parser.parse_args(argv)
     entries = [e for e in load_campaign_entries(args.index) if e.scenario.is_dynamic]
     seed_index = {
@@ -204,9 +211,13 @@ def main(argv: list[str] | None = None) -> int:
         key, _, text = item.partition("=")
         value = None if text.lower() == "none" else _parse_value(text)
         apf = replace(apf, **{key: value})
+    slots = campaign.flight.controller.slot_assignment
+    for item in args.slots:
+        key, _, text = item.partition("=")
+        slots = replace(slots, **{key: _parse_value(text)})
     cfg = replace(
         campaign.flight,
-        controller=replace(campaign.flight.controller, people=people, apf=apf),
+        controller=replace(campaign.flight.controller, people=people, apf=apf, slot_assignment=slots),
         start_jitter_m=campaign.start_jitter_m,
         simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
         write_plots=False,
