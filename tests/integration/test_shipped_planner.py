@@ -125,3 +125,20 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
         == 2
     )
     assert "not a readable image" in capsys.readouterr().err
+
+
+def test_cli_steps_and_scheduler_overrides_apply_to_every_round():
+    import argparse
+
+    from impedance_diffusion.cli.common import diffusion_sampler
+
+    def args(**given):
+        base = {"checkpoint": TOPVIEW_CHECKPOINT, "sampler_seed": None, "scheduler": None, "steps": None}
+        return argparse.Namespace(**{**base, "candidates": None, **given})
+
+    shipped = diffusion_sampler(args())
+    assert (shipped.num_steps, shipped.for_retries().num_steps) == (4, 10)
+    steps = diffusion_sampler(args(steps=6))
+    assert (steps.num_steps, steps.for_retries().num_steps) == (6, 6)
+    ddpm = diffusion_sampler(args(scheduler="ddpm"))
+    assert (ddpm.num_steps, ddpm.for_retries().num_steps) == (100, 100)
