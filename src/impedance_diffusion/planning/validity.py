@@ -58,13 +58,14 @@ class ValidityConfig:
         max_candidates: budget of candidates per query; when none of the first ``num_candidates`` is valid,
             more are sampled (in rounds of ``num_candidates``) until one is valid or this many were tried.
             A query stops at its first valid candidate, so the budget costs only the queries still without
-            one (16: 6, 4 and 2 of the first 200 test-split plans stay invalid with 8, 16 and 32).
+            one. 32: on the first 400 validation samples 15, 13 and 10 plans stay invalid with 16, 32 and 64
+            candidates (docs/benchmarks.md); an invalid query then takes about twice as long as with 16.
         fallback: ``"astar"``: when no candidate is valid and an occupancy estimate exists, the plan is A* on
             it (labelled ``planner = "astar"``, ``info["fallback"] = "astar"``); None: the plan stays invalid.
     """
 
     min_probability: float = DEFAULT_MIN_PROBABILITY
-    max_candidates: int = 16
+    max_candidates: int = 32
     fallback: str | None = None
 
     def __post_init__(self) -> None:
