@@ -122,13 +122,19 @@ def test_goal_slots_turn_clear_of_a_walkers_lane_and_the_swarm_settles():
     final = result.log.pos_m[-1, 1:, :2]
     assert (final[:, 0] > sc.goal_m[0]).all()  # the followers settled beyond the goal, away from the lane
     assert (np.abs(final[:, 0] - 2.3) - 0.25 >= 0.4).all()
-    off = replace(
-        cfg,
-        controller=replace(
-            cfg.controller, people=replace(cfg.controller.people, lane_slots=LaneSlotConfig(enabled=False))
-        ),
+    no_turn = replace(
+        cfg.controller, people=replace(cfg.controller.people, lane_slots=LaneSlotConfig(enabled=False))
     )
-    before = fly(sc, path, default_parameter_table(), off, rng=np.random.default_rng(2))
+    assigned = fly(
+        sc, path, default_parameter_table(), replace(cfg, controller=no_turn), rng=np.random.default_rng(2)
+    )
+    assert assigned.success, assigned.metrics["failed_drones"]  # the goal slots alone keep clear of the lane
+    final = assigned.log.pos_m[-1, 1:, :2]
+    assert (np.abs(final[:, 0] - 2.3) - 0.25 >= 0.4).all()
+    off = replace(no_turn, slot_assignment=replace(no_turn.slot_assignment, static_only=True))
+    before = fly(
+        sc, path, default_parameter_table(), replace(cfg, controller=off), rng=np.random.default_rng(2)
+    )
     assert not before.success  # with the paper's slots, in the walker's way, the followers do not settle
 
 
@@ -223,7 +229,9 @@ def _lane_walker(x_m: float, speed_m_s: float) -> Scenario:
     person = Obstacle(
         "person", "human", x_m, 4.6, radius_m=0.25, motion=Motion(((x_m, 1.4),), speed_m_s, loop=True)
     )
-    return Scenario("lane", ARENA, (person,), (0.5, PATH_Y_M), (3.4, PATH_Y_M), SwarmSettings(num_followers=2))
+    return Scenario(
+        "lane", ARENA, (person,), (0.5, PATH_Y_M), (3.4, PATH_Y_M), SwarmSettings(num_followers=2)
+    )
 
 
 def _gap_acceptance(enabled: bool) -> FlightConfig:
@@ -246,5 +254,10 @@ def test_followers_cross_a_fast_walkers_lane_in_a_gap_and_arrive():
 def test_without_gap_acceptance_a_follower_does_not_get_across():
     sc = _lane_walker(2.4, 1.4)
     path = np.array([sc.start_m, sc.goal_m])
-    result = fly(sc, path, default_parameter_table(), _gap_acceptance(False), rng=np.random.default_rng(0))
+    cfg = _gap_acceptance(False)
+    slots = replace(
+        cfg.controller.slot_assignment, static_only=True
+    )  # goal slots not fixed clear of the lane
+    cfg = replace(cfg, controller=replace(cfg.controller, slot_assignment=slots))
+    result = fly(sc, path, default_parameter_table(), cfg, rng=np.random.default_rng(0))
     assert not result.success  # the test above is not vacuous

@@ -181,5 +181,5 @@ def test_the_reported_slot_is_the_assigned_slot_the_follower_was_sent_to():
     assert drift.max() < 0.02  # (measured leader jitter only)
     field_ = ObstacleField(sc.obstacles)
     assert field_.query(slots[after][-1])[0].min() >= SlotAssignmentConfig().clearance_m - 0.02
-    errors = slot_errors_m(log.pos_m[-1], log.angles_rad, log.separation_m[-1], log.deflection_m[-1])
+    errors = slot_errors_m(log.measured_pos_m[-1], log.angles_rad, log.separation_m[-1], log.deflection_m[-1])
     np.testing.assert_allclose(errors, [d["final_error_m"] for d in result.metrics["drones"][1:]], atol=1e-9)

@@ -272,7 +272,9 @@ class SwarmController:
         self._walking = np.zeros(field_.num_obstacles, dtype=bool)
         self.lanes = LaneMemory(field_.num_obstacles)
         self.lane_slots = LaneSlots(self.angles_rad, self.config.people.lane_slots)
-        self.gaps = GapAcceptance(field_.num_obstacles, 1 + self.num_followers, self.config.people.gap_acceptance)
+        self.gaps = GapAcceptance(
+            field_.num_obstacles, 1 + self.num_followers, self.config.people.gap_acceptance
+        )
 
     def _set_path(self, path_m: np.ndarray) -> None:
         self.tracker = WaypointTracker(path_m, self.config.apf.waypoint_spacing_m)
@@ -399,14 +401,19 @@ class SwarmController:
             )
         return xy
 
-    def _assigned_slot_targets(self, pos: np.ndarray, centres: np.ndarray, sep: float):
+    def _assigned_slot_targets(
+        self, pos: np.ndarray, centres: np.ndarray, sep: float, angles_rad: np.ndarray, t_s: float
+    ):
         """Each follower's goal slot (F, 2), its offset from the formation circle point around the measured
         leader (F, 2, reported as the slot's displacement, so the success rule measures this slot) and the
-        (F, F) pair separations of the slots (latched at the first call, see ``slot_assignment``)."""
+        (F, F) pair separations of the slots (latched at the first call, see ``slot_assignment``).
+
+        The layout starts from the (F,) formation angles in use (turned clear of the walkers' lanes, see
+        :attr:`slot_angles_rad`) and keeps its slots clear of the lanes known at ``t_s``."""
         unit = formation_offsets_m(self.angles_rad, 1.0)[:, :2]
         if not self.slot_assignment.latched:
             goal = self.tracker.goal_m
-            circle = goal[None, :] + sep * unit
+            circle = goal[None, :] + sep * formation_offsets_m(angles_rad, 1.0)[:, :2]
             dist, normal = self.field.query(circle, centres) if self.field.num_obstacles else (None, None)
             wanted = circle
             if dist is not None:
@@ -420,12 +427,23 @@ class SwarmController:
                     imp.config.horizon_s or self.config.dt_s,
                     imp.config.cap_at_penetration,
                 )
-            slots = self.slot_assignment.latch(goal, wanted, pos[1:, :2], centres)
+            slots = self.slot_assignment.latch(goal, wanted, pos[1:, :2], centres, self._lane_distance(t_s))
         else:
             slots = self.slot_assignment.update(pos[1:, :2])
         gap = np.linalg.norm(slots[:, None, :] - slots[None, :, :], axis=2)
         pair_sep = np.minimum(self.config.formation.min_separation_m, 0.8 * gap)
         return slots, slots - (pos[0, :2][None, :] + sep * unit), pair_sep
+
+    def _lane_distance(self, t_s: float):
+        """Map of (S, 2) points to their (S,) surface distance from the nearest walker's lane known at ``t_s``
+        (None: people handling is off or no lane is known)."""
+        if not self.config.people.enabled:
+            return None
+        known = self.lanes.known(t_s, self.config.people.lane_slots.lane_memory_s)
+        if not known.any():
+            return None
+        radius = self._radius[known]
+        return lambda xy: self.lanes.distance_m(xy, known, radius).min(axis=1)
 
     def _slidable(self, targets_xy_m: np.ndarray, centres: np.ndarray, num_constraints: int) -> np.ndarray:
         """(F, K) bool: follower j may go around obstacle k, as its target is clear of that obstacle.
@@ -674,7 +692,9 @@ class SwarmController:
             swarm_cap = self._yield_cap(float(caps[0])) if np.isfinite(caps[0]) else None
             desired = self._limit_approach(desired[None], dist[:1], normal[:1])[0]
         if cfg.people.enabled and cfg.people.gap_acceptance.enabled:  # wait before a lane, cross in a gap
-            gap_v = self._gap_velocities(leader[None, :2], goal[None], desired[None], centres, state.t_s, 0)[0]
+            gap_v = self._gap_velocities(leader[None, :2], goal[None], desired[None], centres, state.t_s, 0)[
+                0
+            ]
             desired = gap_v if self.gaps.state[0] != 0 else desired
         if walkers is not None:
             braking = leader[:2] + np.asarray(state.vel_m_s, float)[0, :2] * 0.25
@@ -749,11 +769,13 @@ class SwarmController:
         slot_offset = deflection.displacement_m + turned[:, :2]  # reported as the slot: x_L + r_j + u_j
         assignment = self.slot_assignment
         if assignment is not None and assignment.active and (goal_reached or assignment.latched):
-            xy, slot_offset, pair_sep = self._assigned_slot_targets(pos, centres, sep)
+            xy, slot_offset, pair_sep = self._assigned_slot_targets(pos, centres, sep, angles, state.t_s)
         if cfg.people.enabled and cfg.people.gap_acceptance.enabled and self.field.num_obstacles:
             lead = cfg.people.follower_lead_s
             x_f = pos[1:, :2]
-            gap_xy = x_f + self._gap_velocities(x_f, xy, (xy - x_f) / lead, centres, state.t_s, 1, True) * lead
+            gap_xy = (
+                x_f + self._gap_velocities(x_f, xy, (xy - x_f) / lead, centres, state.t_s, 1, True) * lead
+            )
             xy = np.where((self.gaps.state[1:] != 0)[:, None], gap_xy, xy)  # free followers: untouched
         wanted = xy
         xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)

@@ -25,12 +25,15 @@ the ring to the slot left over for it, where the followers in its way shift one 
 
 From then on the controller aims each follower at its assigned slot, fixed in the world frame, and reports it
 as the follower's slot (the formation circle point plus an offset), so the success rule measures the slot the
-follower was sent to. With ``static_only`` the assignment stays off in scenes with moving obstacles, where a
-slot fixed at the leader's arrival would not stay free.
+follower was sent to. In scenes with people walking, a slot fixed at the leader's arrival must stay free of
+them: every point within ``lane_clearance_m`` of a known walker's lane (the footprint swept along the line
+it walks, from the tracked history: :class:`~impedance_diffusion.control.lane_slots.LaneMemory`) is not free
+either. With ``static_only`` the assignment stays off in scenes with moving obstacles instead.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +60,8 @@ class SlotAssignmentConfig:
     Attributes:
         enabled: False keeps every follower on its own impedance-moved slot at the goal.
         static_only: the assignment is off when any obstacle of the scene moves.
+        lane_clearance_m: a free slot is this far from every known walker's lane (surface distance of the
+            footprint swept along the lane; the goal-slot choice's value, see ``LaneSlotConfig``).
         clearance_m: a free slot is this far from every obstacle surface (above the targets' safety clearance,
             so the projections leave it where it is).
         wall_clearance_m: and this far from the arena walls.
@@ -73,7 +78,8 @@ class SlotAssignmentConfig:
     """
 
     enabled: bool = True
-    static_only: bool = True
+    static_only: bool = False
+    lane_clearance_m: float = 0.45
     clearance_m: float = 0.20
     wall_clearance_m: float = 0.15
     leader_clearance_m: float = 0.36
@@ -91,6 +97,7 @@ class SlotAssignmentConfig:
         check_bool("SlotAssignmentConfig", "static_only", self.static_only)
         check_fields(self, check_positive, ("cell_m",))
         non_negative = (
+            "lane_clearance_m",
             "clearance_m",
             "wall_clearance_m",
             "leader_clearance_m",
@@ -134,16 +141,25 @@ def rest_deflection_m(
 
 
 class SlotGrid:
-    """Cell centres of the arena and their distance to the nearest obstacle surface and wall.
+    """Cell centres of the arena and their distance to the nearest obstacle surface, wall and walker's lane.
 
     Args:
         field_: obstacle geometry.
         centres: (O, 2) obstacle centres.
         arena: the floor the grid covers.
         cell_m: cell size.
+        lane_distance_m: maps (S, 2) points to their (S,) distance from the nearest known walker's lane
+            (None: no lane is known).
     """
 
-    def __init__(self, field_: ObstacleField, centres: np.ndarray, arena: Arena, cell_m: float) -> None:
+    def __init__(
+        self,
+        field_: ObstacleField,
+        centres: np.ndarray,
+        arena: Arena,
+        cell_m: float,
+        lane_distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.cell_m = cell_m
         self.shape = (
             max(1, int(np.ceil(arena.height_m / cell_m))),
@@ -157,6 +173,9 @@ class SlotGrid:
             self.obstacle_m = np.full(self.xy.shape[0], np.inf)
         x, y = self.xy.T
         self.wall_m = np.minimum.reduce([x, arena.width_m - x, y, arena.height_m - y])
+        self.lane_m = (
+            np.full(self.xy.shape[0], np.inf) if lane_distance_m is None else lane_distance_m(self.xy)
+        )
 
     def index(self, xy: np.ndarray) -> np.ndarray:
         """(K,) flat cell index of (K, 2) points (clipped into the grid)."""
@@ -182,9 +201,10 @@ def free_slots(
     """(F, 2) slots: the wanted ones where they are free, the others moved to the nearest free grid point.
 
     A point is free when it is ``clearance_m`` from obstacles, ``wall_clearance_m`` from walls,
-    ``leader_clearance_m`` from the goal, ``spacing_m`` from every slot placed before it and reachable on the
-    grid from the goal. The free wanted slots are placed first (in follower order), then the others, each at
-    the free point nearest to where it was wanted; a slot with no free point left stays where it was wanted.
+    ``lane_clearance_m`` from the walkers' lanes, ``leader_clearance_m`` from the goal, ``spacing_m`` from
+    every slot placed before it and reachable on the grid from the goal. The free wanted slots are placed
+    first (in follower order), then the others, each at the free point nearest to where it was wanted; a slot
+    with no free point left stays where it was wanted.
     """
     wanted = np.asarray(wanted_xy_m, float).reshape(-1, 2)
     goal = np.asarray(goal_xy_m, float).reshape(2)
@@ -192,6 +212,7 @@ def free_slots(
     static_ok = (
         (grid.obstacle_m >= config.clearance_m)
         & (grid.wall_m >= config.wall_clearance_m)
+        & (grid.lane_m >= config.lane_clearance_m)
         & (np.hypot(*(grid.xy - goal).T) >= config.leader_clearance_m)
         & reach
     )
@@ -310,10 +331,18 @@ class SlotAssignment:
         return self.slots_xy_m.copy()
 
     def latch(
-        self, goal_xy_m: np.ndarray, wanted_xy_m: np.ndarray, followers_xy_m: np.ndarray, centres: np.ndarray
+        self,
+        goal_xy_m: np.ndarray,
+        wanted_xy_m: np.ndarray,
+        followers_xy_m: np.ndarray,
+        centres: np.ndarray,
+        lane_distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> np.ndarray:
-        """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot."""
-        grid = SlotGrid(self.field, centres, self.arena, self.config.cell_m)
+        """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot.
+
+        ``lane_distance_m`` maps (S, 2) points to their (S,) distance from the nearest known walker's lane.
+        """
+        grid = SlotGrid(self.field, centres, self.arena, self.config.cell_m, lane_distance_m)
         self.layout_xy_m = free_slots(wanted_xy_m, goal_xy_m, grid, self.config)
         self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid, self.config)
         self._grid, self._steps = grid, 0

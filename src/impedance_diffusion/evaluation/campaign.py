@@ -222,7 +222,9 @@ def _run_record(
         "min_inter_drone_m",
         "follower_speed_near_m_s",
         "follower_speed_near_all_m_s",
+        "follower_speed_passing_m_s",
         "leader_speed_near_m_s",
+        "leader_speed_passing_m_s",
         "formation_error_rms_m",
         "max_deflection_m",
         "goal_error_m",
@@ -299,6 +301,8 @@ def summarise(records: list[dict]) -> dict[str, object]:
         "success_rate_by_type": {k: sum(v) / len(v) for k, v in sorted(by_type.items())},
         "follower_speed_near_m_s": _class_stats(records, "follower_speed_near_m_s"),
         "follower_speed_near_all_m_s": _class_stats(records, "follower_speed_near_all_m_s"),
+        "follower_speed_passing_m_s": _class_stats(records, "follower_speed_passing_m_s"),
+        "leader_speed_passing_m_s": _class_stats(records, "leader_speed_passing_m_s"),
         "follower_min_clearance_m": _class_stats(records, "follower_min_clearance_m"),
         "max_deflection_m": _class_stats(records, "max_deflection_m"),
         "leader_speed_near_m_s": _class_stats(records, "leader_speed_near_m_s"),
@@ -472,6 +476,9 @@ def campaign_report(summary: dict) -> str:
     clear = summary["follower_min_clearance_m"]
     hard = [v["mean"] for c, v in speeds.items() if c != "human"]
     soft = speeds.get("human", {}).get("mean")
+    passing = summary.get("follower_speed_passing_m_s") or {}
+    hard_pass = [v["mean"] for c, v in passing.items() if c != "human"]
+    soft_pass = passing.get("human", {}).get("mean")
     lines = [
         "# Flight campaign",
         "",
@@ -487,6 +494,9 @@ def campaign_report(summary: dict) -> str:
         + (f"{min(hard):.2f}-{max(hard):.2f} (class means)" if hard else "-")
         + " |",
         f"| follower speed near humans (m/s) | 0.6-1.0 | {_fmt(soft)} |",
+        "| the same, passing (1 m from the start and the goal): hard / humans (m/s) | 1.0-1.2 / 0.6-1.0 | "
+        + (f"{min(hard_pass):.2f}-{max(hard_pass):.2f}" if hard_pass else "-")
+        + f" / {_fmt(soft_pass)} |",
         f"| mean time to goal (s) | - | {_fmt(summary['mean_time_to_goal_s'])} |",
         f"| drone-drone contacts | - | {summary.get('drone_contacts', 0)} |",
         "| formation error in open space, RMS mean (max) (m) | - | "
@@ -502,14 +512,16 @@ def campaign_report(summary: dict) -> str:
         "",
         "## Per obstacle class (followers)",
         "",
-        "| class | speed inside deflection radius, mean (min-max) m/s | min clearance, mean (min) m | runs |",
-        "|---|---|---|---|",
+        "| class | speed inside deflection radius, mean (min-max) m/s | passing, mean m/s "
+        "| min clearance, mean (min) m | runs |",
+        "|---|---|---|---|---|",
     ]
     for cls in sorted(set(speeds) | set(clear)):
-        s, c = speeds.get(cls), clear.get(cls)
+        s, c, pa = speeds.get(cls), clear.get(cls), passing.get(cls)
         s_txt = f"{s['mean']:.2f} ({s['min']:.2f}-{s['max']:.2f})" if s else "-"
         c_txt = f"{c['mean']:.3f} ({c['min']:.3f})" if c else "-"
-        lines.append(f"| {cls} | {s_txt} | {c_txt} | {(c or s or {}).get('runs', 0)} |")
+        p_txt = f"{pa['mean']:.2f}" if pa else "-"
+        lines.append(f"| {cls} | {s_txt} | {p_txt} | {c_txt} | {(c or s or {}).get('runs', 0)} |")
     lines += ["", "## Success by scenario type", "", "| type | success rate |", "|---|---|"]
     lines += [f"| {t} | {r:.0%} |" for t, r in summary["success_rate_by_type"].items()]
     if summary.get("success_rate_by_human_speed"):

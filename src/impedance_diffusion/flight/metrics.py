@@ -13,8 +13,12 @@ Definitions (all distances horizontal, at flight altitude):
   reached the goal; every sample when it did not) where the follower is inside the deflection radius (surface
   distance ``< d_def``) of an obstacle of class ``c``: the speed at which the swarm passes obstacles, the
   paper's figure. ``follower_speed_near_all_m_s[c]``: the same over every sample, including the followers'
-  slow settling into slots inside deflection radii at the goal. ``leader_speed_near_m_s`` and
-  ``leader_speed_near_all_m_s`` are the leader's;
+  slow settling into slots inside deflection radii at the goal. ``follower_speed_passing_m_s[c]``: the
+  in-transit figure without the start and the arrival, over the samples where the follower is at least
+  ``passing_margin_m`` from where it started and the leader at least as far from the goal (many scenes start or
+  end inside a deflection radius, where the swarm accelerates from rest or brakes; the paper reads its speeds
+  off velocity-coloured paths past the obstacles). ``leader_speed_near_m_s``, ``leader_speed_near_all_m_s``
+  and ``leader_speed_passing_m_s`` are the leader's;
 * ``formation_error_rms_m``: RMS over time and followers of ``|x_j - (x_L + r_j)|`` with ``r_j`` on the circle
   of the radius in use at that step;
 * ``formation_error_open_rms_m``: the same RMS over the samples where the follower and its slot are both
@@ -22,8 +26,9 @@ Definitions (all distances horizontal, at flight altitude):
   largest error over the samples where the follower is outside every deflection radius;
 * ``max_deflection_m[c]``: largest obstacle-impedance displacement caused by an obstacle of class ``c``;
 * ``drones``: one entry per drone (0 = leader) with ``arrived``, ``final_error_m`` (leader: to the goal,
-  follower: to its slot at the end, the slot moved by the drone--obstacle impedance where it lies inside an
-  obstacle's deflection radius, the paper's ``x_j + u``) and ``reason`` (None when arrived): ``"collision"``
+  follower: to its slot, at the end, from the measured positions the success rule reads; the slot moved by
+  the drone--obstacle impedance where it lies inside an obstacle's deflection radius, the paper's
+  ``x_j + u``) and ``reason`` (None when arrived): ``"collision"``
   (the drone was in a contact), ``"not_at_goal"`` (leader), ``"stalled"`` (a follower slower than the stall
   speed over the last stall time, away from its slot; ``near_obstacle`` names the obstacle nearest to it)
   or ``"not_in_slot"`` (still on its way); ``failed_drones`` lists the entries that did not arrive.
@@ -138,6 +143,16 @@ def transit_mask(t_s: np.ndarray, leader_time_to_goal_s: float | None) -> np.nda
     return t < float(leader_time_to_goal_s)
 
 
+def _away_from_start_and_goal(log: FlightLog, goal_m: np.ndarray, margin_m: float) -> np.ndarray:
+    """(T, N) bool: the drone is ``margin_m`` from where it started and the leader as far from the goal."""
+    if log.num_steps == 0:
+        return np.zeros(log.pos_m.shape[:2], bool)
+    xy = log.pos_m[..., :2]
+    from_start = np.hypot(*np.moveaxis(xy - xy[:1], -1, 0))  # (T, N)
+    to_goal = np.hypot(*(xy[:, 0] - np.asarray(goal_m, float)[:2]).T)  # (T,)
+    return (from_start >= margin_m) & (to_goal >= margin_m)[:, None]
+
+
 def slot_errors_m(
     pos_m: np.ndarray,
     angles_rad: np.ndarray,
@@ -189,10 +204,11 @@ def drone_outcomes(
             for i in range(n)
         ]
     in_contact = {c.drone for c in collisions} | {int(c.other) for c in collisions if c.kind == "drone"}
+    seen = log.measured_pos_m[-1]  # what the success rule reads: the positions the controller saw
     final = np.concatenate(
         [
-            [float(np.hypot(*(log.pos_m[-1, 0, :2] - np.asarray(goal_m, float)[:2])))],
-            slot_errors_m(log.pos_m[-1], log.angles_rad, log.separation_m[-1], log.deflection_m[-1]),
+            [float(np.hypot(*(seen[0, :2] - np.asarray(goal_m, float)[:2])))],
+            slot_errors_m(seen, log.angles_rad, log.separation_m[-1], log.deflection_m[-1]),
         ]
     )
     recent = log.t_s >= log.t_s[-1] - stall_time_s
@@ -245,6 +261,7 @@ def compute_flight_metrics(
     stall_speed_m_s: float = 0.05,
     stall_time_s: float = 1.5,
     leader_time_to_goal_s: float | None = None,
+    passing_margin_m: float = 1.0,
 ) -> dict[str, object]:
     """Reduce a flight to its metrics (a JSON-ready mapping; see the module docstring for definitions).
 
@@ -259,6 +276,7 @@ def compute_flight_metrics(
         goal_tolerance_m, slot_tolerance_m: arrival tolerances of the leader and of the followers.
         stall_speed_m_s, stall_time_s: what counts as a stalled follower.
         leader_time_to_goal_s: when the leader reached the goal (None: it did not).
+        passing_margin_m: distance from the start and the goal left out of the passing speeds.
     """
     kinds = field.kinds
     t_steps, n = log.pos_m.shape[:2]
@@ -266,7 +284,9 @@ def compute_flight_metrics(
     speed = log.speeds_m_s()
     min_clear, follower_clear, max_defl = {}, {}, {}
     speed_near, leader_near, speed_near_all, leader_near_all = {}, {}, {}, {}
+    speed_passing, leader_passing = {}, {}
     transit = transit_mask(log.t_s, leader_time_to_goal_s)  # (T,)
+    passing = transit[:, None] & _away_from_start_and_goal(log, goal_m, passing_margin_m)  # (T, N)
     d_def = np.asarray(deflection_radius_m, float).reshape(-1)
     for kind in sorted(set(kinds)):
         cols = np.array([i for i, k in enumerate(kinds) if k == kind])
@@ -278,6 +298,7 @@ def compute_flight_metrics(
         for mask, follower_out, leader_out in (
             (near, speed_near_all, leader_near_all),
             (near & transit[:, None], speed_near, leader_near),
+            (near & passing, speed_passing, leader_passing),
         ):
             if n > 1 and mask[:, 1:].any():
                 follower_out[kind] = float(speed[:, 1:][mask[:, 1:]].mean())
@@ -332,6 +353,8 @@ def compute_flight_metrics(
         "leader_speed_near_m_s": _per_class(kinds, leader_near),
         "follower_speed_near_all_m_s": _per_class(kinds, speed_near_all),
         "leader_speed_near_all_m_s": _per_class(kinds, leader_near_all),
+        "follower_speed_passing_m_s": _per_class(kinds, speed_passing),
+        "leader_speed_passing_m_s": _per_class(kinds, leader_passing),
         "follower_mean_speed_m_s": float(speed[:, 1:].mean()) if n > 1 and t_steps else None,
         "leader_mean_speed_m_s": float(speed[:, 0].mean()) if t_steps else None,
         "leader_max_speed_m_s": float(speed[:, 0].max()) if t_steps else None,
