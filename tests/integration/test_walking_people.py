@@ -54,6 +54,17 @@ def test_a_person_crossing_the_path_is_never_touched(speed_m_s, arrival_s):
     assert result.log.pos_m[-1, 0, 0] > 3.0  # and the leader went on past the person's walk
 
 
+def test_yields_are_counted_in_the_metrics():
+    sc = _crossing(1.4, 2.0)
+    path = np.array([sc.start_m, sc.goal_m])
+    result = fly(sc, path, default_parameter_table(), CONFIG, rng=np.random.default_rng(1))
+    m = result.metrics
+    assert m["yields"] >= 1 and m["yield_time_s"] > 0.0  # the person walks into the swarm's way
+    assert m["yield_time_s"] < m["flight_time_s"] * 3  # at most every drone, all the time
+    open_flight = fly(_scenario((), "open"), path, default_parameter_table(), CONFIG)
+    assert open_flight.metrics["yields"] == 0 and open_flight.metrics["yield_time_s"] == 0.0
+
+
 def test_without_the_people_layer_the_same_crossing_is_a_contact():
     sc = _crossing(1.4, 2.0)
     ctl = replace(CONFIG.controller, people=replace(CONFIG.controller.people, enabled=False))

@@ -90,6 +90,17 @@ def test_formation_error_in_open_space_on_a_paper_scene():
     assert result.metrics["formation_error_max_outside_deflection_m"] <= 0.5
 
 
+@pytest.mark.parametrize("name", ["e5_b", "e6_b"])
+def test_the_formation_holds_en_route_and_reconfigures_only_near_the_goal(name):
+    # Both goals lie among poles: the followers' goal slots are moved to free spots, far off the circle.
+    sc = load_scenario(PAPER_SCENARIOS / f"{name}.yaml")
+    result = fly(sc, plan_on_scenario(ScenarioAStarPlanner(), sc).path_m, default_parameter_table(), QUIET)
+    m = result.metrics
+    assert result.success, m["failed_drones"]
+    assert m["formation_error_max_en_route_m"] <= 0.5
+    assert m["formation_error_max_outside_deflection_m"] > m["formation_error_max_en_route_m"]
+
+
 def test_followers_escape_a_trolley_corner_that_traps_them_without_the_escape(tmp_path):
     sc = load_scenario(PAPER_SCENARIOS / "e4_a.yaml")
     path = plan_on_scenario(ScenarioAStarPlanner(), sc).path_m

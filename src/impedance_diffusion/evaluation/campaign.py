@@ -64,6 +64,8 @@ PAPER_RESULTS = {
 MAX_HUMAN_SPEED_M_S = 5.0
 #: Per-flight event counters summed into the summary (0 where a flight's metrics do not report them).
 COUNTERS = ("yields", "replans")
+#: Per-flight durations summed into the summary (seconds).
+DURATIONS = ("yield_time_s",)
 
 
 @dataclass(frozen=True)
@@ -233,6 +235,7 @@ def _run_record(
         "obstacle_contacts",
         "formation_error_open_rms_m",
         "formation_error_max_outside_deflection_m",
+        "formation_error_max_en_route_m",
         "failed_drones",
     )
     out = {
@@ -244,8 +247,10 @@ def _run_record(
         "human_speed_m_s": entry.human_speed_m_s,
     }
     out.update({k: metrics.get(k) for k in keep})
-    for counter in COUNTERS:  # 0 while the flights do not count them
+    for counter in COUNTERS:
         out[counter] = int(metrics.get(counter) or 0)
+    for duration in DURATIONS:
+        out[duration] = float(metrics.get(duration) or 0.0)
     return out
 
 
@@ -312,8 +317,10 @@ def summarise(records: list[dict]) -> dict[str, object]:
         "formation_error_max_outside_deflection_m": _stats(
             _present(records, "formation_error_max_outside_deflection_m")
         ),
+        "formation_error_max_en_route_m": _stats(_present(records, "formation_error_max_en_route_m")),
         "failed_drone_reasons": drone_reasons,
         **{counter: int(sum(r.get(counter) or 0 for r in records)) for counter in COUNTERS},
+        **{duration: float(sum(r.get(duration) or 0.0 for r in records)) for duration in DURATIONS},
         "success_rate_by_human_speed": {f"{v:g}": sum(ok) / len(ok) for v, ok in sorted(by_speed.items())},
         "per_run": records,
     }
@@ -505,7 +512,11 @@ def campaign_report(summary: dict) -> str:
         "| formation error outside deflection radii, largest mean (max) (m) | - | "
         + _stats_text(summary.get("formation_error_max_outside_deflection_m"))
         + " |",
-        f"| yields / re-plans | - | {summary.get('yields', 0)} / {summary.get('replans', 0)} |",
+        "| the same, en route (leader 1.5 m or more from the goal), largest mean (max) (m) | - | "
+        + _stats_text(summary.get("formation_error_max_en_route_m"))
+        + " |",
+        f"| yields (drone-seconds) / re-plans | - | {summary.get('yields', 0)} "
+        f"({summary.get('yield_time_s', 0.0):.1f}) / {summary.get('replans', 0)} |",
         "",
         "Success is the whole swarm's: the leader at the goal and every follower in its formation slot, "
         "no contact.",

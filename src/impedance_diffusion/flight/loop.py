@@ -402,6 +402,7 @@ def fly(
     leader_arrival: float | None = None
     collisions: list[CollisionEvent] = []
     replans: list[ReplanEvent] = []
+    yields = _YieldCounter(n, ccfg.dt_s)
     monitor = None
     if replanner is not None and config.replan.enabled:
         monitor = BlockageMonitor(
@@ -432,6 +433,7 @@ def fly(
                 else:
                     seen = control_field.centres_at(now)
                 out = controller.step(reading, seen)
+                yields.update(controller.yielding)
                 setpoints = out.setpoints_m
                 if monitor is not None:
                     blocker = monitor.update(now, reading.pos_m[0, :2], seen)
@@ -493,6 +495,7 @@ def fly(
         stall_speed_m_s=config.stall_speed_m_s,
         stall_time_s=config.stall_time_s,
         leader_time_to_goal_s=leader_arrival,
+        goal_zone_m=ccfg.people.lane_slots.trigger_distance_m,
     )
     success = failure is None
     metrics = compute_flight_metrics(
@@ -512,6 +515,7 @@ def fly(
     if failure == "formation_timeout" and any(d["reason"] == "stalled" for d in metrics["failed_drones"]):
         failure = metrics["failure_reason"] = "follower_stalled"
     metrics["scenario"] = scenario.name
+    metrics["yields"], metrics["yield_time_s"] = yields.onsets, yields.drone_time_s
     metrics["replans"] = len(replans)
     metrics["replan_events"] = [event.to_dict() for event in replans]
     files: dict[str, Path] = {}
@@ -519,6 +523,23 @@ def fly(
         files = write_flight_outputs(Path(out_dir), scenario, path, log, metrics, config)
     logger.info("flight %s: %s in %.2f s", scenario.name, "success" if success else failure, log.t_s[-1])
     return FlightResult(success, failure, time_to_goal, metrics, log, collisions, files)
+
+
+class _YieldCounter:
+    """How often the drones began to yield to a person (onsets, summed over the N drones) and for how long
+    (drone-seconds), from the controller's per-step (N,) yield flags."""
+
+    def __init__(self, num_drones: int, dt_s: float) -> None:
+        self.dt_s = dt_s
+        self.previous = np.zeros(num_drones, bool)
+        self.onsets = 0
+        self.drone_time_s = 0.0
+
+    def update(self, yielding: np.ndarray) -> None:
+        now = np.asarray(yielding, bool).reshape(-1)
+        self.onsets += int(np.count_nonzero(now & ~self.previous))
+        self.drone_time_s += float(np.count_nonzero(now)) * self.dt_s
+        self.previous = now.copy()
 
 
 def _replan(

@@ -24,6 +24,9 @@ Definitions (all distances horizontal, at flight altitude):
 * ``formation_error_open_rms_m``: the same RMS over the samples where the follower and its slot are both
   outside every obstacle's deflection radius (open space); ``formation_error_max_outside_deflection_m``: the
   largest error over the samples where the follower is outside every deflection radius;
+  ``formation_error_max_en_route_m``: the same before the goal, over the samples before the leader's arrival
+  with the leader at least ``goal_zone_m`` from the goal (nearer, the swarm takes its goal slots, which may
+  leave the paper's circle on purpose: turned clear of a walker's lane, or assigned free spots);
 * ``max_deflection_m[c]``: largest obstacle-impedance displacement caused by an obstacle of class ``c``;
 * ``drones``: one entry per drone (0 = leader) with ``arrived``, ``final_error_m`` (leader: to the goal,
   follower: to its slot, at the end, from the measured positions the success rule reads; the slot moved by
@@ -262,6 +265,7 @@ def compute_flight_metrics(
     stall_time_s: float = 1.5,
     leader_time_to_goal_s: float | None = None,
     passing_margin_m: float = 1.0,
+    goal_zone_m: float = 1.5,
 ) -> dict[str, object]:
     """Reduce a flight to its metrics (a JSON-ready mapping; see the module docstring for definitions).
 
@@ -277,6 +281,7 @@ def compute_flight_metrics(
         stall_speed_m_s, stall_time_s: what counts as a stalled follower.
         leader_time_to_goal_s: when the leader reached the goal (None: it did not).
         passing_margin_m: distance from the start and the goal left out of the passing speeds.
+        goal_zone_m: distance from the goal left out of the en-route formation error.
     """
     kinds = field.kinds
     t_steps, n = log.pos_m.shape[:2]
@@ -325,8 +330,11 @@ def compute_flight_metrics(
             open_space = outside
         open_rms = float(np.sqrt(err2[open_space].mean())) if open_space.any() else None
         outside_max = float(np.sqrt(err2[outside].max())) if outside.any() else None
+        to_goal = np.hypot(*(log.pos_m[:, 0, :2] - np.asarray(goal_m, float)[:2]).T)  # (T,)
+        en_route = outside & (transit & (to_goal >= goal_zone_m))[:, None]
+        en_route_max = float(np.sqrt(err2[en_route].max())) if en_route.any() else None
     else:
-        min_inter, formation_rms, open_rms, outside_max = None, None, None, None
+        min_inter, formation_rms, open_rms, outside_max, en_route_max = None, None, None, None, None
     drones = drone_outcomes(
         log, field, collisions, goal_m, goal_tolerance_m, slot_tolerance_m, stall_speed_m_s, stall_time_s
     )
@@ -361,6 +369,7 @@ def compute_flight_metrics(
         "formation_error_rms_m": formation_rms,
         "formation_error_open_rms_m": open_rms,
         "formation_error_max_outside_deflection_m": outside_max,
+        "formation_error_max_en_route_m": en_route_max,
         "max_deflection_m": _per_class(kinds, max_defl),
         "human_mode_fraction": float(log.human_mode.mean()) if log.human_mode.size else 0.0,
         "impedance_switches": switches,
