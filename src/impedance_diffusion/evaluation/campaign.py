@@ -213,6 +213,7 @@ def _run_record(
             "collisions": 0,
             "yields": 0,
             "replans": 0,
+            "yield_time_s": 0.0,
         }
     keep = (
         "success",
