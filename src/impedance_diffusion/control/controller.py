@@ -692,10 +692,8 @@ class SwarmController:
             swarm_cap = self._yield_cap(float(caps[0])) if np.isfinite(caps[0]) else None
             desired = self._limit_approach(desired[None], dist[:1], normal[:1])[0]
         if cfg.people.enabled and cfg.people.gap_acceptance.enabled:  # wait before a lane, cross in a gap
-            gap_v = self._gap_velocities(leader[None, :2], goal[None], desired[None], centres, state.t_s, 0)[
-                0
-            ]
-            desired = gap_v if self.gaps.state[0] != 0 else desired
+            gap_v = self._gap_velocities(leader[None, :2], goal[None], desired[None], centres, state.t_s, 0)
+            desired = gap_v[0] if self.gaps.state[0] != 0 else desired
         if walkers is not None:
             braking = leader[:2] + np.asarray(state.vel_m_s, float)[0, :2] * 0.25
             desired, yielded = choose_safe_velocity(
@@ -773,9 +771,8 @@ class SwarmController:
         if cfg.people.enabled and cfg.people.gap_acceptance.enabled and self.field.num_obstacles:
             lead = cfg.people.follower_lead_s
             x_f = pos[1:, :2]
-            gap_xy = (
-                x_f + self._gap_velocities(x_f, xy, (xy - x_f) / lead, centres, state.t_s, 1, True) * lead
-            )
+            gap_v = self._gap_velocities(x_f, xy, (xy - x_f) / lead, centres, state.t_s, 1, True)
+            gap_xy = x_f + gap_v * lead
             xy = np.where((self.gaps.state[1:] != 0)[:, None], gap_xy, xy)  # free followers: untouched
         wanted = xy
         xy = self._safe_targets(wanted, pos, sp_xy, f_dist, f_normal, centres, pair_sep)
