@@ -45,6 +45,7 @@ from impedance_diffusion.planning.scenario_planning import (
     make_planner,
     plan_on_scenario,
     planner_image_size_px,
+    planner_view,
     replan_on_snapshot,
     scenario_camera,
 )
@@ -60,6 +61,7 @@ from impedance_diffusion.sim.simulator import SimulatedBackend
 from impedance_diffusion.validation import check_bool, check_choice, check_int, check_range
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
 from impedance_diffusion.world.cameras.resolution import MIN_GROUND_PX_PER_M, check_ground_resolution
+from impedance_diffusion.world.palette import FLOOR_RGB
 from impedance_diffusion.world.rectify import RectifiedView, check_camera_covers, rectify_to_topview
 from impedance_diffusion.world.render import render_topview
 from impedance_diffusion.world.scenario import Arena, Scenario, SwarmSettings
@@ -77,6 +79,8 @@ logger = logging.getLogger(__name__)
 
 #: Side of the square top view the scene reader is given, pixels (the embedded detector's training size).
 DEFAULT_PERCEPTION_IMAGE_PX = 128
+#: What an image planner may plan on (:attr:`MissionConfig.plan_on`).
+PLAN_INPUTS = ("perceived", "image")
 #: Side of the square top view written as ``scene.png``, pixels.
 SCENE_IMAGE_PX = 512
 #: Side of the orthographic ceiling image :func:`run_scenario_mission` renders of a scenario, pixels (more for
@@ -107,6 +111,10 @@ class MissionConfig:
         allow_invalid: fly a plan the planner marked invalid (by default such a mission stops before flying).
         pose_stream_period_s: with ``"perceive"``, the time between two frames of the camera video that track
             the perceived humans during the flight, seconds.
+        plan_on: what an image planner (the diffusion planner) plans on: ``"perceived"`` (the perceived world
+            drawn in the look the planner was trained on: the camera's appearance never reaches it) or
+            ``"image"`` (the rectified camera image itself). The A* policy plans on the perceived geometry
+            either way.
     """
 
     planner: str = "diffusion"
@@ -119,9 +127,11 @@ class MissionConfig:
     validity: ValidityConfig | None = None
     allow_invalid: bool = False
     pose_stream_period_s: float = 0.25
+    plan_on: str = "perceived"
 
     def __post_init__(self) -> None:
         src = "mission"
+        check_choice(src, "plan_on", self.plan_on, PLAN_INPUTS)
         check_choice(src, "planner", self.planner, PLANNER_NAMES)
         check_choice(src, "semantics", self.semantics, ("perceive", "table"))
         if not isinstance(self.flight, FlightConfig):
@@ -511,6 +521,10 @@ def run_mission(
     view: RectifiedView | None = None
     if isinstance(planner, GeometryPlanner):
         plan = plan_on_scenario(planner, plan_world)
+    elif config.plan_on == "perceived":
+        plan = plan_on_scenario(planner, plan_world)
+        rendered, render_camera = planner_view(planner, plan_world)
+        view = RectifiedView(rendered, render_camera, FLOOR_RGB[0], 0.0)
     else:
         view = rectify_to_topview(image, camera, arena_m, planner_image_size_px(planner))
         plan = _plan_on_view(planner, view, start, goal, plan_world)

@@ -459,9 +459,9 @@ def _heavy_imports_done():
 def test_hostile_input_is_one_short_line(name, tmp_path, capsys):
     argv, fragments = CASES[name](tmp_path)
     capsys.readouterr()
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # this process's CPU time: refused before the work, however loaded the machine
     code = main(["-q", *argv])
-    elapsed_s = time.perf_counter() - t0
+    elapsed_s = time.process_time() - t0
     _, err = capsys.readouterr()
     lines = err.splitlines()
     assert code == 2, (code, err[:2000])
@@ -471,7 +471,7 @@ def test_hostile_input_is_one_short_line(name, tmp_path, capsys):
     assert len(err) < MAX_STDERR_CHARS, err
     for fragment in fragments:
         assert fragment in lines[0], (fragment, lines[0])
-    assert elapsed_s < MAX_SECONDS, f"{name} took {elapsed_s:.1f} s"
+    assert elapsed_s < MAX_SECONDS, f"{name} took {elapsed_s:.1f} s of CPU"
 
 
 def test_a_path_csv_with_a_byte_order_mark_is_exported(tmp_path, capsys):

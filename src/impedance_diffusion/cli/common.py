@@ -284,6 +284,7 @@ _DIFFUSION_ONLY_OPTIONS = {
     "candidates": "--candidates",
     "sampler_seed": "--seed/--sampler-seed",
     "fallback": "--fallback",
+    "plan_on": "--plan-on",
 }
 
 

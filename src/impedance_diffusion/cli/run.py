@@ -73,6 +73,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_database_arguments(run)
     add_json_flag(run)
     add_diffusion_arguments(run, seed_option="--sampler-seed")
+    run.add_argument(
+        "--plan-on",
+        choices=("perceived", "image"),  # pipeline.PLAN_INPUTS (the CLI stays light to import)
+        default=None,
+        help="what the diffusion planner plans on: 'perceived' (default: the perceived world drawn in the look "
+        "the planner was trained on) or 'image' (the rectified camera image itself)",
+    )
     run.set_defaults(handler=cmd_run, out_record="metrics.json")
 
 
@@ -202,6 +209,7 @@ def run_image_mission(
         checkpoint=checkpoint,
         sampler=sampler,
         **mission_validity_options(args),
+        **({} if getattr(args, "plan_on", None) is None else {"plan_on": args.plan_on}),
     )
     video = None
     if getattr(args, "video", None) is not None:

@@ -170,8 +170,6 @@ def load_calibrated_camera(
     data = _read_file(source, "calibration file")
     _check_keys(source, data, CALIB_KEYS, ("fx", "fy", "cx", "cy"))
     _check_image_size(source, data, width_px, height_px)
-    if ("pose" in data) == ("extrinsics" in data):
-        raise ConfigError(f"{source}: give the camera's pose as exactly one of 'pose' or 'extrinsics'")
     intrinsics: dict[str, Any] = {k: _number(source, k, data[k]) for k in ("fx", "fy", "cx", "cy")}
     intrinsics.update(width_px=int(width_px), height_px=int(height_px))
     if "distortion" in data:
@@ -183,34 +181,8 @@ def load_calibrated_camera(
     if "plane_z_m" in data:
         intrinsics["plane_z_m"] = _number(source, "plane_z_m", data["plane_z_m"])
     try:
-        if "pose" in data:
-            pose = data["pose"]
-            if not isinstance(pose, dict):
-                raise ConfigError(
-                    f"{source}: field 'pose': expected a mapping {{position_m, rotation | yaw_deg}}"
-                )
-            _check_keys(f"{source}: pose", pose, ("position_m", "rotation", "yaw_deg"), ("position_m",))
-            if ("rotation" in pose) == ("yaw_deg" in pose):
-                raise ConfigError(f"{source}: field 'pose': give exactly one of 'rotation' or 'yaw_deg'")
-            if "rotation" in pose:
-                rows = pose["rotation"]
-                if not isinstance(rows, list) or len(rows) != 3:
-                    raise ConfigError(
-                        f"{source}: field 'pose.rotation' = {short_repr(rows)}: expected a 3x3 matrix"
-                    )
-                rotation = np.array([_numbers(source, "pose.rotation", row, 3) for row in rows])
-            else:
-                rotation = look_down_rotation(_number(source, "pose.yaw_deg", pose["yaw_deg"]))
-            position = _numbers(source, "pose.position_m", pose["position_m"], 3)
-            camera = CalibratedCamera(rotation=tuple(map(tuple, rotation)), position_m=position, **intrinsics)
-        else:
-            ext = data["extrinsics"]
-            if not isinstance(ext, dict):
-                raise ConfigError(f"{source}: field 'extrinsics': expected a mapping {{rvec, tvec}}")
-            _check_keys(f"{source}: extrinsics", ext, ("rvec", "tvec"), ("rvec", "tvec"))
-            rvec = _numbers(source, "extrinsics.rvec", ext["rvec"], 3)
-            tvec = _numbers(source, "extrinsics.tvec", ext["tvec"], 3)
-            camera = CalibratedCamera.from_opencv_extrinsics(rvec, tvec, **intrinsics)
+        rotation, position = _read_pose(source, data)
+        camera = CalibratedCamera(rotation=rotation, position_m=position, **intrinsics)
     except ImpedanceDiffusionError as exc:
         text = str(exc)
         raise type(exc)(text if text.startswith(source) else f"{source}: {text}") from None
