@@ -368,8 +368,9 @@ def _scenario(followers: int) -> Scenario:
     return Scenario("hardware", Arena(3.5, 3.5, 1.0), (), (0.7, 1.75), (2.8, 1.75), SwarmSettings(followers))
 
 
-def _fly_on(swarm: FakeSwarm, event, at_s: float, max_time_s: float = 4.0, controller=None):
-    """fly() on the fake link, calling ``event()`` ``at_s`` after the first setpoint."""
+def _fly_on(swarm: FakeSwarm, event, at_s: float, max_time_s: float = 4.0, controller=None, **backend_kw):
+    """fly() on the fake link (``backend_kw`` to the backend), calling ``event()`` ``at_s`` after the first
+    setpoint."""
     sc = _scenario(len(swarm.fakes) - 1)
     fired = threading.Event()
 
@@ -384,7 +385,7 @@ def _fly_on(swarm: FakeSwarm, event, at_s: float, max_time_s: float = 4.0, contr
     config = FlightConfig(write_plots=False, write_animation=False, max_time_s=max_time_s)
     if controller is not None:
         config = replace(config, controller=controller)
-    result = fly(sc, np.array([sc.start_m, sc.goal_m]), PARAMETERS, config, backend=swarm.backend())
+    result = fly(sc, np.array([sc.start_m, sc.goal_m]), PARAMETERS, config, backend=swarm.backend(**backend_kw))
     assert fired.is_set()
     return result
 
@@ -437,7 +438,6 @@ def test_a_stale_pose_holds_then_lands(fake_swarm):
         _landed_after_the_last_setpoint(swarm, i)
 
 
-@pytest.mark.slow  # can hang: cflib 0.1.34's send_packet may leak its send lock when a link dies mid-send
 def test_one_lost_link_lands_the_whole_swarm(fake_swarm):
     swarm = fake_swarm(_flight_start_xy(2))
     lost_at: list[float] = []
@@ -452,6 +452,74 @@ def test_one_lost_link_lands_the_whole_swarm(fake_swarm):
         commands = swarm.commands(i)
         _landed_after_the_last_setpoint(swarm, i)
         assert after(commands, "land")[0].t_s - lost_at[0] < 0.5
+    assert not {"land", "notify_setpoint_stop"} & {c.kind for c in swarm.commands(1)}
+
+
+class RecordingFactory:
+    """cflib's ``CachedCfFactory``, keeping every ``SyncCrazyflie`` it builds (by URI)."""
+
+    def __init__(self) -> None:
+        from cflib.crazyflie.swarm import CachedCfFactory
+
+        self._factory = CachedCfFactory()
+        self.made: dict[str, object] = {}
+
+    def construct(self, uri: str):
+        self.made[uri] = self._factory.construct(uri)
+        return self.made[uri]
+
+
+def _fly_within(swarm: FakeSwarm, event, at_s: float, factory, limit_s: float = 30.0):
+    """``_fly_on`` with ``factory`` on a thread: its outcome (result or error), failing if it is not done
+    within ``limit_s`` (a hung flight fails the test instead of hanging it)."""
+    outcome: list[object] = []
+
+    def run():
+        try:
+            outcome.append(_fly_on(swarm, event, at_s, factory=factory))
+        except Exception as exc:  # noqa: BLE001 - handed to the test
+            outcome.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(limit_s)
+    assert not thread.is_alive(), f"the flight hung for more than {limit_s:g} s"
+    return outcome[0]
+
+
+@pytest.mark.parametrize("leaked_by", ["our_send", "earlier_send"])
+def test_a_leaked_cflib_send_lock_marks_one_drone_lost_and_the_others_land(fake_swarm, leaked_by):
+    """cflib 0.1.34's ``Crazyflie.send_packet`` never releases ``_send_lock`` when the link's send raises: our
+    command raising, or a later command of that drone blocked on the leaked lock, loses that drone only."""
+    from cflib.crtp.crtpstack import CRTPPacket
+
+    swarm = fake_swarm(_flight_start_xy(2))
+    factory = RecordingFactory()
+    leaked_at: list[float] = []
+
+    def leak():
+        cf = factory.made[swarm.fakes[1].uri].cf
+        link, healthy = cf.link, cf.link.send_packet
+
+        def fails(packet):
+            raise OSError("radio queue full")
+
+        link.send_packet = fails
+        if leaked_by == "earlier_send":  # a send from another thread leaks the lock; the link then works again
+            with pytest.raises(OSError):
+                cf.send_packet(CRTPPacket(0xFF))
+            link.send_packet = healthy
+        leaked_at.append(time.monotonic())
+
+    error = _fly_within(swarm, leak, 0.4, factory)
+    assert isinstance(error, LinkLostError), error
+    reason = "a command failed: radio queue full" if leaked_by == "our_send" else "did not return within 0.3 s"
+    assert "drone 1 (udp://" in str(error) and reason in str(error)
+    cf = factory.made[swarm.fakes[1].uri].cf
+    assert not cf._send_lock.acquire(timeout=0.05)  # the lock is leaked: cflib's own sends to drone 1 hang
+    for i in (0, 2):
+        _landed_after_the_last_setpoint(swarm, i)
+        assert after(swarm.commands(i), "land")[0].t_s - leaked_at[0] < 1.0
     assert not {"land", "notify_setpoint_stop"} & {c.kind for c in swarm.commands(1)}
 
 

@@ -5,6 +5,11 @@
 sets the Kalman estimator and the high-level commander, starts the pose source (``stateEstimate.*`` log blocks,
 or motion-capture frames forwarded with ``extpos``), resets the estimator and waits for it to converge, and
 reads the battery. A lost link is recorded (:meth:`lost_links`) and wakes the backend, which lands the others.
+
+In flight every drone's commands run on its own :class:`~.command_thread.CommandThread`, sent to all drones
+at once: a command that raises or does not return within ``send_timeout_s`` marks that drone's link lost
+(cflib 0.1.34 can leave a drone's send lock held after a failed send, and every later send to it would wait
+forever), so one dead link never holds up the others' setpoints or their landing.
 """
 
 from __future__ import annotations
@@ -20,9 +25,11 @@ import numpy as np
 
 from impedance_diffusion.backends.crazyflie import preflight
 from impedance_diffusion.backends.crazyflie.clock import Clock
+from impedance_diffusion.backends.crazyflie.command_thread import Command, CommandThread
 from impedance_diffusion.backends.crazyflie.mocap import MocapSource, MotionCaptureSource
 from impedance_diffusion.backends.crazyflie.swarm_file import DroneEntry, SwarmFile
 from impedance_diffusion.errors import BackendError, ImpedanceDiffusionError
+from impedance_diffusion.validation import check_positive
 
 logger = logging.getLogger(__name__)
 
@@ -35,6 +42,10 @@ POSE_VARIABLES = (
     "stateEstimate.vz",
 )
 """The onboard estimate streamed as the pose (6 floats, 24 bytes: one log packet)."""
+
+SEND_TIMEOUT_S = 0.3
+"""A command to one drone that has not returned after this many seconds marks its link lost (a send to a
+live link returns within milliseconds; seven control periods at 24 Hz)."""
 
 
 def import_cflib() -> Any:
@@ -84,6 +95,8 @@ class _Drone:
         self.vel_m_s = np.zeros(3)
         self.t_s = -math.inf
         self.lost: str | None = None
+        self.commands = CommandThread(f"cf-commands-{index}")
+        self.last_extpos: Command | None = None
 
     @property
     def cf(self) -> Any:
@@ -111,6 +124,7 @@ class RadioSwarm:
         factory: a cflib ``Swarm`` factory (``construct(uri) -> SyncCrazyflie``); ``CachedCfFactory`` when None.
         mocap: the motion-capture source for ``pose_source: mocap``; built from the swarm file when None.
         wake: set when a link is lost, so that the backend stops sleeping.
+        send_timeout_s: a command to a drone that takes longer marks its link lost, seconds (> 0).
     """
 
     def __init__(
@@ -120,7 +134,9 @@ class RadioSwarm:
         factory: Any = None,
         mocap: MocapSource | None = None,
         wake: threading.Event | None = None,
+        send_timeout_s: float = SEND_TIMEOUT_S,
     ) -> None:
+        self.send_timeout_s = check_positive("RadioSwarm", "send_timeout_s", send_timeout_s)
         self.num_drones = swarm.num_drones
         self._config = swarm
         self._clock = clock
@@ -230,11 +246,29 @@ class RadioSwarm:
                 if position is None or not drone.usable:
                     continue
                 drone.update(np.asarray(position, float), None, t)
-                drone.cf.extpos.send_extpos(*(float(v) for v in position))
+                self._forward_extpos(drone, tuple(float(v) for v in position))
+
+    def _forward_extpos(self, drone: _Drone, position: tuple[float, ...]) -> None:
+        """``extpos`` on the drone's command thread; a frame is dropped while the previous one is being sent."""
+        last = drone.last_extpos
+        if last is not None and not last.done:
+            if time.monotonic() - last.submitted_s > self.send_timeout_s:
+                self._lose(drone, f"extpos did not return within {self.send_timeout_s:g} s")
+            return
+        if last is not None and last.error is not None:
+            self._lose(drone, f"extpos failed: {_first_line(last.error)}")
+            return
+        drone.last_extpos = drone.commands.submit(partial(drone.cf.extpos.send_extpos, *position))
 
     def _on_link_lost(self, drone: _Drone, uri: str, message: str) -> None:
-        drone.lost = str(message).strip().splitlines()[0] if str(message).strip() else "link lost"
-        logger.error("%s: link lost (%s)", drone.label, drone.lost)
+        text = str(message).strip()
+        self._lose(drone, text.splitlines()[0].strip() if text else "link lost")
+
+    def _lose(self, drone: _Drone, why: str) -> None:
+        """Record ``drone``'s link as lost (the first reason stays) and wake the backend."""
+        if drone.lost is None:
+            drone.lost = why
+            logger.error("%s: link lost (%s)", drone.label, why)
         self._wake.set()
 
     # --- state ---------------------------------------------------------------------------------------------
@@ -254,9 +288,15 @@ class RadioSwarm:
     # --- commands (skipping lost links) --------------------------------------------------------------------
 
     def _each(self, send: Any) -> None:
-        for drone in self._drones:
-            if drone.usable:
-                send(drone)
+        """``send(drone)`` for every usable drone, all at once on their command threads, waiting at most
+        ``send_timeout_s`` in all: a drone whose command raised or is still running is marked lost."""
+        sent = [(d, d.commands.submit(partial(send, d))) for d in self._drones if d.usable]
+        deadline = time.monotonic() + self.send_timeout_s
+        for drone, command in sent:
+            if not command.wait_s(deadline - time.monotonic()):
+                self._lose(drone, f"a command did not return within {self.send_timeout_s:g} s")
+            elif command.error is not None:
+                self._lose(drone, f"a command failed: {_first_line(command.error)}")
 
     def arm(self) -> None:
         self._each(lambda d: d.cf.supervisor.send_arming_request(True))
@@ -316,6 +356,8 @@ class RadioSwarm:
             self._mocap_thread.join(timeout=1.0)
         if self._mocap is not None:
             self._mocap.close()
+        for drone in self._drones:
+            drone.commands.stop()
         if self._swarm is None:
             return
         threads = [threading.Thread(target=_close_quietly, args=(d,), daemon=True) for d in self._drones]
