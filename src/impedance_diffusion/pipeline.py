@@ -51,7 +51,7 @@ from impedance_diffusion.planning.scenario_planning import (
 from impedance_diffusion.planning.validity import (
     InvalidPlanError,
     ValidityConfig,
-    occupancy_estimate,
+    occupancy_estimates,
     plan_with_occupancy,
 )
 from impedance_diffusion.retrieval.database import default_parameter_table
@@ -383,10 +383,12 @@ def _plan_on_view(
         InputError: if the planner returned fewer than two waypoints.
     """
     start_px, goal_px = view.camera.metres_to_pixels(np.array([start_m, goal_m]))
-    occupancy = None  # the planned world's free space (perceived or tracked), for the validity check
+    occupancy = route_occupancy = None  # the planned world's free space (perceived or tracked), for validity
     if world is not None and getattr(planner, "accepts_occupancy", False):
-        occupancy = occupancy_estimate(world, view.camera)
-    plan = plan_with_occupancy(planner, view.image, tuple(start_px), tuple(goal_px), occupancy)
+        occupancy, route_occupancy = occupancy_estimates(world, view.camera)
+    plan = plan_with_occupancy(
+        planner, view.image, tuple(start_px), tuple(goal_px), occupancy, route_occupancy
+    )
     path_m = view.camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
     if len(path_m) < 2:
         raise InputError(f"planner {plan.planner!r} returned fewer than two waypoints")

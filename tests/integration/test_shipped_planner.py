@@ -43,38 +43,45 @@ def test_plans_go_around_obstacles(planner, name):
     assert metrics.goal_error_m < 1e-9
     assert metrics.collision_ratio <= 0.10
     assert scenario.clearance_m(plan.path_m).min() > 0.0  # never inside an obstacle
-    assert 0.85 <= metrics.length_ratio_astar <= 1.15
+    # the reference passes people at 0.10 m like every obstacle; the plan keeps a person's 0.35 m margin
+    longest = 1.30 if any(o.is_soft for o in scenario.obstacles) else 1.15
+    assert 0.85 <= metrics.length_ratio_astar <= longest
     assert 0.0 < plan.confidence <= 1.0
 
 
-def test_with_the_person_margin_a_plan_beside_a_person_is_valid_only_when_it_keeps_it(planner):
-    from impedance_diffusion.planning.person_margin import PERSON_PLAN_MARGIN_M
+def test_the_demo_scene_plans_a_valid_path_that_keeps_the_person_margin(planner):
+    """E6_A (four poles round a standing person, the demo's scene): with the person margin on by default, the
+    diffusion planner's own plan is valid and keeps the margin; judged on the margin alone (no repair) every
+    plan it calls valid keeps it too, and the A* fallback keeps it."""
+    from impedance_diffusion.planning.person_margin import person_plan_margin_m
     from impedance_diffusion.planning.scenario_planning import planner_view, start_goal_px
-    from impedance_diffusion.planning.validity import ValidityConfig, occupancy_estimate, plan_with_occupancy
+    from impedance_diffusion.planning.validity import ValidityConfig, occupancy_estimates, plan_with_occupancy
+    from impedance_diffusion.world.geometry import union_signed_distance_m
+    from impedance_diffusion.world.polyline import resample_by_spacing
 
-    scenario = load_scenario(PAPER_SCENARIOS / "e6_a.yaml")  # four poles round a standing person
-    people = [p for o in scenario.obstacles if o.is_soft for p in o.footprint(0.0)]
+    margin_m = person_plan_margin_m()
+    scenario = load_scenario(PAPER_SCENARIOS / "e6_a.yaml")
+    people = tuple(p for o in scenario.obstacles if o.is_soft for p in o.footprint(0.0))
 
-    def person_gap_m(plan) -> float:
-        from impedance_diffusion.world.geometry import union_signed_distance_m
-        from impedance_diffusion.world.polyline import resample_by_spacing
+    def person_gap_m(path_m) -> float:
+        return float(union_signed_distance_m(people, resample_by_spacing(np.asarray(path_m), 0.005)).min())
 
-        path_m = camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
-        return float(union_signed_distance_m(tuple(people), resample_by_spacing(path_m, 0.005)).min())
-
+    plan = plan_on_scenario(planner, scenario)
+    assert plan.valid and plan.planner == "diffusion" and not plan.info.get("fallback")
+    assert person_gap_m(plan.path_m) >= margin_m - 0.01
     image, camera = planner_view(planner, scenario)
     start_px, goal_px = (tuple(p) for p in start_goal_px(scenario, camera))
-    occupancy = occupancy_estimate(scenario, camera, person_margin_m=PERSON_PLAN_MARGIN_M)
-    plan = plan_with_occupancy(planner, image, start_px, goal_px, occupancy)
-    assert not plan.valid or person_gap_m(plan) >= PERSON_PLAN_MARGIN_M - 0.01
+    occupancy, _ = occupancy_estimates(scenario, camera)
+    unrepaired = plan_with_occupancy(planner, image, start_px, goal_px, occupancy)
+    assert not unrepaired.valid or person_gap_m(camera.pixels_to_metres(unrepaired.path_px)) >= margin_m - 0.01
     default = planner.validity
-    planner.validity = ValidityConfig(fallback="astar")
+    planner.validity = ValidityConfig(fallback="astar", max_candidates=2)
     try:
         fallback = plan_with_occupancy(planner, image, start_px, goal_px, occupancy)
     finally:
         planner.validity = default
     assert fallback.valid or fallback.planner == "astar"
-    assert person_gap_m(fallback) >= PERSON_PLAN_MARGIN_M - 0.01
+    assert person_gap_m(camera.pixels_to_metres(fallback.path_px)) >= margin_m - 0.01
 
 
 def test_same_seed_same_plan(planner):

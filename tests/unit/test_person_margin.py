@@ -8,8 +8,8 @@ import pytest
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.planning.person_margin import (
     DRONE_RADIUS_M,
-    PERSON_CLEARANCE_M,
-    PERSON_PLAN_MARGIN_M,
+    person_clearance_m,
+    person_plan_margin_m,
 )
 from impedance_diffusion.planning.scenario_planning import (
     AStarPolicyConfig,
@@ -17,13 +17,20 @@ from impedance_diffusion.planning.scenario_planning import (
     plan_on_scenario,
     scenario_camera,
 )
-from impedance_diffusion.planning.validity import ValidityConfig, judge, occupancy_estimate
+from impedance_diffusion.planning.validity import (
+    ValidityConfig,
+    judge,
+    occupancy_estimate,
+    occupancy_estimates,
+)
+from impedance_diffusion.retrieval.database import default_parameter_table, load_database
 from impedance_diffusion.world.polyline import resample_by_spacing
 from impedance_diffusion.world.render import occupancy_grid
 from impedance_diffusion.world.scenario import Arena, Obstacle, Scenario, SwarmSettings
 
 CENTRE_M = (1.75, 1.75)
 RADIUS_M = 0.25
+PERSON_PLAN_MARGIN_M = person_plan_margin_m()
 
 
 def _scene(kind: str) -> Scenario:
@@ -39,9 +46,38 @@ def _passing_path_px(scenario: Scenario, size_px: int, gap_m: float) -> np.ndarr
     return scenario_camera(scenario, size_px).metres_to_pixels(path_m)
 
 
-def test_the_margin_is_the_clearance_plus_the_drone_radius() -> None:
-    assert PERSON_CLEARANCE_M >= 0.30
-    assert pytest.approx(PERSON_CLEARANCE_M + DRONE_RADIUS_M) == PERSON_PLAN_MARGIN_M
+def test_the_margin_is_table_i_person_clearance_plus_the_drone_radius() -> None:
+    table = default_parameter_table()
+    assert person_clearance_m() == table.for_class("human").min_clearance_m == 0.30
+    assert table.for_class("cylinder").min_clearance_m is None
+    assert table.conservative.min_clearance_m == 0.30  # an unknown obstacle may be a person
+    assert pytest.approx(person_clearance_m() + DRONE_RADIUS_M) == PERSON_PLAN_MARGIN_M
+
+
+def test_a_database_min_clearance_is_validated(tmp_path) -> None:
+    import yaml
+
+    from impedance_diffusion.retrieval.database import default_database_path
+
+    data = yaml.safe_load(default_database_path().read_text())
+    data["classes"][-1]["min_clearance_m"] = -0.3
+    bad = tmp_path / "db.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"db\.yaml.*classes\[\d+\]\.min_clearance_m.*-0\.3"):
+        load_database(bad, extend=False)
+
+
+def test_the_default_estimate_keeps_the_person_margin() -> None:
+    person = _scene("human")
+    camera = scenario_camera(person, 64)
+    with_margin, route = occupancy_estimates(person, camera)
+    np.testing.assert_array_equal(occupancy_estimate(person, camera), with_margin)
+    np.testing.assert_array_equal(
+        occupancy_estimate(person, camera, person_margin_m=PERSON_PLAN_MARGIN_M), with_margin
+    )
+    np.testing.assert_array_equal(occupancy_estimate(person, camera, person_margin_m=0.0), route)
+    assert with_margin.sum() > route.sum()
+    assert occupancy_estimates(_scene("cylinder"), camera)[1] is None  # nobody to keep a margin from
 
 
 @pytest.mark.parametrize("size_px", [64, 96])
@@ -51,14 +87,14 @@ def test_a_plan_grazing_a_standing_person_is_invalid_and_past_a_pole_it_is_not(s
     for gap_m in (0.1, 0.2):
         path = _passing_path_px(person, size_px, gap_m)
         camera = scenario_camera(person, size_px)
-        verdict = judge(path, 1.0, occupancy_estimate(person, camera, person_margin_m=PERSON_PLAN_MARGIN_M), cfg)
+        verdict = judge(path, 1.0, occupancy_estimate(person, camera), cfg)
         assert not verdict.valid and verdict.collides, gap_m
     path = _passing_path_px(pole, size_px, 0.2)
     pole_camera = scenario_camera(pole, size_px)
-    assert judge(path, 1.0, occupancy_estimate(pole, pole_camera, person_margin_m=PERSON_PLAN_MARGIN_M), cfg).valid
+    assert judge(path, 1.0, occupancy_estimate(pole, pole_camera), cfg).valid
     far = _passing_path_px(person, size_px, PERSON_PLAN_MARGIN_M + 0.1)
     camera = scenario_camera(person, size_px)
-    assert judge(far, 1.0, occupancy_estimate(person, camera, person_margin_m=PERSON_PLAN_MARGIN_M), cfg).valid
+    assert judge(far, 1.0, occupancy_estimate(person, camera), cfg).valid
 
 
 def test_hard_obstacles_keep_their_inflation() -> None:

@@ -8,7 +8,8 @@
 # max_speed_near_m_s / speed_limit_radius_m: every drone within this surface distance of an obstacle of the
 # class flies at most this fast (the paper's observed speeds: about 0.6 m/s near people, 1.0-1.2 m/s near
 # hard obstacles; speed-and-separation monitoring in the spirit of ISO/TS 15066). The radius is the class's
-# deflection radius.
+# deflection radius. min_clearance_m (optional): the smallest surface-to-surface distance a drone keeps from an
+# obstacle of the class, standing or moving (people: 0.30 m); the global plan keeps it too.
 #
 # descriptions: texts indexed with Sentence-BERT + FAISS; a VLM's description of an obstacle is matched
 # against them. scenarios: whole-scene texts for mixed scenes. ignore: phrases that name no obstacle.
@@ -17,7 +18,7 @@
 # (impedance_diffusion.retrieval.parameters.most_cautious): drone-drone link of the most compliant class
 # (human: 5 kg, 1 N/m, 2 Ns/m), drone-obstacle mass/stiffness/damping each the largest (1.2 kg, 16 N/m,
 # 5.5 Ns/m), the largest separation (0.55 m), deflection (1.2 m) and tolerance (0.5 m), soft: true, the
-# slowest speed limit (0.6 m/s) with the widest radius (1.2 m).
+# slowest speed limit (0.6 m/s) with the widest radius (1.2 m), the largest min_clearance_m (0.30 m).
 version: "1.0.0"
 description: "ImpedanceDiffusion Table I (cylinder, chair, trolley, gate, human)"
 
@@ -138,6 +139,7 @@ classes:
     global_path_tolerance_m: 0.5
     max_speed_near_m_s: 0.6
     speed_limit_radius_m: 1
+    min_clearance_m: 0.30
     descriptions:
       - "a person"
       - "a person standing"

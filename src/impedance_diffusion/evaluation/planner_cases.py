@@ -27,7 +27,7 @@ from impedance_diffusion.planning.benchmarks import (
 from impedance_diffusion.planning.metrics import DEFAULT_SPACING_M
 from impedance_diffusion.planning.scenario_planning import reference_plan, scenario_camera, start_goal_px
 from impedance_diffusion.planning.seeding import stable_seed
-from impedance_diffusion.planning.validity import occupancy_estimate
+from impedance_diffusion.planning.validity import occupancy_estimates
 from impedance_diffusion.validation import check_int, check_optional, check_positive
 from impedance_diffusion.world.camera import HomographyCamera, OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid, render_topview
@@ -60,7 +60,10 @@ class PlannerCase:
         spacing_m: arc-length spacing of the collision-ratio samples, metres (a tenth of a cell on grid maps,
             so that a wall one cell thick is not stepped over).
         estimate: (H, W) bool occupancy estimate given to the planner's validity check; None: ``occupancy``
-            (scenes: :func:`~impedance_diffusion.planning.validity.occupancy_estimate`, conservative at 0.10 m).
+            (scenes: :func:`~impedance_diffusion.planning.validity.occupancy_estimates`, conservative at 0.10 m,
+            people at their Table I separation).
+        route_estimate: (H, W) bool, the estimate without the person margin the diffusion planner judges its
+            model's route on (scenes with a person), or None.
         scenario: the 3-D scene, for planners that render their own views (the FPV planner); None for grids.
         metres_to_pixels: (N, 2) metres -> (N, 2) pixels, the inverse of ``pixels_to_metres`` (with
             ``scenario``).
@@ -81,6 +84,7 @@ class PlannerCase:
     image_id: str = ""
     spacing_m: float = DEFAULT_SPACING_M
     estimate: np.ndarray | None = None
+    route_estimate: np.ndarray | None = None
     scenario: Scenario | None = None
     metres_to_pixels: Callable[[np.ndarray], np.ndarray] | None = None
 
@@ -114,7 +118,7 @@ def cases_from_split(data_dir: str | Path, split: str = "test", n: int | None = 
                 if len(item["paths_m"])
                 else None,
                 obstacles=occupancy_grid(scenario, camera, 0.0),
-                estimate=occupancy_estimate(scenario, camera),
+                **_estimates(scenario, camera),
                 image_id=f"{split}/{i}",
                 scenario=scenario,
                 metres_to_pixels=camera.metres_to_pixels,
@@ -159,13 +163,19 @@ def cases_from_scenarios(scenarios_dir: str | Path, allow_outside_index: bool = 
                 clearance_fn=scenario.clearance_fn(),
                 reference_path_m=reference_plan(scenario, labels.resolution_px, labels.inflate_m).path_m,
                 obstacles=occupancy_grid(scenario, camera, 0.0),
-                estimate=occupancy_estimate(scenario, camera),
+                **_estimates(scenario, camera),
                 image_id=str(path),
                 scenario=scenario,
                 metres_to_pixels=camera.metres_to_pixels,
             )
         )
     return cases
+
+
+def _estimates(scenario, camera) -> dict[str, np.ndarray | None]:
+    """A scene case's ``estimate`` and ``route_estimate`` (:func:`occupancy_estimates`)."""
+    estimate, route_estimate = occupancy_estimates(scenario, camera)
+    return {"estimate": estimate, "route_estimate": route_estimate}
 
 
 def _grid_clearance_fn(blocked: np.ndarray, camera: OrthoTopCamera) -> ClearanceFn:

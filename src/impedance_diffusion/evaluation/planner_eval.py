@@ -91,6 +91,7 @@ def _plans(
                     [c.start_px for c in chunk],
                     [c.goal_px for c in chunk],
                     [_estimate(c) if use_occupancy else None for c in chunk],
+                    [c.route_estimate if use_occupancy else None for c in chunk],
                 )
             )
             bar.update(len(chunk))

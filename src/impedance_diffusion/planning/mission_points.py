@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from impedance_diffusion.errors import InputError
-from impedance_diffusion.planning.person_margin import PERSON_PLAN_MARGIN_M
+from impedance_diffusion.planning.person_margin import person_plan_margin_m
 from impedance_diffusion.world.scenario import Obstacle, Scenario
 
 
@@ -65,12 +65,13 @@ def invalid_plan_hint(
     """What to do about an invalid plan: move a start or goal that lies within a person's margin, else the
     ``--allow-invalid`` option (for a world with no person near either end)."""
     if world is not None:
+        margin_m = person_plan_margin_m()
         for name, point in (("start", start_m), ("goal", goal_m)):
-            near = [(d, o) for d, o in _distances_m(world, point) if o.is_soft and d < PERSON_PLAN_MARGIN_M]
+            near = [(d, o) for d, o in _distances_m(world, point) if o.is_soft and d < margin_m]
             if near:
                 dist_m, person = near[0]
                 return (
                     f"the {name} is {max(dist_m, 0.0):.2f} m from {_describe(person)}, closer than the "
-                    f"{PERSON_PLAN_MARGIN_M:g} m a plan keeps: move the {name} away from the person"
+                    f"{margin_m:g} m a plan keeps: move the {name} away from the person"
                 )
     return "--allow-invalid flies it"

@@ -10,7 +10,7 @@ to metres, put the ends exactly on the scenario's start and goal), the A* policy
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -19,7 +19,7 @@ import numpy as np
 from impedance_diffusion.errors import ConfigError, InputError, field_error, short_repr
 from impedance_diffusion.planning.astar import AStarPlanner
 from impedance_diffusion.planning.base import Plan, Planner
-from impedance_diffusion.planning.person_margin import PERSON_PLAN_MARGIN_M, check_person_margin
+from impedance_diffusion.planning.person_margin import check_person_margin, person_plan_margin_m
 from impedance_diffusion.validation import check_int, check_non_negative
 from impedance_diffusion.world.camera import OrthoTopCamera, pixel_grid
 from impedance_diffusion.world.palette import FLOOR_RGB
@@ -100,9 +100,8 @@ def plan_on_scenario(planner: Planner, scenario: Scenario) -> Plan:
     A :class:`GeometryPlanner` (the A* policy) plans on the scenario's obstacle geometry; any other planner
     gets the top view rendered by :func:`planner_view` and its start and goal pixels, and its pixel path is
     mapped to metres with that camera. A planner that judges its candidates against an occupancy estimate
-    (``accepts_occupancy``, the diffusion planner) also gets the scenario's, obstacles inflated by 0.10 m
-    (:func:`~impedance_diffusion.planning.validity.occupancy_estimate`; people too, see its
-    ``ESTIMATE_PERSON_MARGIN_M``).
+    (``accepts_occupancy``, the diffusion planner) also gets the scenario's, obstacles inflated by 0.10 m and
+    people by their Table I separation (:func:`~impedance_diffusion.planning.validity.occupancy_estimates`).
 
     Returns:
         The planner's :class:`Plan` (metadata kept) with ``path_px`` in the camera's pixels and ``path_m``
@@ -110,12 +109,14 @@ def plan_on_scenario(planner: Planner, scenario: Scenario) -> Plan:
     """
     if isinstance(planner, GeometryPlanner):
         return snap_ends(planner.plan_scenario(scenario), scenario)
-    from impedance_diffusion.planning.validity import occupancy_estimate, plan_with_occupancy
+    from impedance_diffusion.planning.validity import occupancy_estimates, plan_with_occupancy
 
     image, camera = planner_view(planner, scenario)
     start_px, goal_px = start_goal_px(scenario, camera)
-    occupancy = occupancy_estimate(scenario, camera) if getattr(planner, "accepts_occupancy", False) else None
-    plan = plan_with_occupancy(planner, image, tuple(start_px), tuple(goal_px), occupancy)
+    occupancy, route_occupancy = (
+        occupancy_estimates(scenario, camera) if getattr(planner, "accepts_occupancy", False) else (None, None)
+    )
+    plan = plan_with_occupancy(planner, image, tuple(start_px), tuple(goal_px), occupancy, route_occupancy)
     path_m = camera.pixels_to_metres(np.asarray(plan.path_px, dtype=np.float64))
     return snap_ends(replace(plan, path_m=path_m), scenario)
 
@@ -131,8 +132,9 @@ class AStarPolicyConfig:
         hard_margin_m: cells within this distance of an obstacle stay blocked even inside the freed discs.
         endpoint_margin_m: the discs freed around start and goal have radius inflation plus this, metres.
         person_margin_m: people (soft obstacles) are inflated by at least this, metres from the drone's
-            centre to the person's footprint, at every inflation tried; at least
-            :data:`~impedance_diffusion.planning.person_margin.PERSON_PLAN_MARGIN_M`.
+            centre to the person's footprint, at every inflation tried; at least (and by default)
+            :func:`~impedance_diffusion.planning.person_margin.person_plan_margin_m` (Table I's person
+            separation plus the drone radius).
         floor_tolerance: on a bare image (:meth:`ScenarioAStarPlanner.plan`), a pixel is floor when every
             channel is within this many levels (0-255) of a floor colour.
     """
@@ -141,7 +143,7 @@ class AStarPolicyConfig:
     inflations_m: tuple[float, ...] = (0.45, 0.4, 0.35, 0.3, 0.25, 0.2, 0.15, 0.1)
     hard_margin_m: float = 0.08
     endpoint_margin_m: float = 0.06
-    person_margin_m: float = PERSON_PLAN_MARGIN_M
+    person_margin_m: float = field(default_factory=person_plan_margin_m)
     floor_tolerance: int = 24
 
     def __post_init__(self) -> None:

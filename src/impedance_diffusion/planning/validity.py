@@ -242,15 +242,8 @@ def judge(
 ESTIMATE_INFLATE_M = 0.10
 
 
-#: Person margin of the default estimate, metres: none beyond ``inflate_m`` yet. The shipped top-view planner
-#: was trained on paths that pass people as close as hard obstacles: with :data:`PERSON_PLAN_MARGIN_M` it finds
-#: a valid plan on 17 of the 20 paper scenarios (20 without), and none on the demo's E6_A (docs/benchmarks.md),
-#: so the margin is the caller's choice (``person_margin_m=PERSON_PLAN_MARGIN_M``) until a planner keeps it.
-ESTIMATE_PERSON_MARGIN_M = 0.0
-
-
 def occupancy_estimate(
-    scenario, camera, inflate_m: float = ESTIMATE_INFLATE_M, person_margin_m: float = ESTIMATE_PERSON_MARGIN_M
+    scenario, camera, inflate_m: float = ESTIMATE_INFLATE_M, person_margin_m: float | None = None
 ) -> np.ndarray:
     """(H, W) bool occupancy estimate of a scenario in ``camera``'s pixels, conservative for exact checks.
 
@@ -263,12 +256,16 @@ def occupancy_estimate(
         scenario: the scene (:class:`~impedance_diffusion.world.scenario.Scenario`).
         camera: the planning image's camera.
         inflate_m: clearance the path needs, metres.
-        person_margin_m: clearance the path needs from a person, metres (drone centre to footprint); at or
-            below ``inflate_m`` people are inflated like every other obstacle.
+        person_margin_m: clearance the path needs from a person, metres (drone centre to footprint); None:
+            the person class's separation in Table I plus the drone radius
+            (:func:`~impedance_diffusion.planning.person_margin.person_plan_margin_m`, 0.35 m); at or below
+            ``inflate_m`` people are inflated like every other obstacle (0: no person margin).
     """
+    from impedance_diffusion.planning.person_margin import person_plan_margin_m
     from impedance_diffusion.world.camera import local_metres_per_pixel
     from impedance_diffusion.world.render import occupancy_grid
 
+    person_margin_m = person_plan_margin_m() if person_margin_m is None else person_margin_m
     pixel_m = float(np.max(local_metres_per_pixel(camera)))
     # occupancy_grid adds half a pixel side; half the diagonal needs (sqrt 2 - 1) / 2 pixel more
     diagonal_m = 0.5 * (np.sqrt(2.0) - 1.0) * pixel_m
@@ -277,9 +274,27 @@ def occupancy_estimate(
     )
 
 
-def plan_with_occupancy(planner, image: np.ndarray, start_px, goal_px, occupancy: np.ndarray | None):
-    """``planner.plan(image, start_px, goal_px)``, giving it ``occupancy`` when it takes an occupancy estimate
-    (``accepts_occupancy``; the A* policy and other planners plan as before)."""
+def occupancy_estimates(scenario, camera) -> tuple[np.ndarray, np.ndarray | None]:
+    """The estimate a plan must keep (people's margin included) and, when the scene has a person, the one
+    the diffusion planner judges its model's route on (no person margin; see ``route_occupancies`` of
+    :meth:`~impedance_diffusion.planning.diffusion.planner.DiffusionPlanner.plan_batch`), else None."""
+    occupancy = occupancy_estimate(scenario, camera)
+    if not any(o.is_soft for o in scenario.obstacles):
+        return occupancy, None
+    return occupancy, occupancy_estimate(scenario, camera, person_margin_m=0.0)
+
+
+def plan_with_occupancy(
+    planner,
+    image: np.ndarray,
+    start_px,
+    goal_px,
+    occupancy: np.ndarray | None,
+    route_occupancy: np.ndarray | None = None,
+):
+    """``planner.plan(image, start_px, goal_px)``, giving it ``occupancy`` (and ``route_occupancy``, see
+    :func:`occupancy_estimates`) when it takes an occupancy estimate (``accepts_occupancy``; the A* policy and
+    other planners plan as before)."""
     if occupancy is not None and getattr(planner, "accepts_occupancy", False):
-        return planner.plan(image, start_px, goal_px, occupancy=occupancy)
+        return planner.plan(image, start_px, goal_px, occupancy=occupancy, route_occupancy=route_occupancy)
     return planner.plan(image, start_px, goal_px)

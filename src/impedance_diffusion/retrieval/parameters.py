@@ -69,6 +69,9 @@ class ImpedanceParameters:
             obstacles).
         speed_limit_radius_m: influence radius of that limit, surface distance in metres (given together with
             ``max_speed_near_m_s``).
+        min_clearance_m: smallest surface-to-surface distance a drone keeps from an obstacle of the class,
+            metres, > 0 (None: no class-specific minimum; people: 0.30). The global plan keeps it too
+            (:mod:`impedance_diffusion.planning.person_margin`).
     """
 
     drone_drone: LinkImpedance
@@ -79,6 +82,7 @@ class ImpedanceParameters:
     soft: bool = False
     max_speed_near_m_s: float | None = None
     speed_limit_radius_m: float | None = None
+    min_clearance_m: float | None = None
 
     def __post_init__(self) -> None:
         check_fields(self, check_instance, ("drone_drone", "drone_obstacle"), LinkImpedance)
@@ -98,6 +102,8 @@ class ImpedanceParameters:
             )
         if limits[0] is not None:
             check_fields(self, check_positive, ("max_speed_near_m_s", "speed_limit_radius_m"))
+        if self.min_clearance_m is not None:
+            check_fields(self, check_positive, ("min_clearance_m",))
 
     def to_dict(self) -> dict[str, object]:
         """The parameters as a JSON/YAML-ready mapping (the database file's layout; absent limits omitted)."""
@@ -121,6 +127,7 @@ def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParamet
       person.
     * ``max_speed_near_m_s`` / ``speed_limit_radius_m``: the slowest limit of any class, with the widest
       radius of any class (none when no class has a limit).
+    * ``min_clearance_m``: the largest of any class (none when no class has one).
 
     For the paper's Table I this gives drone--drone (5 kg, 1 N/m, 2 Ns/m) (the human link), drone--obstacle
     (1.2 kg, 16 N/m, 5.5 Ns/m), separation 0.55 m, deflection 1.2 m, tolerance 0.5 m.
@@ -148,6 +155,7 @@ def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParamet
         obstacle_deflection_m=max(p.obstacle_deflection_m for p in values),
         global_path_tolerance_m=max(p.global_path_tolerance_m for p in values),
         soft=True,
+        min_clearance_m=max((p.min_clearance_m for p in values if p.min_clearance_m is not None), default=None),
         **_most_cautious_speed_limit(values),
     )
 

@@ -216,9 +216,12 @@ class DiffusionPlanner:
         goal_px: tuple[float, float],
         *,
         occupancy: np.ndarray | None = None,
+        route_occupancy: np.ndarray | None = None,
     ) -> Plan:
         """Plan on one image; see :meth:`plan_batch` (``plan(x, s, g) == plan_batch([x], [s], [g])[0]``)."""
-        return self.plan_batch([image], [start_px], [goal_px], occupancies=[occupancy])[0]
+        return self.plan_batch(
+            [image], [start_px], [goal_px], occupancies=[occupancy], route_occupancies=[route_occupancy]
+        )[0]
 
     def plan_batch(
         self,
@@ -226,6 +229,7 @@ class DiffusionPlanner:
         starts: Sequence[tuple[float, float]],
         goals: Sequence[tuple[float, float]],
         occupancies: Sequence[np.ndarray | None] | None = None,
+        route_occupancies: Sequence[np.ndarray | None] | None = None,
     ) -> list[Plan]:
         """Plan several queries, batching queries x candidates through the network.
 
@@ -244,6 +248,11 @@ class DiffusionPlanner:
             occupancies: optional Q occupancy estimates, each None or (H, W) bool at the input image's
                 resolution (True = blocked, inflated by the clearance the path needs). A start or goal in a
                 blocked cell near free ones gets the shortest way out (:func:`validity.release_endpoints`).
+            route_occupancies: optional Q estimates like ``occupancies`` without the person margin (people
+                inflated like every other obstacle). Where given, a candidate's route is found on it and its
+                probability judged there (did the model find a way?), and its path is then repaired onto
+                ``occupancies`` (rerouted over ``-log p`` round the people's margin) and collision-checked
+                there: a plan that grazes a person is pushed out and re-checked, never flown.
 
         Returns:
             Q plans; ``path_px`` in input pixels, ``probability`` the (H, W) map at the input resolution,
@@ -257,8 +266,11 @@ class DiffusionPlanner:
         if len(images) == 0:
             return []
         occupancies = [None] * len(images) if occupancies is None else list(occupancies)
-        if len(occupancies) != len(images):
-            raise InputError(f"got {len(images)} images and {len(occupancies)} occupancy grids")
+        routes = [None] * len(images) if route_occupancies is None else list(route_occupancies)
+        if not (len(occupancies) == len(routes) == len(images)):
+            raise InputError(
+                f"got {len(images)} images, {len(occupancies)} occupancy grids and {len(routes)} route grids"
+            )
         t0 = time.perf_counter()
         cfg = self.model.config
         size = cfg.sample_size
@@ -295,6 +307,11 @@ class DiffusionPlanner:
             None if o is None else release_endpoints(o, np.stack([s, g]))
             for o, s, g in zip(occ, s_in, g_in, strict=True)
         ]
+        route_in = [_check_occupancy(r, wh) for r, wh in zip(routes, sizes_wh, strict=True)]
+        route_model = [
+            None if r is None else release_endpoints(_model_grid_occupancy(r, size), np.stack([s, g]))
+            for r, s, g in zip(route_in, s_model, g_model, strict=True)
+        ]
         q = len(rgb)
         cands: list[list[ExtractedPath]] = [[] for _ in range(q)]
         probs: list[list[np.ndarray]] = [[] for _ in range(q)]
@@ -308,12 +325,15 @@ class DiffusionPlanner:
                 for m in masks[row]:
                     p = probability_from_x0(m[TRAJECTORY_CHANNEL].numpy(), self.extraction.eps)
                     c = extract_path(p, s_model[i], g_model[i], self.extraction, occ_model[i])
+                    way = c
+                    if route_model[i] is not None:  # the model's way, judged without the person margin
+                        way = extract_path(p, s_model[i], g_model[i], self.extraction, route_model[i])
                     path_in = _scale_uv(c.path_px, (size, size), sizes_wh[i])
                     path_in[0], path_in[-1] = s_in[i], g_in[i]
                     cands[i].append(c)
                     probs[i].append(p)
                     verdicts[i].append(
-                        judge(path_in, route_min_probability(p, c.route_px), occ[i], self.validity)
+                        judge(path_in, route_min_probability(p, way.route_px), occ[i], self.validity)
                     )
             first += count
             pending = [i for i in pending if not any(v.valid for v in verdicts[i]) and first < budget]

@@ -56,14 +56,20 @@ class CrossModalFPVPlanner(LegPlannerSettings):
         goal_px: tuple[float, float],
         *,
         occupancy: np.ndarray | None = None,
+        route_occupancy: np.ndarray | None = None,
     ) -> Plan:
-        """Plan start -> via -> goal on the top-view ``image`` (H, W, 3); ``path_px`` in its pixels.
+        """Plan start -> via -> goal on the top-view ``image`` (H, W, 3); ``path_px`` in its pixels (the
+        occupancy estimates as in :meth:`DiffusionPlanner.plan_batch`).
 
         Raises:
             InputError: the midpoint is outside the image or on the start or the goal.
         """
         first, second = self.leg_planner.plan_batch(
-            [image, image], [start_px, self.via_px], [self.via_px, goal_px], [occupancy, occupancy]
+            [image, image],
+            [start_px, self.via_px],
+            [self.via_px, goal_px],
+            [occupancy, occupancy],
+            [route_occupancy, route_occupancy],
         )
         a, b = np.asarray(first.path_px, dtype=float), np.asarray(second.path_px, dtype=float)
         path = np.vstack([a, b[1:]])
