@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from functools import cache
 
-from impedance_diffusion.errors import ConfigError, field_error
+from impedance_diffusion.errors import field_error
 
 #: The obstacle class whose ``min_clearance_m`` a plan keeps from every soft obstacle.
 PERSON_CLASS = "human"
@@ -20,19 +20,29 @@ PERSON_CLASS = "human"
 DRONE_RADIUS_M = 0.05
 
 
+#: The Table I parameter source: the packaged impedance database (``retrieval.database`` parses all of it; the
+#: plan reads this one value from the same file, as planning sits beside retrieval, not on it).
+DATABASE_FILE = "impedance_database.yaml"
+
+
 @cache
 def person_clearance_m() -> float:
     """The person class's ``min_clearance_m`` in the packaged Table I (surface to surface), metres.
 
     Raises:
-        ConfigError: the packaged database gives the person class no ``min_clearance_m``.
+        ConfigError: the packaged database gives the person class no ``min_clearance_m`` > 0 (names the file,
+            the field and the value).
     """
-    from impedance_diffusion.retrieval.database import default_database_path, default_parameter_table
+    from impedance_diffusion.assets import data_file
+    from impedance_diffusion.validation import check_positive
+    from impedance_diffusion.yaml_io import read_yaml
 
-    clearance_m = default_parameter_table().for_class(PERSON_CLASS).min_clearance_m
-    if clearance_m is None:
-        raise ConfigError(f"{default_database_path()}: classes.{PERSON_CLASS}.min_clearance_m: required")
-    return clearance_m
+    path = data_file(DATABASE_FILE)
+    classes = read_yaml(path, what="impedance database").get("classes")
+    for i, entry in enumerate(classes if isinstance(classes, list) else []):
+        if isinstance(entry, dict) and entry.get("name") == PERSON_CLASS:
+            return check_positive(str(path), f"classes[{i}].min_clearance_m", entry.get("min_clearance_m"))
+    raise field_error(str(path), "classes", PERSON_CLASS, "the person class is missing")
 
 
 def person_plan_margin_m() -> float:
