@@ -384,8 +384,15 @@ def _parse_params(source: str, field: str, value: Any, default_soft: bool) -> Im
         soft=soft,
         **{key: _number(source, f"{field}.{key}", value[key]) for key in _PATH_KEYS},
         **_parse_speed_limit(source, field, value),
-        **{k: _number(source, f"{field}.{k}", value[k]) for k in ("min_clearance_m",) if k in value},
+        **_parse_min_clearance(source, field, value),
     )
+
+
+def _parse_min_clearance(source: str, field: str, value: dict) -> dict[str, float]:
+    """The optional ``min_clearance_m`` of the class (a number > 0), or nothing."""
+    if "min_clearance_m" not in value:
+        return {}
+    return {"min_clearance_m": _number(source, f"{field}.min_clearance_m", value["min_clearance_m"])}
 
 
 def _parse_speed_limit(source: str, field: str, value: dict) -> dict[str, float]:
