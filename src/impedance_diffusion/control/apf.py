@@ -54,6 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from impedance_diffusion.control.approach import limit_speed
 from impedance_diffusion.control.braking import limit_stopping_velocity
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.errors import field_error
@@ -188,10 +189,7 @@ def limit_velocity(
     dt_s: float,
 ) -> np.ndarray:
     """Clip a (2,) velocity command to ``max_speed_m_s`` and its change to ``max_accel_m_s2 * dt_s``."""
-    v = np.asarray(desired_m_s, float).copy()
-    speed = float(np.hypot(v[0], v[1]))
-    if speed > max_speed_m_s:
-        v *= max_speed_m_s / speed
+    v = limit_speed(desired_m_s, max_speed_m_s)
     dv = v - previous_m_s
     step = float(np.hypot(dv[0], dv[1]))
     max_step = max_accel_m_s2 * dt_s
@@ -417,11 +415,8 @@ class LeaderCommand:
         x = np.asarray(leader_xy_m, float)[:2]
         if yielding:
             self._setpoint_m = None
-            v = np.asarray(desired_m_s, float)[:2].copy()
             top = cfg.max_speed_m_s if max_speed_m_s is None else min(cfg.max_speed_m_s, max_speed_m_s)
-            speed = float(np.hypot(v[0], v[1]))
-            if speed > top:
-                v *= top / speed
+            v = limit_speed(desired_m_s, top)
             self.velocity_m_s = self._stopping_checked(v, still_dist_m, still_normal, drone_velocity_m_s)
             self.reference_m = x + v * self.drone.tracking_lag_s
             return self.reference_m.copy()

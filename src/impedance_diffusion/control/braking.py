@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_approach, scale_within
+
 #: Passes of the per-obstacle removal before the command is scaled as a whole.
 _PASSES = 3
 
@@ -73,16 +75,13 @@ def limit_stopping_velocity(
     n = np.asarray(normal, float).reshape(-1, 2)
     allowed = allowed_approach_speed_m_s(d, decel_m_s2, margin_m, reaction_s)
     if drone_velocity_m_s is not None:
-        drone_approach = -(n @ np.asarray(drone_velocity_m_s, float)[:2])
+        drone_approach = approach_speed_m_s(np.asarray(drone_velocity_m_s, float)[None, :2], n)
         allowed = allowed - np.maximum(drone_approach - allowed, 0.0)
     for _ in range(_PASSES):
-        excess = -(n @ v) - allowed  # (O,) approach speed above the bound
+        excess = approach_speed_m_s(v[None], n) - allowed  # (O,) approach speed above the bound
         i = int(np.argmax(excess))
         if excess[i] <= 1e-9:
             return v
-        v = v + excess[i] * n[i]
-    approach = -(n @ v)
-    over = approach > allowed + 1e-9
-    if over.any():  # a narrow gap: scale down as a whole (to a stop where a bound is below zero)
-        v = v * float(np.clip(np.min(allowed[over] / approach[over]), 0.0, 1.0))
-    return v
+        v = limit_approach(v, n[i], allowed[i])
+    # a narrow gap: scale down as a whole (to a stop where a bound is below zero)
+    return v * float(scale_within(approach_speed_m_s(v[None], n), allowed, 1e-9))

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from impedance_diffusion.control.approach import limit_approach
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
 
@@ -518,9 +519,4 @@ def hold_velocity_m_s(
     d = float(np.hypot(*to))
     if d < 1e-6:
         return np.zeros(2)
-    u = to / d
-    along = float(v @ u)
-    most = float(np.sqrt(2.0 * braking_m_s2 * d))
-    if along > most:
-        v -= (along - most) * u
-    return v
+    return limit_approach(v, -to / d, float(np.sqrt(2.0 * braking_m_s2 * d)))

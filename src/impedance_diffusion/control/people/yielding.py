@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_approach, limit_speed, scale_within
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.control.people.gap_acceptance import GapAcceptanceConfig
 from impedance_diffusion.control.people.lane_slots import LaneSlotConfig
@@ -450,6 +451,17 @@ def _static_trajectory_choice(
     return cands[int(np.argmax(least_bad))].copy(), True
 
 
+def class_caps_m_s(
+    dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
+) -> np.ndarray:
+    """(D, O) speed each class's limit allows at (D, O) surface distances: ``limit`` within its (O,)
+    ``radius_m``, ``sqrt(limit^2 + 2 a (d - radius))`` beyond it (inf where the (O,) ``limit_m_s`` is)."""
+    lim = np.asarray(limit_m_s, float).reshape(1, -1)
+    beyond = np.maximum(np.asarray(dist_m, float) - np.asarray(radius_m, float).reshape(1, -1), 0.0)
+    finite = np.isfinite(lim)
+    return np.where(finite, np.sqrt(np.where(finite, lim, 0.0) ** 2 + 2.0 * braking_m_s2 * beyond), np.inf)
+
+
 def speed_cap_m_s(
     dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
 ) -> np.ndarray:
@@ -467,10 +479,7 @@ def speed_cap_m_s(
     d = np.asarray(dist_m, float)
     if d.ndim != 2 or d.shape[1] == 0:
         return np.full(d.shape[0] if d.ndim else 1, np.inf)
-    lim = np.asarray(limit_m_s, float).reshape(1, -1)
-    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
-    cap = np.sqrt(lim**2 + 2.0 * braking_m_s2 * beyond)
-    cap = np.where(np.isfinite(lim), cap, np.inf)
+    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2)
     return cap.min(axis=1)
 
 
@@ -510,27 +519,20 @@ def limit_approach_speed(
     if d.ndim != 2 or d.shape[1] == 0:
         return v
     lim = np.asarray(limit_m_s, float).reshape(1, -1)
-    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
-    cap = np.where(
-        np.isfinite(lim),
-        np.sqrt(np.where(np.isfinite(lim), lim, 0.0) ** 2 + 2 * braking_m_s2 * beyond),
-        np.inf,
-    )
+    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2)
     n = np.asarray(normal, float)[..., :2]
-    before = -(v[:, None, :] * n).sum(axis=2)  # (D, O) approach speeds
+    before = approach_speed_m_s(v[:, None, :], n)  # (D, O) approach speeds
     original = v.copy()
     for _ in range(passes):
         for k in np.flatnonzero(np.isfinite(lim[0])):
-            excess = np.maximum(-(v * n[:, k]).sum(axis=1) - cap[:, k], 0.0)
-            v += excess[:, None] * n[:, k]
-    after = -(v[:, None, :] * n).sum(axis=2)
+            v = limit_approach(v, n[:, k], cap[:, k])
+    after = approach_speed_m_s(v[:, None, :], n)
     near = d <= np.asarray(radius_m, float).reshape(1, -1)
     if guarded is not None:
         near = near & np.asarray(guarded, bool).reshape(1, -1)
     pushed = ((after > np.maximum(before, 0.0) + 1e-9) & near).any(axis=1)
     if pushed.any():
-        over = np.where(np.isfinite(cap) & (before > cap), cap / np.maximum(before, 1e-12), 1.0)
-        v[pushed] = original[pushed] * over[pushed].min(axis=1, keepdims=True)
+        v[pushed] = original[pushed] * scale_within(before[pushed], cap[pushed])[:, None]
     return v
 
 
@@ -538,11 +540,6 @@ def clamp_steps(
     targets_m: np.ndarray, positions_m: np.ndarray, cap_m_s: np.ndarray, lead_s: float
 ) -> np.ndarray:
     """(D, 2) targets no farther than ``cap * lead_s`` from each (D, 2) position (the speed the target asks)."""
-    t = np.asarray(targets_m, float)[:, :2].copy()
     x = np.asarray(positions_m, float)[:, :2]
-    step = t - x
-    n = np.hypot(step[:, 0], step[:, 1])
-    most = np.asarray(cap_m_s, float).reshape(-1) * lead_s
-    over = n > most
-    t[over] = x[over] + step[over] * (most[over] / n[over])[:, None]
-    return t
+    step = np.asarray(targets_m, float)[:, :2] - x
+    return x + limit_speed(step, np.asarray(cap_m_s, float).reshape(-1) * lead_s)
