@@ -531,6 +531,7 @@ def run_mission(
         perceived_obstacles=controller_obstacles,
         perceived_positions=positions,
         replanner=replan_on_snapshot,
+        perceived_velocities=None if positions is None else positions.velocities_m_s,
     )
     if out_dir is not None:
         write_json_atomic(

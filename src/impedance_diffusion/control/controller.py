@@ -10,7 +10,9 @@ each :meth:`SwarmController.step` reads (the names are the stage classes):
 3. **followers**: FormationLinks, FormationDynamics, [LaneSlotTurn], FormationTargets, ObstacleDeflection,
    [GoalSlots], [FollowerGapAcceptance], SafetyProjection, [Escape], [FollowerYield], ShapeFollowerSetpoints
    (the shaping stages: :mod:`~impedance_diffusion.control.shaping`);
-4. the :class:`~impedance_diffusion.control.state.ControlOutput` of both.
+4. the :class:`~impedance_diffusion.control.state.ControlOutput` of both, with the step's events (yields,
+   escapes, lane waits and crossings that began or ended): the flight loop reads the output, never the
+   controller's attributes, and re-plans through :meth:`SwarmController.replace_path`.
 
 Bracketed stages are in the lists when their settings enable them (people stages:
 :mod:`~impedance_diffusion.control.people.stages`; the rest in :mod:`~impedance_diffusion.control.leader` and
@@ -47,8 +49,10 @@ from impedance_diffusion.control.obstacle_impedance import ObstacleImpedance, Ob
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.parameter_source import ParameterSource
 from impedance_diffusion.control.people import stages as people
+from impedance_diffusion.control.people.gap_acceptance import CROSS, FREE, WAIT
 from impedance_diffusion.control.people.lane_slots import LaneSlots
 from impedance_diffusion.control.people.model import PeopleModel
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import PeopleConfig
 from impedance_diffusion.control.route import Route
 from impedance_diffusion.control.shaping import (
@@ -59,7 +63,7 @@ from impedance_diffusion.control.shaping import (
     feed_forward_3d,
 )
 from impedance_diffusion.control.stage import run_chain
-from impedance_diffusion.control.state import ControlOutput
+from impedance_diffusion.control.state import ControlEvent, ControlOutput, transitions
 from impedance_diffusion.control.view import ViewBuilder
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.validation import check_fields, check_instance, check_range
@@ -172,7 +176,8 @@ class SwarmController:
         self.min_radius_m = min_formation_radius_m(self.angles_rad, MIN_SLOT_SPACING_M)
         pcfg = cfg.people
         drone = cfg.drone
-        self.people = PeopleModel(field_.num_obstacles, 1 + f, pcfg, drone) if pcfg.enabled else None
+        self.tracks = ObstacleTracks(field_.num_obstacles)
+        self.people = PeopleModel(self.tracks, 1 + f, pcfg, drone) if pcfg.enabled else None
         limits = people.SpeedLimits(table, pcfg, cfg.apf.max_speed_m_s)
         with_limits = pcfg.enabled and pcfg.speed_limits
         imp = cfg.obstacle_impedance
@@ -180,7 +185,8 @@ class SwarmController:
             field_,
             table,
             arena,
-            self.people,
+            self.tracks,
+            self.people is not None,
             DEFAULT_CLASS,
             drone.tracking_lag_s if cfg.clearances.obstacle_m > 0 else None,
             cfg.apf.goal_tolerance_m,
@@ -256,6 +262,8 @@ class SwarmController:
             if wanted
         )
         self._yielding = np.zeros(1 + f, dtype=bool)
+        self._escaping = np.zeros(f, dtype=bool)
+        self._gap_state = np.zeros(1 + f, dtype=int)
 
     def replace_path(self, path_m: np.ndarray) -> None:
         """Fly ``path_m`` ((M, 2) metres, from near the leader to the same goal) from the next step on.
@@ -299,6 +307,8 @@ class SwarmController:
         if self.people is not None:
             self.people.reset()
         self._yielding[:] = False
+        self._escaping[:] = False
+        self._gap_state[:] = FREE
         self.lane_slots.reset()
         self.shaper.reset(state.pos_m)
 
@@ -307,22 +317,36 @@ class SwarmController:
         (None: people handling is off or no lane is known)."""
         if self.people is None:
             return None
-        known = self.people.known_lanes(t_s)
+        known = self.tracks.known(t_s)
         if not known.any():
             return None
         radius = self.table.radius_m[known]
-        return lambda xy: self.people.lanes.distance_m(xy, known, radius).min(axis=1)
+        return lambda xy: self.tracks.lane_distance_m(xy, known, radius).min(axis=1)
 
-    def step(self, state: SwarmState, obstacle_xy_m: np.ndarray | None = None) -> ControlOutput:
-        """Setpoints for the measured ``state``; ``obstacle_xy_m``: (O, 2) centres (time-0 ones if None)."""
+    def step(
+        self,
+        state: SwarmState,
+        obstacle_xy_m: np.ndarray | None = None,
+        obstacle_vel_m_s: np.ndarray | None = None,
+    ) -> ControlOutput:
+        """Setpoints for the measured ``state``.
+
+        Args:
+            state: the measured drones.
+            obstacle_xy_m: (O, 2) obstacle centres (the time-0 ones if None).
+            obstacle_vel_m_s: (O, 2) their velocities where the source tracks them (None: the controller's
+                tracks differentiate the centres).
+        """
         centres = self.field.base_xy_m if obstacle_xy_m is None else np.asarray(obstacle_xy_m, float)
         apf_point = self.leader.apf_point()
-        view = self.view.build(state, centres, apf_point, self.route.goal_m)
+        view = self.view.build(state, centres, apf_point, self.route.goal_m, obstacle_vel_m_s)
         leader = run_chain(self.leader_stages, view, lead.LeaderStep())
         leader_sp = np.array([leader.setpoint_xy_m[0], leader.setpoint_xy_m[1], self.altitude_m])
         start = follow.FollowerStep(leader_setpoint_m=leader_sp, yielding=self._yielding[1:].copy())
         followers = run_chain(self.follower_stages, view, start)
-        self._yielding = np.concatenate([[leader.yielding], followers.yielding])
+        yielding = np.concatenate([[leader.yielding], followers.yielding])
+        events = self._events(yielding)
+        self._yielding = yielding
         targets = followers.targets_m.copy()
         targets[:, :2] = followers.xy_m
         targets[:, 2] = self.altitude_m
@@ -344,4 +368,18 @@ class SwarmController:
             deflection_radius_m=self.table.deflection_m.copy(),
             setpoint_velocity_m_s=feed_forward_3d(self.shaper.velocity_m_s) if shaped else None,
             setpoint_accel_m_s2=feed_forward_3d(self.shaper.accel_m_s2) if shaped else None,
+            events=events,
         )
+
+    def _events(self, yielding: np.ndarray) -> tuple[ControlEvent, ...]:
+        """This step's events: the yields, escapes and lane waits and crossings that began or ended."""
+        events = transitions("yield", self._yielding, yielding)
+        if self.escape is not None:
+            events += transitions("escape", self._escaping, self.escape.escaping, first=1)
+            self._escaping = self.escape.escaping.copy()
+        if self.people is not None:
+            state = self.people.gaps.state
+            events += transitions("lane_wait", self._gap_state == WAIT, state == WAIT)
+            events += transitions("lane_crossing", self._gap_state == CROSS, state == CROSS)
+            self._gap_state = state.copy()
+        return tuple(sorted(events, key=lambda e: e.drone))

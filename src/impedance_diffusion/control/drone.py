@@ -25,11 +25,14 @@ class DroneModel:
         braking_m_s2: deceleration (and acceleration) a drone is assumed to brake and speed up at, m/s^2 (2.0).
         max_accel_m_s2: limit on the change of the leader's velocity command between steps (divided by the
             period), and the acceleration of an exported trajectory's time law, m/s^2 (4.5).
+        radius_m: body radius of a drone (Crazyflie 2.1, as ``SimulatorConfig.drone_radius_m``): a clearance
+            counted surface to surface keeps this much more from the drone's centre, m (0.05).
     """
 
     tracking_lag_s: float = 0.45
     braking_m_s2: float = 2.0
     max_accel_m_s2: float = 4.5
+    radius_m: float = 0.05
 
     def __post_init__(self) -> None:
-        check_fields(self, check_positive, ("tracking_lag_s", "braking_m_s2", "max_accel_m_s2"))
+        check_fields(self, check_positive, ("tracking_lag_s", "braking_m_s2", "max_accel_m_s2", "radius_m"))

@@ -11,6 +11,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: What a :class:`ControlEvent` reports, per drone: a yield to a person began or ended, a follower took or
+#: left a grid path around what blocks it, a drone began to wait before a walker's lane or to cross it.
+EVENT_KINDS = (
+    "yield_started",
+    "yield_ended",
+    "escape_started",
+    "escape_ended",
+    "lane_wait_started",
+    "lane_crossing_started",
+)
+
+
+@dataclass(frozen=True)
+class ControlEvent:
+    """Something that began or ended at this step for one drone.
+
+    Attributes:
+        kind: one of :data:`EVENT_KINDS`.
+        drone: the drone's index (0: the leader).
+    """
+
+    kind: str
+    drone: int
+
+
+def transitions(kind: str, before: np.ndarray, now: np.ndarray, first: int = 0) -> list[ControlEvent]:
+    """``<kind>_started`` / ``<kind>_ended`` events of the drones whose (D,) flag rose / fell (drone
+    indices from ``first``); the flag of a kind that only starts (no ``<kind>_ended`` kind) reports its rises."""
+    b, n = np.asarray(before, bool).reshape(-1), np.asarray(now, bool).reshape(-1)
+    out = [ControlEvent(f"{kind}_started", first + int(i)) for i in np.flatnonzero(n & ~b)]
+    if f"{kind}_ended" in EVENT_KINDS:
+        out += [ControlEvent(f"{kind}_ended", first + int(i)) for i in np.flatnonzero(b & ~n)]
+    return out
+
 
 @dataclass(frozen=True)
 class ControlOutput:
@@ -34,6 +68,7 @@ class ControlOutput:
         deflection_radius_m: (O,) each obstacle's deflection radius ``d_def`` (the metrics' "near" radius).
         setpoint_velocity_m_s: (N, 3) velocity feed-forward of each shaped setpoint (None: none).
         setpoint_accel_m_s2: (N, 3) acceleration feed-forward of each shaped setpoint (None: none).
+        events: what began or ended at this step (:class:`ControlEvent`), the leader's first.
     """
 
     setpoints_m: np.ndarray
@@ -52,3 +87,4 @@ class ControlOutput:
     deflection_radius_m: np.ndarray
     setpoint_velocity_m_s: np.ndarray | None = None
     setpoint_accel_m_s2: np.ndarray | None = None
+    events: tuple[ControlEvent, ...] = ()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.control.obstacles import ObstacleTable
-from impedance_diffusion.control.people.model import PeopleModel
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
@@ -73,7 +73,7 @@ class StepView:
         walking: (O,) bool, the people model's walkers now.
         walking_before: (O,) bool, its walkers of the previous step.
         walkers: the walkers' centres, velocities and radii (None: nobody walks, or the layer is off).
-        obstacle_velocity_m_s: (O, 2) the people model's tracked velocities.
+        obstacle_velocity_m_s: (O, 2) the tracked (smoothed) velocities (zero with the people layer off).
         leader_velocity_m_s: (3,) finite-difference velocity of the measured leader.
         speed_caps_m_s: (1 + F,) speed each drone may fly by the per-class limits (inf: none), the leader
             at its APF point.
@@ -167,13 +167,15 @@ class FiniteDifference:
 
 
 class ViewBuilder:
-    """Builds each step's :class:`StepView` (holds the finite differences and reads the people model).
+    """Builds each step's :class:`StepView` (feeds the obstacles' tracks, holds the leader's finite difference).
 
     Args:
         field_: obstacle geometry.
         table: the obstacle table.
         arena: when given, its walls are constraints of the followers.
-        people: the people model, or None when the layer is off.
+        tracks: the obstacles' tracks (fed here once per step: the look-ahead extrapolates their finite
+            differences, the people layer reads their smoothed velocities and walkers).
+        people: the people layer is on (walkers in the view).
         default_class: the active class without obstacles.
         lookahead_s: look-ahead time of the moving obstacles' positions (None: no look-ahead constraints).
         goal_tolerance_m: the goal counts as reached within this distance of the measured leader.
@@ -185,31 +187,40 @@ class ViewBuilder:
         field_: ObstacleField,
         table: ObstacleTable,
         arena: Arena | None,
-        people: PeopleModel | None,
+        tracks: ObstacleTracks,
+        people: bool,
         default_class: str,
         lookahead_s: float | None,
         goal_tolerance_m: float,
         speed_caps: Callable[[np.ndarray], np.ndarray] | None,
     ) -> None:
-        self.field, self.table, self.arena, self.people = field_, table, arena, people
+        self.field, self.table, self.arena = field_, table, arena
+        self.tracks, self.people = tracks, people
         self.default_class, self.lookahead_s, self.speed_caps = default_class, lookahead_s, speed_caps
         self.goal_tolerance_m = goal_tolerance_m
         self.leader_velocity = FiniteDifference()
-        self.obstacle_velocity = FiniteDifference()
         self.walking = np.zeros(field_.num_obstacles, dtype=bool)
 
     def reset(self) -> None:
         self.leader_velocity.reset()
-        self.obstacle_velocity.reset()
+        self.tracks.reset()
         self.walking[:] = False
 
     def build(
-        self, state: SwarmState, centres_m: np.ndarray, apf_point_m: np.ndarray, goal_m: np.ndarray
+        self,
+        state: SwarmState,
+        centres_m: np.ndarray,
+        apf_point_m: np.ndarray,
+        goal_m: np.ndarray,
+        obstacle_velocity_m_s: np.ndarray | None = None,
     ) -> StepView:
+        """The view of ``state`` with the (O, 2) obstacle centres (and velocities, when the source tracks
+        them: they pass through the tracks as they are)."""
         pos = np.asarray(state.pos_m, float)
         vel = np.asarray(state.vel_m_s, float)
         points = np.vstack([apf_point_m[None, :], goal_m[None, :], pos[1:, :2], pos[:1, :2]])
-        moving = self.obstacle_velocity.update(centres_m, state.t_s) if self.lookahead_s is not None else None
+        self.tracks.update(centres_m, state.t_s, obstacle_velocity_m_s)
+        moving = self.tracks.raw_velocity_m_s if self.lookahead_s is not None else None
         f = pos.shape[0] - 1
         if moving is None or not np.any(moving):
             dist, normal = self.field.query(points, centres_m)
@@ -226,8 +237,8 @@ class ViewBuilder:
             f_dist, f_normal = _with_walls(self.arena, pos[1:, :2], f_dist, f_normal)
         walking_before = self.walking.copy()
         walkers, velocity = None, np.zeros((self.field.num_obstacles, 2))
-        if self.people is not None and self.field.num_obstacles:
-            velocity, self.walking = self.people.observe(centres_m, state.t_s)
+        if self.people and self.field.num_obstacles:
+            velocity, self.walking = self.tracks.velocity_m_s.copy(), self.tracks.walking.copy()
             if self.walking.any():
                 w = self.walking
                 walkers = Walkers(np.asarray(centres_m, float)[w], velocity[w], self.table.radius_m[w])

@@ -351,6 +351,7 @@ def fly(
     perceived_obstacles: Sequence[Obstacle] | None = None,
     perceived_positions: Callable[[float], np.ndarray] | None = None,
     replanner: Replanner | None = None,
+    perceived_velocities: Callable[[float], np.ndarray] | None = None,
 ) -> FlightResult:
     """Fly ``scenario`` along ``plan_path_m`` and return the outcome, metrics and log.
 
@@ -374,6 +375,9 @@ def fly(
         replanner: plans a new path from the leader to the goal on a snapshot of the controller's world when
             a person blocks the way (:mod:`~impedance_diffusion.flight.replan`); None: the path is never
             re-planned. ``metrics["replans"]`` counts the re-plans, ``metrics["replan_events"]`` lists them.
+        perceived_velocities: with ``perceived_positions``, ``t_s -> (O, 2)`` velocities of the same centres
+            as their tracker estimates them (e.g. ``PerceivedPoseStream.velocities_m_s``): the controller uses
+            them as they are instead of differentiating the centres again; None: it differentiates them.
 
     Raises:
         KeyboardInterrupt: Ctrl-C, SIGTERM or SIGHUP during the flight: the swarm is landed and, when a step was
@@ -413,7 +417,7 @@ def fly(
     leader_arrival: float | None = None
     collisions: list[CollisionEvent] = []
     replans: list[ReplanEvent] = []
-    yields = _YieldCounter(n, ccfg.dt_s)
+    yields = _YieldCounter(ccfg.dt_s)
     monitor = None
     if replanner is not None and config.replan.enabled:
         monitor = BlockageMonitor(
@@ -439,14 +443,17 @@ def fly(
                 if obstacles is None:
                     obstacles = field_.centres_at(now)
                 if status == "fresh":
+                    seen_vel = None
                     if to_truth is None:
                         seen = obstacles
                     elif perceived_positions is not None:
                         seen = np.asarray(perceived_positions(float(now)), float).reshape(-1, 2)
+                        if perceived_velocities is not None:
+                            seen_vel = np.asarray(perceived_velocities(float(now)), float).reshape(-1, 2)
                     else:
                         seen = control_field.centres_at(now)
-                    out = controller.step(reading, seen)
-                    yields.update(out.yielding)
+                    out = controller.step(reading, seen, seen_vel)
+                    yields.update(out)
                     setpoints = out.setpoints_m
                     if monitor is not None:
                         blocker = monitor.update(now, reading.pos_m[0, :2], seen)
@@ -561,20 +568,17 @@ def fly(
 
 
 class _YieldCounter:
-    """How often the drones began to yield to a person (onsets, summed over the N drones) and for how long
-    (drone-seconds), from the controller's per-step (N,) yield flags."""
+    """How often the drones began to yield to a person (the output's ``yield_started`` events, summed over the
+    N drones) and for how long (drone-seconds, from its per-step (N,) yield flags)."""
 
-    def __init__(self, num_drones: int, dt_s: float) -> None:
+    def __init__(self, dt_s: float) -> None:
         self.dt_s = dt_s
-        self.previous = np.zeros(num_drones, bool)
         self.onsets = 0
         self.drone_time_s = 0.0
 
-    def update(self, yielding: np.ndarray) -> None:
-        now = np.asarray(yielding, bool).reshape(-1)
-        self.onsets += int(np.count_nonzero(now & ~self.previous))
-        self.drone_time_s += float(np.count_nonzero(now)) * self.dt_s
-        self.previous = now.copy()
+    def update(self, out: ControlOutput) -> None:
+        self.onsets += sum(1 for e in out.events if e.kind == "yield_started")
+        self.drone_time_s += float(np.count_nonzero(out.yielding)) * self.dt_s
 
 
 def _replan(

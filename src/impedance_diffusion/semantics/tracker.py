@@ -250,3 +250,13 @@ class PerceivedPoseStream:
             if track is not None:
                 out[i] = track.predict_m(float(t_s), self.tracker.config.window)
         return out
+
+    def velocities_m_s(self, t_s: float) -> np.ndarray:
+        """(O, 2) velocities of the centres :meth:`__call__` gives at ``t_s``: each track's fitted velocity
+        (zero for an obstacle without a track, which stays where ``world`` has it; call after ``self(t_s)``)."""
+        out = np.zeros_like(self.base_m)
+        velocities = self.tracker.velocities_m_s()
+        for i, obstacle in enumerate(self.world.obstacles):
+            if obstacle.name in velocities:
+                out[i] = velocities[obstacle.name]
+        return out

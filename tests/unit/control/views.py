@@ -7,6 +7,7 @@ import numpy as np
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.people.model import PeopleModel
 from impedance_diffusion.control.people.stages import SpeedLimits
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import PeopleConfig
 from impedance_diffusion.control.view import StepView, ViewBuilder
 from impedance_diffusion.retrieval.database import default_parameter_table
@@ -38,10 +39,11 @@ class World:
     def __init__(self, obstacles: tuple[Obstacle, ...], num_drones: int = 3, people: bool = True) -> None:
         self.field = ObstacleField(obstacles)
         self.table = ObstacleTable.build(TABLE, self.field, "cylinder", "cylinder")
-        self.people = PeopleModel(self.field.num_obstacles, num_drones, PeopleConfig()) if people else None
+        self.tracks = ObstacleTracks(self.field.num_obstacles)
+        self.people = PeopleModel(self.tracks, num_drones, PeopleConfig()) if people else None
         limits = SpeedLimits(self.table, PeopleConfig(), 1.5)
         self.builder = ViewBuilder(
-            self.field, self.table, ARENA, self.people, "cylinder", 0.45, 0.1, limits.caps_m_s
+            self.field, self.table, ARENA, self.tracks, people, "cylinder", 0.45, 0.1, limits.caps_m_s
         )
 
     def view(

@@ -27,7 +27,7 @@ From then on the controller aims each follower at its assigned slot, fixed in th
 as the follower's slot (the formation circle point plus an offset), so the success rule measures the slot the
 follower was sent to. In scenes with people walking, a slot fixed at the leader's arrival must stay free of
 them: every point within ``Clearances.lane_m`` of a known walker's lane (the footprint swept along the line
-it walks, from the tracked history: :class:`~impedance_diffusion.control.people.lane_slots.LaneMemory`) is not free
+it walks, from the tracked history: :class:`~impedance_diffusion.control.people.tracks.ObstacleTracks`) is not free
 either.
 """
 

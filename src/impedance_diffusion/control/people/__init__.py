@@ -1,13 +1,12 @@
-"""People who move: the people model (tracks, lanes), the yield and speed-limit laws, and their stages.
+"""People who move: the obstacles' tracks, the people model, the yield and speed-limit laws, their stages.
 
-:mod:`.yielding` holds the laws (closest approach, TTC repulsion, yielding, per-class speed limits),
-:mod:`.model` the one people model a step reads, :mod:`.stages` the people stages of the leader's and the
-followers' chains.
+:mod:`.tracks` holds each obstacle's track (velocity, walkers, lanes, one prediction), :mod:`.model` the one
+people model a step reads, :mod:`.yielding` the laws (closest approach, TTC repulsion, yielding, per-class
+speed limits), :mod:`.stages` the people stages of the leader's and the followers' chains.
 """
 
 from impedance_diffusion.control.people.yielding import (
     PeopleConfig,
-    PeopleTracker,
     choose_safe_velocity,
     clamp_steps,
     closest_approach,
@@ -21,7 +20,6 @@ from impedance_diffusion.control.people.yielding import (
 
 __all__ = [
     "PeopleConfig",
-    "PeopleTracker",
     "choose_safe_velocity",
     "clamp_steps",
     "closest_approach",

@@ -4,11 +4,9 @@ A person walking at 1.4 m/s back and forth across the swarm's way is on any poin
 A drone that edges into the lane while the person comes back is pushed out again by the yield check and
 never gets across. With gap acceptance each drone decides *when* to cross:
 
-* **lanes** (:class:`WalkerLanes`): the lane of a walker is the line through its tracked centre along the
-  heading it was first seen walking; the walker's position along that axis is followed, and where its
-  tracked velocity along the axis reverses, that end of its walk is remembered (only the tracked history is
-  used: nothing reads a walker's route). A lane is kept ``yielding.LANE_MEMORY_S`` after its walker last
-  moved;
+* **lanes**: the people model's tracks (:class:`~impedance_diffusion.control.people.tracks.ObstacleTracks`):
+  the line through a walker's centre along the heading it was first seen walking, with the remembered ends
+  of its walk, kept ``tracks.LANE_MEMORY_S`` after the walker last moved;
 * **the swept band** of a lane: the strip of half-width ``radius + min_separation_m`` around the line, where
   a drone's centre comes closer than the required separation to the walker's footprint when the walker
   passes. A drone whose destination (the leader: the goal; a follower: its formation target) lies across
@@ -28,8 +26,8 @@ never gets across. With gap acceptance each drone decides *when* to cross:
   obstacles and the target projections still apply after this layer: gap acceptance decides when a drone
   enters a lane, never how close it comes to anyone.
 
-Everything here is a pure function of arrays except :class:`WalkerLanes` (the tracked axes and ends) and
-:class:`GapAcceptance` (which drones are committed to a crossing).
+Everything here is a pure function of arrays except :class:`GapAcceptance` (which drones are committed to a
+crossing).
 """
 
 from __future__ import annotations
@@ -40,6 +38,7 @@ import numpy as np
 
 from impedance_diffusion.control.approach import limit_approach
 from impedance_diffusion.control.drone import DroneModel
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
 
 #: Drone states reported by :meth:`GapAcceptance.decide`.
@@ -54,9 +53,6 @@ SAMPLE_S = 0.05
 
 #: A waiting drone keeps this far outside the swept band (m).
 STANDOFF_M = 0.10
-#: A walker's velocity along its axis counts as a direction (for remembering where it turns) above this
-#: speed (m/s).
-AXIS_MOVING_SPEED_M_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -83,137 +79,6 @@ class GapAcceptanceConfig:
         check_fields(self, check_bool, ("enabled",))
         check_fields(self, check_positive, ("crossing_speed_m_s",))
         check_fields(self, check_non_negative, ("min_walker_speed_m_s",))
-
-
-class WalkerLanes:
-    """Each of O obstacles' lane axis, position along it and remembered turning ends (tracked history only).
-
-    Args:
-        num_obstacles: O.
-    """
-
-    def __init__(self, num_obstacles: int) -> None:
-        self.axis = np.zeros((num_obstacles, 2))
-        self.origin_m = np.zeros((num_obstacles, 2))
-        self.low_end_m = np.full(num_obstacles, -np.inf)
-        self.high_end_m = np.full(num_obstacles, np.inf)
-        self.last_moving_s = np.full(num_obstacles, -np.inf)
-        self.top_speed_m_s = np.zeros(num_obstacles)
-        self._sign = np.zeros(num_obstacles)
-        self._extent = np.zeros((num_obstacles, 2))
-
-    def reset(self) -> None:
-        self.__init__(self.axis.shape[0])
-
-    def update(
-        self,
-        centres_m: np.ndarray,
-        velocity_m_s: np.ndarray,
-        moving: np.ndarray,
-        t_s: float,
-        turn_speed_m_s: float,
-    ) -> None:
-        """Feed the (O, 2) centres, (O, 2) tracked velocities and (O,) walker flags at time ``t_s``.
-
-        A walker's axis is its first tracked heading; when its velocity along the axis (beyond
-        ``turn_speed_m_s``) changes sign, the farthest point it reached in the old direction becomes an end.
-        """
-        c = np.asarray(centres_m, float).reshape(-1, 2)
-        v = np.asarray(velocity_m_s, float).reshape(-1, 2)
-        m = np.asarray(moving, bool).reshape(-1)
-        new = m & ~np.any(self.axis, axis=1)
-        if new.any():
-            self.axis[new] = v[new] / np.maximum(np.hypot(v[new, 0], v[new, 1]), 1e-9)[:, None]
-            self.origin_m[new] = c[new]
-            s0 = ((c[new] - self.origin_m[new]) * self.axis[new]).sum(axis=1)
-            self._extent[new] = s0[:, None]
-        known = np.any(self.axis, axis=1)
-        s = ((c - self.origin_m) * self.axis).sum(axis=1)
-        self._extent[known, 0] = np.minimum(self._extent[known, 0], s[known])
-        self._extent[known, 1] = np.maximum(self._extent[known, 1], s[known])
-        along = (v * self.axis).sum(axis=1)
-        sign = np.where(along > turn_speed_m_s, 1.0, np.where(along < -turn_speed_m_s, -1.0, 0.0))
-        flipped = known & (sign != 0.0) & (self._sign != 0.0) & (sign != self._sign)
-        for k in np.flatnonzero(flipped):
-            if self._sign[k] > 0:  # it walked up the axis and turned: the highest point is an end
-                self.high_end_m[k] = self._extent[k, 1]
-                self._extent[k, 0] = s[k]
-            else:
-                self.low_end_m[k] = self._extent[k, 0]
-                self._extent[k, 1] = s[k]
-        self._sign = np.where(sign != 0.0, sign, self._sign)
-        self.last_moving_s[m] = float(t_s)
-        self.top_speed_m_s = np.maximum(self.top_speed_m_s, np.where(m, np.hypot(v[:, 0], v[:, 1]), 0.0))
-
-    def known(self, t_s: float, memory_s: float) -> np.ndarray:
-        """(O,) bool: the obstacle has a lane (it moved within ``memory_s``)."""
-        return np.any(self.axis, axis=1) & ((float(t_s) - self.last_moving_s) <= memory_s)
-
-    def predict_m(
-        self,
-        centres_m: np.ndarray,
-        velocity_m_s: np.ndarray,
-        times_s: np.ndarray,
-        index: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """(T, K, 2) predicted centres at the (T,) times: constant velocity, reflected at remembered ends.
-
-        Along its axis a walker's predicted coordinate bounces between its remembered ends (an unknown end is
-        open); across the axis it moves at constant velocity.
-
-        Args:
-            centres_m, velocity_m_s: (K, 2) the walkers' centres and velocities.
-            times_s: (T,) times from now.
-            index: (K,) which of the O obstacles each row is (None: all O, in order).
-        """
-        c = np.asarray(centres_m, float).reshape(-1, 2)
-        v = np.asarray(velocity_m_s, float).reshape(-1, 2)
-        k = np.arange(self.axis.shape[0]) if index is None else np.asarray(index, int).reshape(-1)
-        axis, origin = self.axis[k], self.origin_m[k]
-        t = np.asarray(times_s, float).reshape(-1, 1, 1)
-        free = c[None] + v[None] * t  # (T, K, 2)
-        s_now = ((c - origin) * axis).sum(axis=1)
-        along = (v * axis).sum(axis=1)
-        s = s_now[None] + along[None] * t[..., 0]  # (T, K)
-        lo_raw, hi_raw = self.low_end_m[k][None], self.high_end_m[k][None]
-        bounded = np.isfinite(lo_raw) & np.isfinite(hi_raw) & (hi_raw > lo_raw)
-        lo, hi = np.where(np.isfinite(lo_raw), lo_raw, 0.0), np.where(np.isfinite(hi_raw), hi_raw, 0.0)
-        span = np.where(bounded, hi - lo, 1.0)
-        tri = np.abs((s - lo + 2 * span) % (2 * span) - span)  # triangle wave in [0, span], from lo
-        folded = np.where(bounded, hi - tri, s)
-        folded = np.where(~bounded & np.isfinite(hi_raw) & (s > hi), 2 * hi - s, folded)
-        folded = np.where(~bounded & np.isfinite(lo_raw) & (folded < lo), 2 * lo - folded, folded)
-        return free + (folded - s)[..., None] * axis[None]
-
-    def predict_resuming_m(
-        self,
-        centres_m: np.ndarray,
-        velocity_m_s: np.ndarray,
-        times_s: np.ndarray,
-        index: np.ndarray,
-        paused_speed_m_s: float,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The tracked prediction plus, for each walker standing on its lane, the walks it may resume.
-
-        A walker that paused (speed along its axis below ``paused_speed_m_s``; people stop at the ends of
-        their walk and in between) may set off again at any moment: it is also predicted walking from now at
-        its top seen speed, either way along its lane (reflected at its remembered ends).
-
-        Returns:
-            ``(predicted, rows)``: (T, H, 2) centres and (H,) the obstacle index of each hypothesis, H >= K.
-        """
-        c = np.asarray(centres_m, float).reshape(-1, 2)
-        v = np.asarray(velocity_m_s, float).reshape(-1, 2)
-        k = np.asarray(index, int).reshape(-1)
-        along = (v * self.axis[k]).sum(axis=1)
-        paused = np.abs(along) < paused_speed_m_s
-        rows, cs, vs = [k], [c], [v]
-        for sign in (1.0, -1.0):
-            rows.append(k[paused])
-            cs.append(c[paused])
-            vs.append(sign * self.top_speed_m_s[k[paused], None] * self.axis[k[paused]])
-        rows_all = np.concatenate(rows)
-        return self.predict_m(np.concatenate(cs), np.concatenate(vs), times_s, rows_all), rows_all
 
 
 def crossing_window_clear(
@@ -290,30 +155,27 @@ class GapAcceptance:
     """Which of N drones wait before a lane, cross it, or fly freely (see the module docstring).
 
     Args:
-        num_obstacles: O.
+        tracks: the people model's tracks (lanes, their ends and top speeds).
         num_drones: N.
         config: settings.
         accel_m_s2: acceleration assumed from rest to the crossing speed in the window check (the drone's
             braking deceleration, :class:`~impedance_diffusion.control.drone.DroneModel`).
-        memory_s: a lane is kept this long after its walker last moved (``yielding.LANE_MEMORY_S``).
     """
 
     def __init__(
         self,
-        num_obstacles: int,
+        tracks: ObstacleTracks,
         num_drones: int,
         config: GapAcceptanceConfig,
         accel_m_s2: float = DroneModel.braking_m_s2,
-        memory_s: float = 10.0,
     ) -> None:
         self.config = config
-        self.accel_m_s2, self.memory_s = accel_m_s2, memory_s
-        self.lanes = WalkerLanes(num_obstacles)
+        self.accel_m_s2 = accel_m_s2
+        self.tracks = tracks
         self.crossing = np.zeros(num_drones, dtype=bool)
         self.state = np.zeros(num_drones, dtype=int)
 
     def reset(self) -> None:
-        self.lanes.reset()
         self.crossing[:] = False
         self.state[:] = FREE
 
@@ -349,8 +211,8 @@ class GapAcceptance:
         dest = np.asarray(dest_m, float).reshape(-1, 2)
         state = np.full(x.shape[0], FREE)
         point = dest.copy()
-        fast = self.lanes.top_speed_m_s >= cfg.min_walker_speed_m_s
-        known = np.flatnonzero(self.lanes.known(t_s, self.memory_s) & fast)
+        fast = self.tracks.top_speed_m_s >= cfg.min_walker_speed_m_s
+        known = np.flatnonzero(self.tracks.known(t_s) & fast)
         crossing = self.crossing[first : first + x.shape[0]]  # a view: the commitments are kept here
         if known.size == 0:
             crossing[:] = False
@@ -369,7 +231,7 @@ class GapAcceptance:
             spans = []
             for k in known:
                 half = radius[k] + min_separation_m + STANDOFF_M
-                iv = band_interval(x[n], dest[n], centres[k], self.lanes.axis[k], half)
+                iv = band_interval(x[n], dest[n], centres[k], self.tracks.axis[k], half)
                 if iv is not None:
                     spans.append(iv)
             if not spans:
@@ -389,9 +251,7 @@ class GapAcceptance:
                 dist = float(np.hypot(*(to_m - start_m)))
                 dur = crossing_time_s(dist, cfg.crossing_speed_m_s, self.accel_m_s2) + MARGIN_S
                 times = np.arange(0.0, dur + SAMPLE_S, SAMPLE_S)
-                predicted, rows = self.lanes.predict_resuming_m(
-                    centres[known], vel[known], times, known, AXIS_MOVING_SPEED_M_S
-                )
+                predicted, rows = self.tracks.predict_resuming_m(centres[known], vel[known], times, known)
                 return crossing_window_clear(
                     start_m,
                     to_m,
@@ -404,7 +264,7 @@ class GapAcceptance:
                 )
 
             rel = x[n][None] - centres[known]
-            axes = self.lanes.axis[known]
+            axes = self.tracks.axis[known]
             off = np.abs(axes[:, 0] * rel[:, 1] - axes[:, 1] * rel[:, 0]) - radius[known]
             in_band = bool((off < min_separation_m).any())
             through = leave < 1.0 - 1e-9  # across the band (not into it, to a destination inside)
@@ -435,7 +295,7 @@ class GapAcceptance:
         axis = None
         best = np.inf
         for k in known:
-            a = self.lanes.axis[k]
+            a = self.tracks.axis[k]
             off = abs(a[0] * (x_m[1] - centres_m[k][1]) - a[1] * (x_m[0] - centres_m[k][0]))
             if off < best:
                 best, axis = off, a
@@ -447,16 +307,10 @@ class GapAcceptance:
         leave = 0.0
         for k in known:
             half = radius_m[k] + min_separation_m + STANDOFF_M
-            iv = band_interval(x_m, far, centres_m[k], self.lanes.axis[k], half)
+            iv = band_interval(x_m, far, centres_m[k], self.tracks.axis[k], half)
             if iv is not None and iv[0] <= leave + 1e-9:
                 leave = max(leave, iv[1])
         return x_m + (far - x_m) * leave if leave > 0.0 else end_m
-
-    def observe(
-        self, centres_m: np.ndarray, velocity_m_s: np.ndarray, moving: np.ndarray, t_s: float
-    ) -> None:
-        """Feed the tracked (O, 2) centres, (O, 2) velocities and (O,) walker flags (:meth:`WalkerLanes.update`)."""
-        self.lanes.update(centres_m, velocity_m_s, moving, t_s, AXIS_MOVING_SPEED_M_S)
 
     def velocities_m_s(
         self,

@@ -6,10 +6,10 @@ with the default angles (120 and 240 degrees for two followers) the followers tr
 and followers that yield to the person never settle. Near the goal the swarm therefore chooses the
 orientation of its formation at the goal:
 
-* **lanes** (:class:`LaneMemory`): each walker's lane is the line through its latest tracked centre along its
-  latest tracked heading (both ways: a walker may turn back). Only the tracked history is used (positions
-  and finite-difference velocities); a lane is remembered for ``yielding.LANE_MEMORY_S`` after the walker
-  last moved, so it outlives a turn or a pause;
+* **lanes**: the people model's tracks (:class:`~impedance_diffusion.control.people.tracks.ObstacleTracks`):
+  each walker's lane is the line through the centre where it was first seen walking, along its heading then
+  (both ways: a walker may turn back), remembered ``tracks.LANE_MEMORY_S`` after the walker last moved, so it
+  outlives a turn or a pause;
 * **candidates** (:func:`candidate_angles`): the paper's angle set rotated by every multiple of
   ``ROTATION_STEP_DEG`` and mirrored then rotated, so the slots keep their spacing; each follower goes to
   its slot of the candidate along the shorter arc around the leader, and a candidate whose arcs make two
@@ -67,45 +67,6 @@ class LaneSlotConfig:
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled",))
         check_fields(self, check_positive, ("trigger_distance_m",))
-
-
-class LaneMemory:
-    """The lane of each of O obstacles, from its tracked centre and velocity (no knowledge of its route).
-
-    Args:
-        num_obstacles: O.
-    """
-
-    def __init__(self, num_obstacles: int) -> None:
-        self.point_m = np.zeros((num_obstacles, 2))
-        self.direction = np.zeros((num_obstacles, 2))
-        self.last_moving_s = np.full(num_obstacles, -np.inf)
-
-    def reset(self) -> None:
-        self.point_m[:] = 0.0
-        self.direction[:] = 0.0
-        self.last_moving_s[:] = -np.inf
-
-    def update(self, centres_m: np.ndarray, velocity_m_s: np.ndarray, moving: np.ndarray, t_s: float) -> None:
-        """Feed the (O, 2) centres and tracked velocities and the (O,) walker flags at time ``t_s``."""
-        m = np.asarray(moving, bool).reshape(-1)
-        if not m.any():
-            return
-        v = np.asarray(velocity_m_s, float).reshape(-1, 2)[m]
-        self.point_m[m] = np.asarray(centres_m, float).reshape(-1, 2)[m]
-        self.direction[m] = v / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9)[:, None]
-        self.last_moving_s[m] = float(t_s)
-
-    def known(self, t_s: float, memory_s: float) -> np.ndarray:
-        """(O,) bool: the obstacle has a lane (it moved within ``memory_s``)."""
-        return (float(t_s) - self.last_moving_s) <= memory_s
-
-    def distance_m(self, points_m: np.ndarray, which: np.ndarray, radius_m: np.ndarray) -> np.ndarray:
-        """(S, L) surface distance of (S, 2) points from the L lanes ``which`` (footprint radius (L,))."""
-        p = np.asarray(points_m, float).reshape(-1, 2)[:, None, :] - self.point_m[which][None]
-        d = self.direction[which][None]
-        across = np.abs(p[..., 0] * d[..., 1] - p[..., 1] * d[..., 0])
-        return across - np.asarray(radius_m, float).reshape(1, -1)
 
 
 def candidate_angles(base_rad: np.ndarray, step_deg: float) -> np.ndarray:

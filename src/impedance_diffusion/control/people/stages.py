@@ -226,7 +226,7 @@ class LaneSlotTurn:
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         cfg, slots, sep = self.config.lane_slots, self.slots, command.separation_m
-        known = self.people.known_lanes(view.t_s)
+        known = self.people.tracks.known(view.t_s)
         goal = self.route.goal_m
         to_goal = float(np.hypot(view.leader_xy_m[0] - goal[0], view.leader_xy_m[1] - goal[1]))
         near = self.route.at_final and to_goal <= cfg.trigger_distance_m
@@ -234,7 +234,7 @@ class LaneSlotTurn:
             slots.active = True
             xy = candidate_slots_m(goal, slots.candidates, sep)  # (K, F, 2)
             flat = xy.reshape(-1, 2)
-            lane = self.people.lanes.distance_m(flat, known, self.table.radius_m[known])
+            lane = self.people.tracks.lane_distance_m(flat, known, self.table.radius_m[known])
             lane = lane.reshape(*xy.shape[:2], -1)
             static = None
             if (~known).any():

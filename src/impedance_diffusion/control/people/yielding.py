@@ -4,9 +4,9 @@ This layer sits on top of the paper's laws (APF tracking, formation and obstacle
 an obstacle *is*. A person walking at 1-1.5 m/s covers the formation's width in well under a second, so the
 swarm also reacts to where a person is *going*:
 
-* **tracking** (:class:`PeopleTracker`): each obstacle's velocity is the finite difference of the centres the
-  backend reports at successive control steps, smoothed by an exponential filter (no ground-truth velocity);
-  an obstacle is a *walker* while its tracked speed exceeds :data:`MOVING_SPEED_M_S`;
+* **tracking** (:class:`~impedance_diffusion.control.people.tracks.ObstacleTracks`): each obstacle's velocity
+  from the centres the backend reports (no ground-truth velocity), or the camera tracker's; an obstacle is a
+  *walker* while its tracked speed exceeds ``tracks.MOVING_SPEED_M_S``;
 * **closest approach** (:func:`closest_approach`): with both the drone and the person moving at constant
   velocity, the time ``t* = clip(-p.w / |w|^2, 0, horizon)`` of their smallest distance and that distance
   (``p``: drone minus person, ``w``: drone velocity minus person velocity);
@@ -27,7 +27,7 @@ swarm also reacts to where a person is *going*:
   speed from which it can still brake to the limit at ``a =`` :data:`SPEED_CAP_BRAKING_M_S2` by the radius
   (speed-and-separation monitoring in the spirit of ISO/TS 15066).
 
-Everything here is a pure function of arrays except :class:`PeopleTracker`, which holds the previous centres.
+Everything here is a pure function of arrays.
 """
 
 from __future__ import annotations
@@ -58,10 +58,6 @@ TTC_FLOOR_S = 0.25
 MAX_REPULSION_M_S = 1.5
 
 
-#: An obstacle whose tracked speed exceeds this is a walker (m/s).
-MOVING_SPEED_M_S = 0.10
-#: Weight of the newest finite difference in the people tracker's velocity filter (1: raw).
-VELOCITY_SMOOTHING = 0.5
 #: Deceleration the speed cap assumes outside a class's influence radius (m/s^2).
 SPEED_CAP_BRAKING_M_S2 = 1.5
 #: A yield candidate keeps this surface distance from the other (static) obstacles over
@@ -73,8 +69,6 @@ STATIC_HORIZON_S = 0.5
 #: person's path and a chair), the candidates are checked again with this smaller clearance: a drone comes
 #: closer to a static obstacle rather than meet a person (m).
 STATIC_CLEARANCE_MIN_M = 0.08
-#: A walker's lane is remembered this long after the walker last moved (goal slots and gap acceptance), s.
-LANE_MEMORY_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -113,37 +107,6 @@ class PeopleConfig:
         check_fields(self, check_positive, ("horizon_s", "min_separation_m", "yield_speed_m_s"))
         check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
         check_fields(self, check_instance, ("gap_acceptance",), GapAcceptanceConfig)
-
-
-class PeopleTracker:
-    """Constant-velocity tracks of O obstacles from their reported centres (finite differences, smoothed).
-
-    Args:
-        num_obstacles: O.
-        smoothing: weight of the newest finite difference (:data:`VELOCITY_SMOOTHING`).
-    """
-
-    def __init__(self, num_obstacles: int, smoothing: float) -> None:
-        self.smoothing = float(smoothing)
-        self.velocity_m_s = np.zeros((num_obstacles, 2))
-        self._prev_xy: np.ndarray | None = None
-        self._prev_t: float | None = None
-
-    def reset(self) -> None:
-        self.velocity_m_s[:] = 0.0
-        self._prev_xy, self._prev_t = None, None
-
-    def update(self, centres_m: np.ndarray, t_s: float) -> np.ndarray:
-        """Feed the (O, 2) centres at time ``t_s``; return the (O, 2) velocity estimates (m/s)."""
-        xy = np.asarray(centres_m, float).reshape(-1, 2)
-        if self._prev_xy is not None and self._prev_t is not None and t_s > self._prev_t:
-            raw = (xy - self._prev_xy) / (t_s - self._prev_t)
-            first = not np.any(self.velocity_m_s)
-            a = 1.0 if first else self.smoothing
-            self.velocity_m_s = a * raw + (1.0 - a) * self.velocity_m_s
-        if self._prev_t is None or t_s > self._prev_t:
-            self._prev_xy, self._prev_t = xy.copy(), float(t_s)
-        return self.velocity_m_s.copy()
 
 
 def closest_approach(

@@ -11,12 +11,12 @@ from impedance_diffusion.control.people.gap_acceptance import (
     WAIT,
     GapAcceptance,
     GapAcceptanceConfig,
-    WalkerLanes,
     band_interval,
     crossing_time_s,
     crossing_window_clear,
     hold_velocity_m_s,
 )
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.errors import ImpedanceDiffusionError
 
 RADIUS = np.array([0.25])
@@ -29,7 +29,7 @@ def _tracked(gaps: GapAcceptance, y0: float, vy: float, steps: int = 6) -> float
     t = 0.0
     for k in range(steps):
         t = k * DT
-        gaps.observe(np.array([[2.0, y0 + vy * t]]), np.array([[0.0, vy]]), np.array([True]), t)
+        gaps.tracks.update(np.array([[2.0, y0 + vy * t]]), t, np.array([[0.0, vy]]))
     return t
 
 
@@ -40,7 +40,7 @@ def _decide(gaps: GapAcceptance, drone, dest, walker_xy, walker_v, t):
 
 
 def test_a_drone_waits_outside_the_band_while_a_walker_approaches_its_crossing():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    gaps = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(gaps, 4.0, -1.4)  # coming down towards y = 3
     walker = (2.0, 4.0 - 1.4 * t)
     state, point = _decide(gaps, (1.2, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
@@ -48,14 +48,14 @@ def test_a_drone_waits_outside_the_band_while_a_walker_approaches_its_crossing()
     half = 0.25 + SEP
     assert point[0, 0] == pytest.approx(2.0 - half - 0.1)  # at the standoff, never inside the swept band
     # the same drone farther back: by the time it is at the lane the walker has gone by, so it may go on
-    later = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    later = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(later, 4.0, -1.4)
     state, _ = _decide(later, (0.3, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
     assert state[0] == CROSS
 
 
 def test_a_drone_crosses_when_the_walker_has_passed_and_the_window_is_clear():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    gaps = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(gaps, 2.4, -1.4)  # already below y = 3 and walking away
     walker = (2.0, 2.4 - 1.4 * t)
     state, point = _decide(gaps, (1.3, 3.0), (3.4, 3.0), walker, (0.0, -1.4), t)
@@ -67,7 +67,7 @@ def test_a_drone_crosses_when_the_walker_has_passed_and_the_window_is_clear():
 
 
 def test_a_drone_whose_way_misses_the_lanes_flies_freely():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    gaps = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(gaps, 4.0, -1.4)
     state, point = _decide(gaps, (0.5, 3.0), (1.2, 3.5), (2.0, 3.8), (0.0, -1.4), t)
     assert state[0] == FREE
@@ -75,10 +75,10 @@ def test_a_drone_whose_way_misses_the_lanes_flies_freely():
 
 
 def test_a_walker_seen_turning_back_is_predicted_to_turn_there_again():
-    lanes = WalkerLanes(1)
+    lanes = ObstacleTracks(1)
     t, y, v = 0.0, 3.0, -1.4
     for _ in range(200):  # walks down to y = 1 and back up: the low end is remembered
-        lanes.update(np.array([[2.0, y]]), np.array([[0.0, v]]), np.array([True]), t, 0.3)
+        lanes.update(np.array([[2.0, y]]), t, np.array([[0.0, v]]))
         t, y = t + DT, y + v * DT
         if y <= 1.0:
             v = 1.4
@@ -122,14 +122,16 @@ def test_the_config_names_a_bad_field():
 
 
 def test_a_slow_walkers_lane_is_left_to_the_yield_check():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))  # min_walker_speed_m_s = 1.2
+    gaps = GapAcceptance(
+        ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True)
+    )  # min_walker_speed_m_s = 1.2
     t = _tracked(gaps, 3.4, -0.7)  # coming down at 0.7 m/s: a drone outpaces it
     state, _ = _decide(gaps, (1.2, 3.0), (3.4, 3.0), (2.0, 3.4 - 0.7 * t), (0.0, -0.7), t)
     assert state[0] == FREE
 
 
 def test_a_crossing_not_yet_in_the_band_is_called_off_when_the_walker_comes_back():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    gaps = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(gaps, 2.4, -1.4)
     state, _ = _decide(gaps, (1.3, 3.0), (3.4, 3.0), (2.0, 2.4 - 1.4 * t), (0.0, -1.4), t)
     assert state[0] == CROSS
@@ -140,16 +142,10 @@ def test_a_crossing_not_yet_in_the_band_is_called_off_when_the_walker_comes_back
 
 
 def test_a_walker_standing_on_its_lane_may_set_off_again_either_way():
-    lanes = WalkerLanes(2)
+    lanes = ObstacleTracks(2)
     for k in range(6):  # obstacle 1 walks along y at 1.4 m/s; obstacle 0 never moves
         t = k * DT
-        lanes.update(
-            np.array([[0.0, 0.0], [2.0, 1.0 + 1.4 * t]]),
-            np.array([[0.0, 0.0], [0.0, 1.4]]),
-            np.array([False, True]),
-            t,
-            0.3,
-        )
+        lanes.update(np.array([[0.0, 0.0], [2.0, 1.0 + 1.4 * t]]), t, np.array([[0.0, 0.0], [0.0, 1.4]]))
     times = np.array([0.0, 1.0])
     idx = np.array([1])
     walking, rows = lanes.predict_resuming_m(np.array([[2.0, 2.0]]), np.array([[0.0, 1.4]]), times, idx, 0.3)
@@ -165,7 +161,7 @@ def test_a_walker_standing_on_its_lane_may_set_off_again_either_way():
 
 
 def test_a_crossing_is_refused_while_a_fast_walker_stands_just_beside_the_way():
-    gaps = GapAcceptance(1, 1, GapAcceptanceConfig(enabled=True))
+    gaps = GapAcceptance(ObstacleTracks(1), 1, GapAcceptanceConfig(enabled=True))
     t = _tracked(gaps, 4.6, -1.4, steps=8)  # seen walking down at 1.4 m/s
     standing = (2.0, 3.6)  # now stopped 0.6 m up the lane from the crossing at y = 3
     state, _ = _decide(gaps, (1.2, 3.0), (3.4, 3.0), standing, (0.0, 0.0), t + DT)

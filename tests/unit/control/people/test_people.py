@@ -8,7 +8,6 @@ import pytest
 from impedance_diffusion.control.apf import APFConfig, apf_velocity, cruise_attraction
 from impedance_diffusion.control.people import (
     PeopleConfig,
-    PeopleTracker,
     choose_safe_velocity,
     clamp_steps,
     closest_approach,
@@ -16,6 +15,7 @@ from impedance_diffusion.control.people import (
     speed_cap_m_s,
     ttc_repulsion,
 )
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import STATIC_CLEARANCE_M, STATIC_HORIZON_S
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.retrieval.database import default_parameter_table, parse_database
@@ -35,10 +35,11 @@ def test_config_rejects_bad_values_naming_the_field():
 
 
 def test_tracker_estimates_velocity_from_positions_only():
-    tracker = PeopleTracker(2, smoothing=0.5)
+    tracker = ObstacleTracks(2, smoothing=0.5)
     for k in range(10):
         t = k / 24
-        vel = tracker.update(np.array([[1.0 + 1.4 * t, 2.0], [0.5, 0.5]]), t)
+        tracker.update(np.array([[1.0 + 1.4 * t, 2.0], [0.5, 0.5]]), t)
+        vel = tracker.velocity_m_s
     np.testing.assert_allclose(vel, [[1.4, 0.0], [0.0, 0.0]], atol=1e-9)
     tracker.update(np.array([[9.0, 9.0], [0.5, 0.5]]), 9 / 24 - 1.0)  # an older reading is ignored
     np.testing.assert_allclose(tracker.velocity_m_s[0], [1.4, 0.0], atol=1e-9)

@@ -8,7 +8,6 @@ import pytest
 from impedance_diffusion.control.clearances import Clearances
 from impedance_diffusion.control.people import PeopleConfig, limit_approach_speed
 from impedance_diffusion.control.people.lane_slots import (
-    LaneMemory,
     LaneSlotConfig,
     LaneSlots,
     arcs_keep_apart,
@@ -17,8 +16,8 @@ from impedance_diffusion.control.people.lane_slots import (
     slot_margin_m,
     wrap_rad,
 )
+from impedance_diffusion.control.people.tracks import LANE_MEMORY_S, ObstacleTracks
 from impedance_diffusion.control.people.yielding import (
-    LANE_MEMORY_S,
     STATIC_CLEARANCE_M,
     STATIC_CLEARANCE_MIN_M,
     STATIC_HORIZON_S,
@@ -32,16 +31,16 @@ CFG = LaneSlotConfig()
 LANE_CLEARANCE_M = Clearances().lane_m
 
 
-def _lane_at_x(x_m: float, t_s: float = 0.0) -> LaneMemory:
+def _lane_at_x(x_m: float, t_s: float = 0.0) -> ObstacleTracks:
     """A walker tracked at (x_m, 1.0) walking in +y (a lane along x = x_m)."""
-    lanes = LaneMemory(1)
-    lanes.update(np.array([[x_m, 1.0]]), np.array([[0.0, 0.7]]), np.array([True]), t_s)
+    lanes = ObstacleTracks(1)
+    lanes.update(np.array([[x_m, 1.0]]), t_s, np.array([[0.0, 0.7]]))
     return lanes
 
 
-def _margins(slots: LaneSlots, lanes: LaneMemory) -> np.ndarray:
+def _margins(slots: LaneSlots, lanes: ObstacleTracks) -> np.ndarray:
     xy = candidate_slots_m(GOAL, slots.candidates, R_M)
-    lane = lanes.distance_m(xy.reshape(-1, 2), np.array([True]), np.array([0.25])).reshape(*xy.shape[:2], 1)
+    lane = lanes.lane_distance_m(xy.reshape(-1, 2), np.array([True]), np.array([0.25])).reshape(*xy.shape[:2], 1)
     return slot_margin_m(xy, lane, None, (3.5, 3.5), LANE_CLEARANCE_M)
 
 
@@ -56,13 +55,13 @@ def test_config_rejects_bad_values_naming_the_field():
 
 def test_a_lane_is_the_tracked_line_both_ways_and_outlives_a_stop():
     lanes = _lane_at_x(2.3, t_s=1.0)
-    d = lanes.distance_m(
+    d = lanes.lane_distance_m(
         np.array([[2.8, 1.75], [2.3, -5.0], [2.55, 9.0]]), np.array([True]), np.array([0.25])
     )
     np.testing.assert_allclose(d[:, 0], [0.25, -0.25, 0.0], atol=1e-9)  # ahead and behind the walker alike
-    lanes.update(np.array([[2.3, 2.9]]), np.array([[0.0, 0.0]]), np.array([False]), 5.0)  # it stops
+    lanes.update(np.array([[2.3, 2.9]]), 5.0, np.array([[0.0, 0.0]]))  # it stops
     assert lanes.known(5.0, LANE_MEMORY_S)[0]
-    np.testing.assert_allclose(lanes.point_m[0], [2.3, 1.0])  # a stopped walker does not move its lane
+    np.testing.assert_allclose(lanes.origin_m[0], [2.3, 1.0])  # a stopped walker does not move its lane
     memory = LANE_MEMORY_S
     assert not lanes.known(1.0 + memory + 0.1, memory)[0]
 
@@ -86,7 +85,7 @@ def test_slots_trailing_into_a_lane_turn_to_the_far_side_of_the_goal():
     assert margins[0] < 0.0  # the paper's slots lie in the walker's way
     slots.choose(margins)
     target = candidate_slots_m(GOAL, slots.target_rad[None], R_M)[0]
-    d = lanes.distance_m(target, np.array([True]), np.array([0.25]))
+    d = lanes.lane_distance_m(target, np.array([True]), np.array([0.25]))
     assert (d >= LANE_CLEARANCE_M).all()
     assert (target[:, 0] > GOAL[0]).all()  # both slots now beyond the goal, away from the lane
     travel = np.abs(wrap_rad(slots.target_rad - BASE))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from impedance_diffusion.control.apf import APFConfig, LeaderCommand
 from impedance_diffusion.control.controller import ControllerConfig
@@ -17,7 +18,8 @@ from impedance_diffusion.control.people.stages import (
     SpeedLimits,
     TtcRepulsion,
 )
-from impedance_diffusion.control.people.yielding import MOVING_SPEED_M_S, SPEED_CAP_BRAKING_M_S2, PeopleConfig
+from impedance_diffusion.control.people.tracks import MOVING_SPEED_M_S, ObstacleTracks
+from impedance_diffusion.control.people.yielding import SPEED_CAP_BRAKING_M_S2, PeopleConfig
 from impedance_diffusion.control.route import Route
 
 from ..views import World, person, pole, state
@@ -35,13 +37,24 @@ def _walking_world(y_now: float = 2.2):
     return world, view
 
 
-def test_the_people_model_tracks_velocities_and_marks_walkers():
-    model = PeopleModel(2, 3, CFG)
-    model.observe(np.array([[1.0, 1.0], [2.0, 2.0]]), 0.0)
-    vel, walking = model.observe(np.array([[1.0, 1.1], [2.0, 2.0 + MOVING_SPEED_M_S * 0.05]]), 0.1)
-    np.testing.assert_allclose(vel, [[0.0, 1.0], [0.0, MOVING_SPEED_M_S / 2]])
-    np.testing.assert_array_equal(walking, [True, False])
-    assert model.lanes.known(0.1, 10.0)[0]
+def test_the_tracks_estimate_velocities_and_mark_walkers():
+    tracks = ObstacleTracks(2)
+    tracks.update(np.array([[1.0, 1.0], [2.0, 2.0]]), 0.0)
+    tracks.update(np.array([[1.0, 1.1], [2.0, 2.0 + MOVING_SPEED_M_S * 0.05]]), 0.1)
+    np.testing.assert_allclose(tracks.velocity_m_s, [[0.0, 1.0], [0.0, MOVING_SPEED_M_S / 2]])
+    np.testing.assert_array_equal(tracks.walking, [True, False])
+    assert tracks.known(0.1)[0]
+    assert PeopleModel(tracks, 3, CFG).gaps.tracks is tracks  # gap acceptance reads the same lanes
+
+
+def test_velocities_a_source_tracks_pass_through_and_are_not_differentiated_again():
+    tracks = ObstacleTracks(1)
+    tracks.update(np.array([[1.0, 1.0]]), 0.0, np.array([[0.0, 0.8]]))
+    np.testing.assert_allclose(tracks.velocity_m_s, [[0.0, 0.8]])
+    np.testing.assert_allclose(tracks.raw_velocity_m_s, [[0.0, 0.8]])  # the look-ahead's too, from the first
+    tracks.update(np.array([[1.0, 1.5]]), 0.1, np.array([[0.0, 0.7]]))  # 5 m/s by differences: not used
+    np.testing.assert_allclose(tracks.velocity_m_s, [[0.0, 0.7]])
+    assert tracks.walking[0] and tracks.top_speed_m_s[0] == pytest.approx(0.8)
 
 
 def test_ttc_repulsion_acts_only_when_someone_walks():
