@@ -51,6 +51,34 @@ def scale_within(approach_m_s: np.ndarray, bound_m_s: np.ndarray, tolerance_m_s:
     return np.clip(ratio.min(axis=-1), 0.0, 1.0)
 
 
+def limit_to_bounds(
+    velocity_m_s: np.ndarray, normal: np.ndarray, bound_m_s: np.ndarray, passes: int = 3
+) -> np.ndarray:
+    """(2,) one velocity within the approach bounds of O surfaces at once.
+
+    Each pass caps the surface with the largest excess (:func:`limit_approach`); where ``passes`` leave a
+    bound broken (a narrow gap, where capping one surface pushes towards another), the velocity is scaled
+    down as a whole (:func:`scale_within`; to a stop where a bound is below zero).
+
+    Args:
+        velocity_m_s: (2,) the velocity.
+        normal: (O, 2) unit normals pointing away from the surfaces.
+        bound_m_s: (O,) largest approach speed towards each.
+    """
+    v = np.array(velocity_m_s, float)[:2]
+    n = np.asarray(normal, float).reshape(-1, 2)
+    bound = np.asarray(bound_m_s, float).reshape(-1)
+    if bound.size == 0:
+        return v
+    for _ in range(passes):
+        excess = approach_speed_m_s(v[None], n) - bound  # (O,) approach speed above the bound
+        i = int(np.argmax(excess))
+        if excess[i] <= 1e-9:
+            return v
+        v = limit_approach(v, n[i], bound[i])
+    return v * float(scale_within(approach_speed_m_s(v[None], n), bound, 1e-9))
+
+
 def limit_speed(velocity_m_s: np.ndarray, max_speed_m_s: np.ndarray | float) -> np.ndarray:
     """(..., 2) velocities scaled down (direction kept) to at most ``max_speed_m_s`` (...,) (a new array)."""
     v = np.array(velocity_m_s, float)[..., :2]

@@ -20,6 +20,8 @@ File layout::
         global_path_tolerance_m: 0.4
         max_speed_near_m_s: 1.2       # optional, with speed_limit_radius_m: every drone within that surface
         speed_limit_radius_m: 0.8     # distance of an obstacle of the class flies at most this fast
+        min_clearance_m: 0.3          # optional: a drone keeps this far from the class's surface (m; default
+                                      # 0.30 for a soft class, none for a hard one)
         descriptions: ["a chair", ...]
     scenarios:                  # optional: whole-scene descriptions mapping to a set of classes
       - name: chairs_and_person
@@ -60,7 +62,7 @@ _TOP_KEYS = {"version", "description", "classes", "scenarios", "ignore", "conser
 _LINK_KEYS = ("mass_kg", "stiffness_n_per_m", "damping_ns_per_m")
 _PATH_KEYS = ("separation_distance_m", "obstacle_deflection_m", "global_path_tolerance_m")
 _LIMIT_KEYS = ("max_speed_near_m_s", "speed_limit_radius_m")
-_PARAM_KEYS = {"drone_drone", "drone_obstacle", "soft", *_PATH_KEYS, *_LIMIT_KEYS}
+_PARAM_KEYS = {"drone_drone", "drone_obstacle", "soft", "min_clearance_m", *_PATH_KEYS, *_LIMIT_KEYS}
 _CLASS_KEYS = {"name", "descriptions", *_PARAM_KEYS}
 _SCENARIO_KEYS = {"name", "classes", "descriptions"}
 
@@ -383,6 +385,7 @@ def _parse_params(source: str, field: str, value: Any, default_soft: bool) -> Im
         soft=soft,
         **{key: _number(source, f"{field}.{key}", value[key]) for key in _PATH_KEYS},
         **_parse_speed_limit(source, field, value),
+        **{k: _number(source, f"{field}.{k}", value[k]) for k in ("min_clearance_m",) if k in value},
     )
 
 

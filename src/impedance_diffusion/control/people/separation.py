@@ -1,0 +1,154 @@
+"""Speed and separation monitoring around people, in the spirit of ISO/TS 15066.
+
+A drone approaching a person at ``u`` (its velocity component towards the person's footprint) needs
+
+``S(u) = u t_r + u^2 / (2 a) + v_h (t_r + u / a) + C + r``
+
+to stop short of them: it goes on at ``u`` for its reaction time ``t_r`` (the drone's tracking lag), brakes
+at ``a`` (``DroneModel.braking_m_s2``), while the person walks towards it at ``v_h`` (their tracked velocity
+towards the drone) for the reaction and the stop, and it must keep the person's hard minimum clearance ``C``
+(Table I's ``min_clearance_m``, 0.30 m for people; surface to surface, so ``r``, the drone's radius, more from
+its centre). Every step the position setpoint of every drone, read as the velocity it asks over the tracking
+lag, keeps its approach speed towards each person at the largest ``u`` with ``S(u) <= d`` (``d``: the centre's
+distance from the footprint; the one limiter, :func:`~impedance_diffusion.control.approach.limit_to_bounds`),
+and lower by the drone's own approach speed above that bound (its momentum is braked, not only the command).
+Inside ``C + r`` the bound is below zero: the drone is sent away at ``(C + r - d) / t_r``. Moving away, and
+passing beside a person, are never limited.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from impedance_diffusion.control.apf import LeaderCommand
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_to_bounds
+from impedance_diffusion.control.braking import allowed_approach_speed_m_s
+from impedance_diffusion.control.drone import DroneModel
+from impedance_diffusion.control.followers.stages import FollowerStep
+from impedance_diffusion.control.leader.stages import LeaderStep
+from impedance_diffusion.control.obstacles import ObstacleTable
+from impedance_diffusion.control.view import StepView
+
+
+def protective_bound_m_s(
+    dist_m: np.ndarray, person_speed_m_s: np.ndarray, keep_m: np.ndarray, drone: DroneModel
+) -> np.ndarray:
+    """(P,) largest approach speed towards each person that stops outside their protective distance.
+
+    Args:
+        dist_m: (P,) distances of the drone's centre from each person's footprint.
+        person_speed_m_s: (P,) each person's speed towards the drone (>= 0).
+        keep_m: (P,) distance the drone's centre keeps from each footprint (``C + r``).
+        drone: reaction time (``tracking_lag_s``) and braking deceleration.
+
+    Returns:
+        (P,) the bound ``u`` with ``S(u) = d`` (see the module docstring); below zero inside ``keep_m``.
+    """
+    t_r, a = drone.tracking_lag_s, drone.braking_m_s2
+    v_h = np.maximum(np.asarray(person_speed_m_s, float).reshape(-1), 0.0)
+    d = np.asarray(dist_m, float).reshape(-1)
+    keep = np.asarray(keep_m, float).reshape(-1)
+    bound = allowed_approach_speed_m_s(d, a, keep + v_h * t_r, t_r + v_h / a)
+    return bound - np.maximum(keep - d, 0.0) / t_r
+
+
+class SeparationMonitor:
+    """The protective separation of N drones from the table's people (``soft`` obstacles).
+
+    Args:
+        table: the obstacle table (which obstacles are people, their hard clearances).
+        drone: the drone model.
+    """
+
+    def __init__(self, table: ObstacleTable, drone: DroneModel) -> None:
+        self.drone = drone
+        self.people = np.flatnonzero(table.soft)
+        self.keep_m = table.hard_clearance_m[self.people] + drone.radius_m
+
+    @property
+    def active(self) -> bool:
+        return self.people.size > 0
+
+    def bounds(
+        self, view: StepView, vel_xy_m_s: np.ndarray, dist_m: np.ndarray, normal: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(D, P, 2) normals and (D, P) approach bounds of D drones towards the P people.
+
+        Args:
+            view: this step's view (the people's tracked velocities).
+            vel_xy_m_s: (D, 2) the drones' measured velocities.
+            dist_m, normal: (D, O) distances and (D, O, 2) outward normals at the drones.
+        """
+        k = self.people
+        n = np.asarray(normal, float)[:, k]  # (D, P, 2)
+        towards = (view.obstacle_velocity_m_s[k][None] * n).sum(axis=2)  # (D, P) each person towards each drone
+        bound = np.stack(
+            [protective_bound_m_s(dist_m[j, k], towards[j], self.keep_m, self.drone) for j in range(n.shape[0])]
+        )
+        own = approach_speed_m_s(np.asarray(vel_xy_m_s, float)[:, None, :2], n)
+        return n, bound - np.maximum(own - bound, 0.0)
+
+    def limit(
+        self,
+        view: StepView,
+        pos_xy_m: np.ndarray,
+        vel_xy_m_s: np.ndarray,
+        setpoints_xy_m: np.ndarray,
+        dist_m: np.ndarray,
+        normal: np.ndarray,
+    ) -> np.ndarray:
+        """(D, 2) setpoints whose asked approach speed (the step to the setpoint over the tracking lag)
+        towards each person is within its bound (:meth:`bounds`; ``pos_xy_m``: (D, 2) measured positions)."""
+        lag = self.drone.tracking_lag_s
+        n, bound = self.bounds(view, vel_xy_m_s, dist_m, normal)
+        out = np.array(setpoints_xy_m, float)[:, :2]
+        for j in range(out.shape[0]):
+            asked = (out[j] - pos_xy_m[j, :2]) / lag
+            out[j] = pos_xy_m[j, :2] + limit_to_bounds(asked, n[j], bound[j]) * lag
+        return out
+
+
+class LeaderSeparation:
+    """The leader's setpoint within the protective separation from people; where it is held back, the
+    leader's reference and command are held back with it (a reference running ahead would pull it on)."""
+
+    def __init__(self, monitor: SeparationMonitor, leader: LeaderCommand) -> None:
+        self.monitor, self.leader = monitor, leader
+
+    def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
+        sp = np.asarray(command.setpoint_xy_m, float)[:2]
+        held = self.monitor.limit(
+            view,
+            view.pos_m[:1, :2],
+            view.vel_m_s[:1, :2],
+            sp[None],
+            view.leader_dist_m[None],
+            view.leader_normal[None],
+        )[0]
+        if np.array_equal(held, sp):
+            return command
+        n, bound = self.monitor.bounds(view, view.vel_m_s[:1, :2], view.leader_dist_m[None], view.leader_normal[None])
+        self.leader.hold_at(held, limit_to_bounds(self.leader.velocity_m_s, n[0], bound[0]))
+        return replace(command, setpoint_xy_m=held)
+
+
+class FollowerSeparation:
+    """Each follower's target within the protective separation from people."""
+
+    def __init__(self, monitor: SeparationMonitor) -> None:
+        self.monitor = monitor
+
+    def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
+        if command.xy_m is None or command.xy_m.shape[0] == 0:
+            return command
+        held = self.monitor.limit(
+            view,
+            view.pos_m[1:, :2],
+            view.vel_m_s[1:, :2],
+            command.xy_m,
+            view.followers_dist_m,
+            view.followers_normal,
+        )
+        return replace(command, xy_m=held)
