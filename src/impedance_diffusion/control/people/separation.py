@@ -1,19 +1,21 @@
 """Speed and separation monitoring around people, in the spirit of ISO/TS 15066.
 
-A drone approaching a person at ``u`` (its velocity component towards the person's footprint) needs
+A drone closing on a person at the relative speed ``v_rel`` (its own velocity component towards the person's
+footprint plus the person's ``v_h`` towards the drone) needs the protective separation
 
-``S(u) = u t_r + u^2 / (2 a) + v_h (t_r + u / a) + C + r``
+``S = v_rel t_r + v_rel^2 / (2 a) + v_h t_r + C + r``
 
-to stop short of them: it goes on at ``u`` for its reaction time ``t_r`` (the drone's tracking lag), brakes
-at ``a`` (``DroneModel.braking_m_s2``), while the person walks towards it at ``v_h`` (their tracked velocity
-towards the drone) for the reaction and the stop, and it must keep the person's hard minimum clearance ``C``
-(Table I's ``min_clearance_m``, 0.30 m for people; surface to surface, so ``r``, the drone's radius, more from
-its centre). Every step the position setpoint of every drone, read as the velocity it asks over the tracking
-lag, keeps its approach speed towards each person at the largest ``u`` with ``S(u) <= d`` (``d``: the centre's
+to stop short of them: the gap keeps closing at ``v_rel`` for the drone's reaction time ``t_r`` (its
+tracking lag), the drone brakes the closing speed at ``a`` (``DroneModel.braking_m_s2``), the person walks on
+for the reaction, and the drone keeps the person's hard minimum clearance ``C`` (Table I's
+``min_clearance_m``, 0.30 m for people; surface to surface, so ``r``, the drone's radius, more from its
+centre). Every step the position setpoint of every drone, read as the velocity it asks over the tracking lag,
+keeps its approach speed towards each person at most ``v_rel - v_h`` with ``S(v_rel) = d`` (``d``: the centre's
 distance from the footprint; the one limiter, :func:`~impedance_diffusion.control.approach.limit_to_bounds`),
-and lower by the drone's own approach speed above that bound (its momentum is braked, not only the command).
-Inside ``C + r`` the bound is below zero: the drone is sent away at ``(C + r - d) / t_r``. Moving away, and
-passing beside a person, are never limited.
+lowered by the drone's own approach speed above that bound (its momentum is braked, not only the command).
+Where the person walks at the drone the bound falls below zero and the drone gives way at their speed; inside
+``C + r`` it is also sent away at ``(C + r - d) / t_r``. Moving away, and passing beside a person, are never
+limited.
 """
 
 from __future__ import annotations
@@ -39,19 +41,20 @@ def protective_bound_m_s(
 
     Args:
         dist_m: (P,) distances of the drone's centre from each person's footprint.
-        person_speed_m_s: (P,) each person's speed towards the drone (>= 0).
+        person_speed_m_s: (P,) each person's speed towards the drone (below zero: walking away, counted 0).
         keep_m: (P,) distance the drone's centre keeps from each footprint (``C + r``).
         drone: reaction time (``tracking_lag_s``) and braking deceleration.
 
     Returns:
-        (P,) the bound ``u`` with ``S(u) = d`` (see the module docstring); below zero inside ``keep_m``.
+        (P,) the drone's bound ``v_rel - v_h`` with ``S(v_rel) = d`` (see the module docstring); below zero
+        where the person closes in faster than that, and inside ``keep_m``.
     """
     t_r, a = drone.tracking_lag_s, drone.braking_m_s2
     v_h = np.maximum(np.asarray(person_speed_m_s, float).reshape(-1), 0.0)
     d = np.asarray(dist_m, float).reshape(-1)
     keep = np.asarray(keep_m, float).reshape(-1)
-    bound = allowed_approach_speed_m_s(d, a, keep + v_h * t_r, t_r + v_h / a)
-    return bound - np.maximum(keep - d, 0.0) / t_r
+    closing = allowed_approach_speed_m_s(d, a, keep + v_h * t_r, t_r)
+    return closing - v_h - np.maximum(keep - d, 0.0) / t_r
 
 
 class SeparationMonitor:
@@ -83,9 +86,14 @@ class SeparationMonitor:
         """
         k = self.people
         n = np.asarray(normal, float)[:, k]  # (D, P, 2)
-        towards = (view.obstacle_velocity_m_s[k][None] * n).sum(axis=2)  # (D, P) each person towards each drone
+        towards = (view.obstacle_velocity_m_s[k][None] * n).sum(
+            axis=2
+        )  # (D, P) each person towards each drone
         bound = np.stack(
-            [protective_bound_m_s(dist_m[j, k], towards[j], self.keep_m, self.drone) for j in range(n.shape[0])]
+            [
+                protective_bound_m_s(dist_m[j, k], towards[j], self.keep_m, self.drone)
+                for j in range(n.shape[0])
+            ]
         )
         own = approach_speed_m_s(np.asarray(vel_xy_m_s, float)[:, None, :2], n)
         return n, bound - np.maximum(own - bound, 0.0)
@@ -129,7 +137,9 @@ class LeaderSeparation:
         )[0]
         if np.array_equal(held, sp):
             return command
-        n, bound = self.monitor.bounds(view, view.vel_m_s[:1, :2], view.leader_dist_m[None], view.leader_normal[None])
+        n, bound = self.monitor.bounds(
+            view, view.vel_m_s[:1, :2], view.leader_dist_m[None], view.leader_normal[None]
+        )
         self.leader.hold_at(held, limit_to_bounds(self.leader.velocity_m_s, n[0], bound[0]))
         return replace(command, setpoint_xy_m=held)
 
