@@ -266,7 +266,7 @@ class SwarmController:
                 (follow.SafetyProjection(project), True),
                 (follow.Escape(self.escape, project), self.escape is not None),
                 (people.FollowerYield(limits, project, pcfg, drone), walkers),
-                (FollowerSeparation(separation), pcfg.enabled and separation.active and f > 0),
+                (FollowerSeparation(separation, project), pcfg.enabled and separation.active and f > 0),
                 (ShapeFollowerSetpoints(self.shaper), True),
             )
             if wanted

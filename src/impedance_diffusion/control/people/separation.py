@@ -11,7 +11,8 @@ for the reaction, and the drone keeps the person's hard minimum clearance ``C`` 
 ``min_clearance_m``, 0.30 m for people; surface to surface, so ``r``, the drone's radius, more from its
 centre). Every step the position setpoint of every drone, read as the velocity it asks over the tracking lag,
 keeps its approach speed towards each person at most ``v_rel - v_h`` with ``S(v_rel) = d`` (``d``: the centre's
-distance from the footprint; the one limiter, :func:`~impedance_diffusion.control.approach.limit_to_bounds`),
+distance from the footprint; the one limiter's projection onto every person's bound at once,
+:func:`~impedance_diffusion.control.approach.nearest_within_bounds`),
 lowered by the drone's own approach speed above that bound (its momentum is braked, not only the command).
 Where the person walks at the drone the bound falls below zero and the drone gives way at their speed; inside
 ``C + r`` it is also sent away at ``(C + r - d) / t_r``. Moving away, and passing beside a person, are never
@@ -25,10 +26,10 @@ from dataclasses import replace
 import numpy as np
 
 from impedance_diffusion.control.apf import LeaderCommand
-from impedance_diffusion.control.approach import approach_speed_m_s, limit_to_bounds
+from impedance_diffusion.control.approach import approach_speed_m_s, nearest_within_bounds
 from impedance_diffusion.control.braking import allowed_approach_speed_m_s
 from impedance_diffusion.control.drone import DroneModel
-from impedance_diffusion.control.followers.stages import FollowerStep
+from impedance_diffusion.control.followers.stages import FollowerStep, TargetProjection
 from impedance_diffusion.control.leader.stages import LeaderStep
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.view import StepView
@@ -114,7 +115,7 @@ class SeparationMonitor:
         out = np.array(setpoints_xy_m, float)[:, :2]
         for j in range(out.shape[0]):
             asked = (out[j] - pos_xy_m[j, :2]) / lag
-            out[j] = pos_xy_m[j, :2] + limit_to_bounds(asked, n[j], bound[j]) * lag
+            out[j] = pos_xy_m[j, :2] + nearest_within_bounds(asked, n[j], bound[j]) * lag
         return out
 
 
@@ -140,25 +141,28 @@ class LeaderSeparation:
         n, bound = self.monitor.bounds(
             view, view.vel_m_s[:1, :2], view.leader_dist_m[None], view.leader_normal[None]
         )
-        self.leader.hold_at(held, limit_to_bounds(self.leader.velocity_m_s, n[0], bound[0]))
+        self.leader.hold_at(held, nearest_within_bounds(self.leader.velocity_m_s, n[0], bound[0]))
         return replace(command, setpoint_xy_m=held)
 
 
 class FollowerSeparation:
-    """Each follower's target within the protective separation from people."""
+    """Each follower's target within the protective separation from people; where targets were held back,
+    the drones' separation again (two held targets must not meet) and the bound once more (the separation
+    from people has the last word)."""
 
-    def __init__(self, monitor: SeparationMonitor) -> None:
-        self.monitor = monitor
+    def __init__(self, monitor: SeparationMonitor, project: TargetProjection) -> None:
+        self.monitor, self.project = monitor, project
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
-        held = self.monitor.limit(
-            view,
-            view.pos_m[1:, :2],
-            view.vel_m_s[1:, :2],
-            command.xy_m,
-            view.followers_dist_m,
-            view.followers_normal,
+        held = self._limit(view, command.xy_m)
+        if np.array_equal(held, command.xy_m):
+            return command
+        return replace(command, xy_m=self._limit(view, self.project.separate(held, view, command)))
+
+    def _limit(self, view: StepView, xy_m: np.ndarray) -> np.ndarray:
+        f = slice(1, None)
+        return self.monitor.limit(
+            view, view.pos_m[f, :2], view.vel_m_s[f, :2], xy_m, view.followers_dist_m, view.followers_normal
         )
-        return replace(command, xy_m=held)

@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from impedance_diffusion.control.controller import ControllerConfig
 from impedance_diffusion.control.drone import DroneModel
-from impedance_diffusion.control.followers.stages import FollowerStep
+from impedance_diffusion.control.followers.stages import FollowerStep, TargetProjection
 from impedance_diffusion.control.people.separation import (
     FollowerSeparation,
     SeparationMonitor,
@@ -49,8 +50,15 @@ def test_a_person_walking_towards_the_drone_lowers_the_bound_and_inside_the_mini
 
 def _follower_targets(world: World, follower_xy, target_xy, vel_xy=None):
     view = world.view(state([[0.5, 3.0], follower_xy], vel_xy=vel_xy))
-    step = FollowerStep(np.array([0.5, 3.0, 1.0]), np.array([False]), xy_m=np.array([target_xy], float))
-    return FollowerSeparation(SeparationMonitor(world.table, DRONE)).apply(view, step).xy_m[0]
+    step = FollowerStep(
+        np.array([0.5, 3.0, 1.0]),
+        np.array([False]),
+        pair_separation_m=np.full((1, 1), 0.3),
+        xy_m=np.array([target_xy], float),
+    )
+    cfg = ControllerConfig()
+    project = TargetProjection(cfg.formation, cfg.obstacle_impedance, cfg.clearances.obstacle_m, 2)
+    return FollowerSeparation(SeparationMonitor(world.table, DRONE), project).apply(view, step).xy_m[0]
 
 
 def test_a_target_towards_a_standing_person_is_held_back_and_one_away_or_past_is_not():
@@ -73,3 +81,23 @@ def test_a_drone_inside_the_hard_minimum_is_sent_away_and_its_momentum_braked():
     assert out[0] < 1.5
     moving = _follower_targets(world, [1.2, 1.75], [1.2, 1.75], vel_xy=[[0.0, 0.0], [1.0, 0.0]])
     assert moving[0] < 1.2  # flying at the person at 1 m/s: the setpoint pulls it back
+
+
+def test_a_drone_between_two_people_recedes_from_both_at_once():
+    world = World((person(1.6, 2.15, "standing"), person(2.3, 1.55, "walker")), num_drones=2)
+    sw = [[2.96, 1.81], [1.84, 1.60]]
+    world.view(state(sw), centres_m=[[1.6, 2.15], [2.3, 1.55]])
+    view = world.view(state(sw, t_s=0.1), centres_m=[[1.6, 2.15], [2.3, 1.585]])  # walking at 0.35 m/s
+    monitor = SeparationMonitor(world.table, DRONE)
+    held = monitor.limit(
+        view,
+        view.pos_m[1:, :2],
+        np.zeros((1, 2)),
+        np.array([[1.84, 1.60]]),
+        view.followers_dist_m,
+        view.followers_normal,
+    )[0]
+    asked = (held - np.array([1.84, 1.60])) / DRONE.tracking_lag_s
+    n, bound = monitor.bounds(view, np.zeros((1, 2)), view.followers_dist_m, view.followers_normal)
+    assert (-(n[0] @ asked) <= bound[0] + 1e-9).all()  # within both bounds: away from the walker, not
+    assert np.hypot(*asked) > 0.3  # onto the standing person
