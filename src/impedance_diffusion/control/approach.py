@@ -85,8 +85,8 @@ def nearest_within_bounds(velocity_m_s: np.ndarray, normal: np.ndarray, bound_m_
 
     Where capping one surface pushes towards another (a drone between two people), this finds the way that
     keeps clear of both (say, receding from both at once), which the one-at-a-time passes of
-    :func:`limit_to_bounds` cannot. With no velocity within every bound, the one that breaks the worst bound
-    least is taken.
+    :func:`limit_to_bounds` cannot. Where no candidate (the velocity asked, its cap at each surface, the corners
+    of two bounds) keeps every bound, the candidate that breaks the worst bound least is taken.
 
     Args:
         velocity_m_s: (2,) the velocity asked.
