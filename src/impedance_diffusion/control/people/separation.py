@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from impedance_diffusion.control.apf import LeaderCommand
+from impedance_diffusion.control.apf import STOPPING_MARGIN_M, LeaderCommand
 from impedance_diffusion.control.approach import approach_speed_m_s, nearest_within_bounds
 from impedance_diffusion.control.braking import allowed_approach_speed_m_s
 from impedance_diffusion.control.drone import DroneModel
@@ -77,27 +77,31 @@ class SeparationMonitor:
 
     def bounds(
         self, view: StepView, vel_xy_m_s: np.ndarray, dist_m: np.ndarray, normal: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(D, P, 2) normals and (D, P) approach bounds of D drones towards the P people.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(D, O, 2) normals and (D, O) approach bounds of D drones towards the O obstacles, and (O,) which
+        are people: a person's is the protective bound, a hard obstacle's the braking check's (stop
+        ``apf.STOPPING_MARGIN_M`` short of it), both lowered by the drone's own approach above them.
 
         Args:
             view: this step's view (the people's tracked velocities).
             vel_xy_m_s: (D, 2) the drones' measured velocities.
             dist_m, normal: (D, O) distances and (D, O, 2) outward normals at the drones.
         """
-        k = self.people
-        n = np.asarray(normal, float)[:, k]  # (D, P, 2)
-        towards = (view.obstacle_velocity_m_s[k][None] * n).sum(
+        t_r, a = self.drone.tracking_lag_s, self.drone.braking_m_s2
+        n = np.asarray(normal, float)[..., :2]  # (D, O, 2)
+        d = np.asarray(dist_m, float)
+        towards = (view.obstacle_velocity_m_s[None] * n).sum(
             axis=2
-        )  # (D, P) each person towards each drone
-        bound = np.stack(
-            [
-                protective_bound_m_s(dist_m[j, k], towards[j], self.keep_m, self.drone)
-                for j in range(n.shape[0])
-            ]
-        )
+        )  # (D, O) each obstacle towards each drone
+        bound = allowed_approach_speed_m_s(d.reshape(-1), a, STOPPING_MARGIN_M, t_r).reshape(d.shape)
+        for j in range(d.shape[0]):
+            bound[j, self.people] = protective_bound_m_s(
+                d[j, self.people], towards[j, self.people], self.keep_m, self.drone
+            )
         own = approach_speed_m_s(np.asarray(vel_xy_m_s, float)[:, None, :2], n)
-        return n, bound - np.maximum(own - bound, 0.0)
+        is_person = np.zeros(d.shape[1], bool)
+        is_person[self.people] = True
+        return n, bound - np.maximum(own - bound, 0.0), is_person
 
     def limit(
         self,
@@ -109,12 +113,17 @@ class SeparationMonitor:
         normal: np.ndarray,
     ) -> np.ndarray:
         """(D, 2) setpoints whose asked approach speed (the step to the setpoint over the tracking lag)
-        towards each person is within its bound (:meth:`bounds`; ``pos_xy_m``: (D, 2) measured positions)."""
+        towards each person is within its bound (:meth:`bounds`; ``pos_xy_m``: (D, 2) measured positions).
+        A setpoint within every person's bound is kept as it is; one that is not is moved to the nearest
+        within the people's and the hard obstacles' bounds together (held back from a person, never onto
+        a chair)."""
         lag = self.drone.tracking_lag_s
-        n, bound = self.bounds(view, vel_xy_m_s, dist_m, normal)
+        n, bound, is_person = self.bounds(view, vel_xy_m_s, dist_m, normal)
         out = np.array(setpoints_xy_m, float)[:, :2]
         for j in range(out.shape[0]):
             asked = (out[j] - pos_xy_m[j, :2]) / lag
+            if (approach_speed_m_s(asked[None], n[j, is_person]) <= bound[j, is_person] + 1e-9).all():
+                continue
             out[j] = pos_xy_m[j, :2] + nearest_within_bounds(asked, n[j], bound[j]) * lag
         return out
 
@@ -138,7 +147,7 @@ class LeaderSeparation:
         )[0]
         if np.array_equal(held, sp):
             return command
-        n, bound = self.monitor.bounds(
+        n, bound, _ = self.monitor.bounds(
             view, view.vel_m_s[:1, :2], view.leader_dist_m[None], view.leader_normal[None]
         )
         self.leader.hold_at(held, nearest_within_bounds(self.leader.velocity_m_s, n[0], bound[0]))

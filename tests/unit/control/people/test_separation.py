@@ -98,6 +98,6 @@ def test_a_drone_between_two_people_recedes_from_both_at_once():
         view.followers_normal,
     )[0]
     asked = (held - np.array([1.84, 1.60])) / DRONE.tracking_lag_s
-    n, bound = monitor.bounds(view, np.zeros((1, 2)), view.followers_dist_m, view.followers_normal)
+    n, bound, _ = monitor.bounds(view, np.zeros((1, 2)), view.followers_dist_m, view.followers_normal)
     assert (-(n[0] @ asked) <= bound[0] + 1e-9).all()  # within both bounds: away from the walker, not
     assert np.hypot(*asked) > 0.3  # onto the standing person
