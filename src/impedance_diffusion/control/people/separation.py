@@ -111,12 +111,13 @@ class SeparationMonitor:
         setpoints_xy_m: np.ndarray,
         dist_m: np.ndarray,
         normal: np.ndarray,
+        with_hard: bool = False,
     ) -> np.ndarray:
         """(D, 2) setpoints whose asked approach speed (the step to the setpoint over the tracking lag)
         towards each person is within its bound (:meth:`bounds`; ``pos_xy_m``: (D, 2) measured positions).
         A setpoint within every person's bound is kept as it is; one that is not is moved to the nearest
-        within the people's and the hard obstacles' bounds together (held back from a person, never onto
-        a chair)."""
+        within the people's bounds, with ``with_hard`` the hard obstacles' too (the leader: held back from a
+        person, never onto a chair; the followers' targets get the drones' separation after this)."""
         lag = self.drone.tracking_lag_s
         n, bound, is_person = self.bounds(view, vel_xy_m_s, dist_m, normal)
         out = np.array(setpoints_xy_m, float)[:, :2]
@@ -124,7 +125,8 @@ class SeparationMonitor:
             asked = (out[j] - pos_xy_m[j, :2]) / lag
             if (approach_speed_m_s(asked[None], n[j, is_person]) <= bound[j, is_person] + 1e-9).all():
                 continue
-            out[j] = pos_xy_m[j, :2] + nearest_within_bounds(asked, n[j], bound[j]) * lag
+            keep = slice(None) if with_hard else is_person
+            out[j] = pos_xy_m[j, :2] + nearest_within_bounds(asked, n[j, keep], bound[j, keep]) * lag
         return out
 
 
@@ -144,6 +146,7 @@ class LeaderSeparation:
             sp[None],
             view.leader_dist_m[None],
             view.leader_normal[None],
+            with_hard=True,
         )[0]
         if np.array_equal(held, sp):
             return command
