@@ -90,9 +90,8 @@ class SeparationMonitor:
         t_r, a = self.drone.tracking_lag_s, self.drone.braking_m_s2
         n = np.asarray(normal, float)[..., :2]  # (D, O, 2)
         d = np.asarray(dist_m, float)
-        towards = (view.obstacle_velocity_m_s[None] * n).sum(
-            axis=2
-        )  # (D, O) each obstacle towards each drone
+        # (D, O) each obstacle's speed towards each drone
+        towards = (view.obstacle_velocity_m_s[None] * n).sum(axis=2)
         bound = allowed_approach_speed_m_s(d.reshape(-1), a, STOPPING_MARGIN_M, t_r).reshape(d.shape)
         for j in range(d.shape[0]):
             bound[j, self.people] = protective_bound_m_s(
