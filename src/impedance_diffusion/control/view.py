@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.control.obstacles import ObstacleTable
-from impedance_diffusion.control.people.model import PeopleModel
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.swarm_state import SwarmState
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena
@@ -71,14 +71,14 @@ class StepView:
             at their look-ahead positions (when any moves) and the arena walls (inward normals).
         active: the active obstacle.
         walking: (O,) bool, the people model's walkers now.
-        walking_before: (O,) bool, its walkers of the previous step.
         walkers: the walkers' centres, velocities and radii (None: nobody walks, or the layer is off).
-        obstacle_velocity_m_s: (O, 2) the people model's tracked velocities.
+        obstacle_velocity_m_s: (O, 2) the tracked (smoothed) velocities (zero with the people layer off).
         leader_velocity_m_s: (3,) finite-difference velocity of the measured leader.
         speed_caps_m_s: (1 + F,) speed each drone may fly by the per-class limits (inf: none), the leader
             at its APF point.
         goal_reached: the measured leader is within the goal tolerance of the goal.
         field: the obstacle geometry (for :meth:`query`).
+        arena: the arena whose walls bound the flight (None: no walls known).
     """
 
     t_s: float
@@ -93,13 +93,13 @@ class StepView:
     follower_normal: np.ndarray
     active: ActiveObstacle
     walking: np.ndarray
-    walking_before: np.ndarray
     walkers: Walkers | None
     obstacle_velocity_m_s: np.ndarray
     leader_velocity_m_s: np.ndarray
     speed_caps_m_s: np.ndarray
     goal_reached: bool
     field: ObstacleField
+    arena: Arena | None = None
 
     @property
     def num_followers(self) -> int:
@@ -145,6 +145,14 @@ class StepView:
         """(S, O) distances and (S, O, 2) normals of computed points against this step's centres."""
         return self.field.query(points_m, self.centres_m)
 
+    def wall_dist_m(self, points_m: np.ndarray) -> np.ndarray:
+        """(S,) distance of (S, 2) points from the nearest arena wall (inf without an arena)."""
+        p = np.asarray(points_m, float).reshape(-1, 2)
+        if self.arena is None:
+            return np.full(p.shape[0], np.inf)
+        a = self.arena
+        return np.minimum(np.minimum(p[:, 0], a.width_m - p[:, 0]), np.minimum(p[:, 1], a.height_m - p[:, 1]))
+
 
 class FiniteDifference:
     """Velocity of a measured quantity from its last two distinct samples (zero until there are two)."""
@@ -167,13 +175,15 @@ class FiniteDifference:
 
 
 class ViewBuilder:
-    """Builds each step's :class:`StepView` (holds the finite differences and reads the people model).
+    """Builds each step's :class:`StepView` (feeds the obstacles' tracks, holds the leader's finite difference).
 
     Args:
         field_: obstacle geometry.
         table: the obstacle table.
         arena: when given, its walls are constraints of the followers.
-        people: the people model, or None when the layer is off.
+        tracks: the obstacles' tracks (fed here once per step: the look-ahead extrapolates their finite
+            differences, the people layer reads their smoothed velocities and walkers).
+        people: the people layer is on (walkers in the view).
         default_class: the active class without obstacles.
         lookahead_s: look-ahead time of the moving obstacles' positions (None: no look-ahead constraints).
         goal_tolerance_m: the goal counts as reached within this distance of the measured leader.
@@ -185,31 +195,40 @@ class ViewBuilder:
         field_: ObstacleField,
         table: ObstacleTable,
         arena: Arena | None,
-        people: PeopleModel | None,
+        tracks: ObstacleTracks,
+        people: bool,
         default_class: str,
         lookahead_s: float | None,
         goal_tolerance_m: float,
         speed_caps: Callable[[np.ndarray], np.ndarray] | None,
     ) -> None:
-        self.field, self.table, self.arena, self.people = field_, table, arena, people
+        self.field, self.table, self.arena = field_, table, arena
+        self.tracks, self.people = tracks, people
         self.default_class, self.lookahead_s, self.speed_caps = default_class, lookahead_s, speed_caps
         self.goal_tolerance_m = goal_tolerance_m
         self.leader_velocity = FiniteDifference()
-        self.obstacle_velocity = FiniteDifference()
         self.walking = np.zeros(field_.num_obstacles, dtype=bool)
 
     def reset(self) -> None:
         self.leader_velocity.reset()
-        self.obstacle_velocity.reset()
+        self.tracks.reset()
         self.walking[:] = False
 
     def build(
-        self, state: SwarmState, centres_m: np.ndarray, apf_point_m: np.ndarray, goal_m: np.ndarray
+        self,
+        state: SwarmState,
+        centres_m: np.ndarray,
+        apf_point_m: np.ndarray,
+        goal_m: np.ndarray,
+        obstacle_velocity_m_s: np.ndarray | None = None,
     ) -> StepView:
+        """The view of ``state`` with the (O, 2) obstacle centres (and velocities, when the source tracks
+        them: they pass through the tracks as they are)."""
         pos = np.asarray(state.pos_m, float)
         vel = np.asarray(state.vel_m_s, float)
         points = np.vstack([apf_point_m[None, :], goal_m[None, :], pos[1:, :2], pos[:1, :2]])
-        moving = self.obstacle_velocity.update(centres_m, state.t_s) if self.lookahead_s is not None else None
+        self.tracks.update(centres_m, state.t_s, obstacle_velocity_m_s)
+        moving = self.tracks.raw_velocity_m_s if self.lookahead_s is not None else None
         f = pos.shape[0] - 1
         if moving is None or not np.any(moving):
             dist, normal = self.field.query(points, centres_m)
@@ -224,10 +243,9 @@ class ViewBuilder:
             f_normal = np.concatenate([normal[2 : 2 + f], both_n[1, 2 : 2 + f]], axis=1)
         if self.arena is not None:
             f_dist, f_normal = _with_walls(self.arena, pos[1:, :2], f_dist, f_normal)
-        walking_before = self.walking.copy()
         walkers, velocity = None, np.zeros((self.field.num_obstacles, 2))
-        if self.people is not None and self.field.num_obstacles:
-            velocity, self.walking = self.people.observe(centres_m, state.t_s)
+        if self.people and self.field.num_obstacles:
+            velocity, self.walking = self.tracks.velocity_m_s.copy(), self.tracks.walking.copy()
             if self.walking.any():
                 w = self.walking
                 walkers = Walkers(np.asarray(centres_m, float)[w], velocity[w], self.table.radius_m[w])
@@ -247,7 +265,6 @@ class ViewBuilder:
             follower_normal=f_normal,
             active=self._active(dist[0]),
             walking=self.walking.copy(),
-            walking_before=walking_before,
             walkers=walkers,
             obstacle_velocity_m_s=velocity,
             leader_velocity_m_s=leader_vel if leader_vel is not None else np.zeros(3),
@@ -256,6 +273,7 @@ class ViewBuilder:
                 np.hypot(pos[0, 0] - goal_m[0], pos[0, 1] - goal_m[1]) <= self.goal_tolerance_m
             ),
             field=self.field,
+            arena=self.arena,
         )
 
     def _active(self, dist_apf: np.ndarray) -> ActiveObstacle:

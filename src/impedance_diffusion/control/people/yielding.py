@@ -4,9 +4,9 @@ This layer sits on top of the paper's laws (APF tracking, formation and obstacle
 an obstacle *is*. A person walking at 1-1.5 m/s covers the formation's width in well under a second, so the
 swarm also reacts to where a person is *going*:
 
-* **tracking** (:class:`PeopleTracker`): each obstacle's velocity is the finite difference of the centres the
-  backend reports at successive control steps, smoothed by an exponential filter (no ground-truth velocity);
-  an obstacle is a *walker* while its tracked speed exceeds :data:`MOVING_SPEED_M_S`;
+* **tracking** (:class:`~impedance_diffusion.control.people.tracks.ObstacleTracks`): each obstacle's velocity
+  from the centres the backend reports (no ground-truth velocity), or the camera tracker's; an obstacle is a
+  *walker* while its tracked speed exceeds ``tracks.MOVING_SPEED_M_S``;
 * **closest approach** (:func:`closest_approach`): with both the drone and the person moving at constant
   velocity, the time ``t* = clip(-p.w / |w|^2, 0, horizon)`` of their smallest distance and that distance
   (``p``: drone minus person, ``w``: drone velocity minus person velocity);
@@ -27,7 +27,7 @@ swarm also reacts to where a person is *going*:
   speed from which it can still brake to the limit at ``a =`` :data:`SPEED_CAP_BRAKING_M_S2` by the radius
   (speed-and-separation monitoring in the spirit of ISO/TS 15066).
 
-Everything here is a pure function of arrays except :class:`PeopleTracker`, which holds the previous centres.
+Everything here is a pure function of arrays.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_approach, limit_speed, scale_within
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.control.people.gap_acceptance import GapAcceptanceConfig
 from impedance_diffusion.control.people.lane_slots import LaneSlotConfig
@@ -57,10 +58,6 @@ TTC_FLOOR_S = 0.25
 MAX_REPULSION_M_S = 1.5
 
 
-#: An obstacle whose tracked speed exceeds this is a walker (m/s).
-MOVING_SPEED_M_S = 0.10
-#: Weight of the newest finite difference in the people tracker's velocity filter (1: raw).
-VELOCITY_SMOOTHING = 0.5
 #: Deceleration the speed cap assumes outside a class's influence radius (m/s^2).
 SPEED_CAP_BRAKING_M_S2 = 1.5
 #: A yield candidate keeps this surface distance from the other (static) obstacles over
@@ -72,8 +69,6 @@ STATIC_HORIZON_S = 0.5
 #: person's path and a chair), the candidates are checked again with this smaller clearance: a drone comes
 #: closer to a static obstacle rather than meet a person (m).
 STATIC_CLEARANCE_MIN_M = 0.08
-#: A walker's lane is remembered this long after the walker last moved (goal slots and gap acceptance), s.
-LANE_MEMORY_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -89,8 +84,9 @@ class PeopleConfig:
             limit; each drone is limited by its own distances); default True. Capping the speed itself
             instead was measured and not kept (``docs/benchmarks.md``).
         horizon_s: prediction horizon of the constant-velocity model, s; default 1.5.
-        min_separation_m: required surface distance from a drone's centre to a walker's footprint, m;
-            default 0.30.
+        min_separation_m: required distance from a drone's centre to a walker's footprint in the yield, TTC and
+            gap-acceptance predictions, m; default 0.35 (a person's 0.30 m clearance, surface to surface,
+            plus the drone's 0.05 m radius).
         yield_speed_m_s: a yield may move this fast even where a class's speed limit is lower (getting out of
             a person's way is not slowed to the approach limit), m/s; default 1.0.
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
@@ -102,7 +98,7 @@ class PeopleConfig:
     enabled: bool = True
     speed_limits: bool = True
     horizon_s: float = 1.5
-    min_separation_m: float = 0.30
+    min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
@@ -112,37 +108,6 @@ class PeopleConfig:
         check_fields(self, check_positive, ("horizon_s", "min_separation_m", "yield_speed_m_s"))
         check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
         check_fields(self, check_instance, ("gap_acceptance",), GapAcceptanceConfig)
-
-
-class PeopleTracker:
-    """Constant-velocity tracks of O obstacles from their reported centres (finite differences, smoothed).
-
-    Args:
-        num_obstacles: O.
-        smoothing: weight of the newest finite difference (:data:`VELOCITY_SMOOTHING`).
-    """
-
-    def __init__(self, num_obstacles: int, smoothing: float) -> None:
-        self.smoothing = float(smoothing)
-        self.velocity_m_s = np.zeros((num_obstacles, 2))
-        self._prev_xy: np.ndarray | None = None
-        self._prev_t: float | None = None
-
-    def reset(self) -> None:
-        self.velocity_m_s[:] = 0.0
-        self._prev_xy, self._prev_t = None, None
-
-    def update(self, centres_m: np.ndarray, t_s: float) -> np.ndarray:
-        """Feed the (O, 2) centres at time ``t_s``; return the (O, 2) velocity estimates (m/s)."""
-        xy = np.asarray(centres_m, float).reshape(-1, 2)
-        if self._prev_xy is not None and self._prev_t is not None and t_s > self._prev_t:
-            raw = (xy - self._prev_xy) / (t_s - self._prev_t)
-            first = not np.any(self.velocity_m_s)
-            a = 1.0 if first else self.smoothing
-            self.velocity_m_s = a * raw + (1.0 - a) * self.velocity_m_s
-        if self._prev_t is None or t_s > self._prev_t:
-            self._prev_xy, self._prev_t = xy.copy(), float(t_s)
-        return self.velocity_m_s.copy()
 
 
 def closest_approach(
@@ -450,6 +415,17 @@ def _static_trajectory_choice(
     return cands[int(np.argmax(least_bad))].copy(), True
 
 
+def class_caps_m_s(
+    dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
+) -> np.ndarray:
+    """(D, O) speed each class's limit allows at (D, O) surface distances: ``limit`` within its (O,)
+    ``radius_m``, ``sqrt(limit^2 + 2 a (d - radius))`` beyond it (inf where the (O,) ``limit_m_s`` is)."""
+    lim = np.asarray(limit_m_s, float).reshape(1, -1)
+    beyond = np.maximum(np.asarray(dist_m, float) - np.asarray(radius_m, float).reshape(1, -1), 0.0)
+    finite = np.isfinite(lim)
+    return np.where(finite, np.sqrt(np.where(finite, lim, 0.0) ** 2 + 2.0 * braking_m_s2 * beyond), np.inf)
+
+
 def speed_cap_m_s(
     dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
 ) -> np.ndarray:
@@ -467,10 +443,7 @@ def speed_cap_m_s(
     d = np.asarray(dist_m, float)
     if d.ndim != 2 or d.shape[1] == 0:
         return np.full(d.shape[0] if d.ndim else 1, np.inf)
-    lim = np.asarray(limit_m_s, float).reshape(1, -1)
-    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
-    cap = np.sqrt(lim**2 + 2.0 * braking_m_s2 * beyond)
-    cap = np.where(np.isfinite(lim), cap, np.inf)
+    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2)
     return cap.min(axis=1)
 
 
@@ -510,27 +483,20 @@ def limit_approach_speed(
     if d.ndim != 2 or d.shape[1] == 0:
         return v
     lim = np.asarray(limit_m_s, float).reshape(1, -1)
-    beyond = np.maximum(d - np.asarray(radius_m, float).reshape(1, -1), 0.0)
-    cap = np.where(
-        np.isfinite(lim),
-        np.sqrt(np.where(np.isfinite(lim), lim, 0.0) ** 2 + 2 * braking_m_s2 * beyond),
-        np.inf,
-    )
+    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2)
     n = np.asarray(normal, float)[..., :2]
-    before = -(v[:, None, :] * n).sum(axis=2)  # (D, O) approach speeds
+    before = approach_speed_m_s(v[:, None, :], n)  # (D, O) approach speeds
     original = v.copy()
     for _ in range(passes):
         for k in np.flatnonzero(np.isfinite(lim[0])):
-            excess = np.maximum(-(v * n[:, k]).sum(axis=1) - cap[:, k], 0.0)
-            v += excess[:, None] * n[:, k]
-    after = -(v[:, None, :] * n).sum(axis=2)
+            v = limit_approach(v, n[:, k], cap[:, k])
+    after = approach_speed_m_s(v[:, None, :], n)
     near = d <= np.asarray(radius_m, float).reshape(1, -1)
     if guarded is not None:
         near = near & np.asarray(guarded, bool).reshape(1, -1)
     pushed = ((after > np.maximum(before, 0.0) + 1e-9) & near).any(axis=1)
     if pushed.any():
-        over = np.where(np.isfinite(cap) & (before > cap), cap / np.maximum(before, 1e-12), 1.0)
-        v[pushed] = original[pushed] * over[pushed].min(axis=1, keepdims=True)
+        v[pushed] = original[pushed] * scale_within(before[pushed], cap[pushed])[:, None]
     return v
 
 
@@ -538,11 +504,6 @@ def clamp_steps(
     targets_m: np.ndarray, positions_m: np.ndarray, cap_m_s: np.ndarray, lead_s: float
 ) -> np.ndarray:
     """(D, 2) targets no farther than ``cap * lead_s`` from each (D, 2) position (the speed the target asks)."""
-    t = np.asarray(targets_m, float)[:, :2].copy()
     x = np.asarray(positions_m, float)[:, :2]
-    step = t - x
-    n = np.hypot(step[:, 0], step[:, 1])
-    most = np.asarray(cap_m_s, float).reshape(-1) * lead_s
-    over = n > most
-    t[over] = x[over] + step[over] * (most[over] / n[over])[:, None]
-    return t
+    step = np.asarray(targets_m, float)[:, :2] - x
+    return x + limit_speed(step, np.asarray(cap_m_s, float).reshape(-1) * lead_s)
