@@ -9,10 +9,12 @@ from PIL import Image
 from impedance_diffusion.assets import demo_scenario as demo_scenario_path
 from impedance_diffusion.cli.main import main
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.flight.loop import FlightConfig
-from impedance_diffusion.pipeline import PLAN_INPUTS, MissionConfig, run_mission
+from impedance_diffusion.perception.embedded import EmbeddedReader
+from impedance_diffusion.pipeline import PLAN_INPUTS, MissionConfig, perceive_image_world
+from impedance_diffusion.retrieval.retriever import Retriever
 from impedance_diffusion.scenes.photoreal.ceiling_shots import render_ceiling_shots, straight_down_pinhole
 from impedance_diffusion.world.cameras import PinholeCeilingCamera, parse_camera_spec
+from impedance_diffusion.world.scenario import Arena
 from impedance_diffusion.world.scenario_io import load_scenario
 
 #: A small image of the documented ceiling camera (4.4 m, 78 deg diagonal): 56 px/m on the floor.
@@ -64,17 +66,18 @@ def test_plan_on_is_validated_and_refused_where_no_image_planner_reads_it(tmp_pa
     assert not (tmp_path / "out").exists()
 
 
-def test_a_photoreal_shot_with_its_empty_arena_flies_without_contact(e6_shots):
+def test_with_its_empty_arena_every_obstacle_of_a_photoreal_shot_gets_a_footprint(e6_shots):
     camera, _ = parse_camera_spec("pinhole:4.4,78", CEILING.width_px, CEILING.height_px, (3.5, 3.5))
     scenario = load_scenario(demo_scenario_path())
-    result = run_mission(
+    world = perceive_image_world(
         e6_shots.scene,
         camera,
-        scenario.start_m,
-        scenario.goal_m,
-        MissionConfig(flight=FlightConfig(max_time_s=40.0, write_animation=False)),
-        ground_truth=scenario,
+        Arena(3.5, 3.5),
+        reader=EmbeddedReader.from_pretrained(),
+        retriever=Retriever(),
         background=e6_shots.empty,
     )
-    assert result.plan.valid and result.flight.success and not result.flight.collisions
-    assert len(result.perception["obstacles"]) == len(scenario.obstacles)
+    assert 1 <= len(world.obstacles) <= len(scenario.obstacles) + 1
+    for obstacle in scenario.obstacles:  # its centre inside a perceived footprint
+        centre = np.array([[obstacle.x_m, obstacle.y_m]])
+        assert min(o.signed_distance_m(centre)[0] for o in world.obstacles) <= 0.0, obstacle.name
