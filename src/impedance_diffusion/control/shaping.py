@@ -10,8 +10,10 @@ of period ``dt`` (per drone, horizontally; the altitude is the controller's cons
    fastest from which the setpoint still stops at the target at ``max_accel_m_s2``, and no faster than
    arriving in one step (it passes a target that stops by under a millimetre, and tracks one moving at
    speed ``w`` about ``w^2 / (2 a_max)`` behind); capped at ``max_speed_m_s``.
-   ``u`` is zero, or for the leader the target's own velocity (then ``v - u`` is braked, see
-   :meth:`SetpointShaper.shape`);
+   ``u`` is the velocity the target is carried at (then ``v - u`` is braked, see
+   :meth:`SetpointShaper.shape`): for the leader the target's own velocity, for a follower the leader's
+   shaped velocity (its slot moves with the leader; zero while it yields to a person), so a follower on its
+   slot does not trail it by the braking distance;
 3. ``a``: the change to it in one step, capped at ``max_accel_m_s2``; ``v' = v + a dt`` (a convex combination of
    two velocities within the cap, so within it too) and ``p' = p + v dt + a dt^2 / 2``.
 
@@ -95,7 +97,12 @@ class SetpointShaper:
         self._started = True
 
     def shape(
-        self, drones: slice, target_xy_m: np.ndarray, view: StepView, follow_target_velocity: bool = False
+        self,
+        drones: slice,
+        target_xy_m: np.ndarray,
+        view: StepView,
+        follow_target_velocity: bool = False,
+        carrier_velocity_m_s: np.ndarray | None = None,
     ) -> np.ndarray:
         """(S, 2) shaped setpoints of ``drones`` for their (S, 2) targets (the targets when disabled).
 
@@ -103,6 +110,9 @@ class SetpointShaper:
         ``max_accel_m_s2 dt`` a step) to the wanted velocity and brake relative to it: no lag behind a smooth
         target, an overshoot of ``u^2 / (2 a_max)`` where it stops at once (for the leader, whose command is
         acceleration-limited already; a chattering target would be amplified).
+        ``carrier_velocity_m_s``: (S, 2) or (2,) velocity the targets are carried at instead (the followers:
+        the leader's shaped velocity, which changes by at most ``max_accel_m_s2 dt`` a step); the targets'
+        own jumps on top of it are shaped as without it.
         """
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         cfg, dt = self.config, self.dt_s
@@ -116,7 +126,9 @@ class SetpointShaper:
         ff = self._target_velocity_m_s[drones] + _clip_norm(
             raw - self._target_velocity_m_s[drones], cfg.max_accel_m_s2 * dt
         )
-        if not follow_target_velocity:
+        if carrier_velocity_m_s is not None:
+            ff = np.broadcast_to(np.asarray(carrier_velocity_m_s, float).reshape(-1, 2), ff.shape).copy()
+        elif not follow_target_velocity:
             ff[:] = 0.0
         self._target_velocity_m_s[drones] = ff
         self._prev_target_m[drones] = target
@@ -176,9 +188,11 @@ class ShapeFollowerSetpoints:
         self.shaper = shaper
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
+        """The targets shaped, carried at the leader's shaped velocity (at rest while yielding)."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
-        shaped = self.shaper.shape(slice(1, None), command.xy_m, view)
+        carrier = np.where(command.yielding[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
+        shaped = self.shaper.shape(slice(1, None), command.xy_m, view, carrier_velocity_m_s=carrier)
         return replace(command, xy_m=shaped)
 
 

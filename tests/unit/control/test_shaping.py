@@ -84,3 +84,27 @@ def test_disabled_sends_the_targets_as_they_are():
 def test_bad_limits_name_the_field(field):
     with pytest.raises(ConfigError, match=field):
         ShapingConfig(**{field: -1.0})
+
+
+def _fly_formation(carried: bool, steps: int = 48):
+    """A leader on a 0.96 m/s ramp and one follower whose target is 0.4 m to its side, shaped together."""
+    world = World((), num_drones=2, people=False)
+    shaper = SetpointShaper(2, CONFIG, DT_S)
+    swarm = state([[0.5, 1.0], [0.5, 1.4]])
+    shaper.reset(swarm.pos_m)
+    view = world.view(swarm)
+    follower = []
+    for k in range(1, steps + 1):
+        leader = np.array([[0.5 + 0.04 * k, 1.0]])
+        shaper.shape(slice(0, 1), leader, view, follow_target_velocity=True)
+        carrier = shaper.velocity_m_s[0] if carried else None
+        follower.append(shaper.shape(slice(1, 2), leader + [0.0, 0.4], view, carrier_velocity_m_s=carrier)[0])
+    return np.array(follower), leader[0] + [0.0, 0.4]
+
+
+def test_a_follower_carried_at_the_leaders_velocity_holds_its_slot():
+    points, slot = _fly_formation(carried=True)
+    assert np.linalg.norm(points[-1] - slot) < 0.01  # on its slot, not the braking distance behind it
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
+    behind, slot = _fly_formation(carried=False)
+    assert slot[0] - behind[-1, 0] > 0.08  # uncarried: about u^2 / (2 a) + the step's own travel behind
