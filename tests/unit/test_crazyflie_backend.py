@@ -523,10 +523,11 @@ def test_fly_options_are_checked_before_anything_flies(tmp_path, capsys, options
 
 
 def test_a_flight_sends_the_shaped_stream_as_full_state_setpoints(fake_swarm):
-    """Over cflib's own commander: every in-flight setpoint is a full-state one whose velocity and acceleration
-    are within the shaping limits, and whose positions step by at most v_max dt + a_max dt^2 / 2."""
+    """With the feed-forward on, over cflib's own commander: every in-flight setpoint is a full-state one whose
+    velocity and acceleration are within the shaping limits, and whose positions step by at most
+    v_max dt + a_max dt^2 / 2."""
     swarm = fake_swarm(_flight_start_xy(1))
-    shaped = ControllerConfig(shaping=ShapingConfig(enabled=True))
+    shaped = ControllerConfig(shaping=ShapingConfig(feed_forward=True))
     result = _fly_on(swarm, lambda: None, 0.0, max_time_s=2.0, controller=shaped)
     limits = shaped.shaping
     bound_m = limits.max_step_m(DT_S)
@@ -541,3 +542,16 @@ def test_a_flight_sends_the_shaped_stream_as_full_state_setpoints(fake_swarm):
         assert np.linalg.norm(acc, axis=1).max() <= limits.max_accel_m_s2 + 2e-3
         assert np.linalg.norm(vel, axis=1).max() > 0.1  # the feed-forward is carried, not zeros
         assert np.linalg.norm(np.diff(pos, axis=0), axis=1).max() <= bound_m + 2e-3
+
+
+def test_by_default_the_shaped_stream_goes_out_as_position_setpoints(fake_swarm):
+    """The shaped setpoints already lead each drone by its tracking lag (DroneModel): no feed-forward on top."""
+    swarm = fake_swarm(_flight_start_xy(1))
+    result = _fly_on(swarm, lambda: None, 0.0, max_time_s=2.0, controller=ControllerConfig())
+    bound_m = ControllerConfig().shaping.max_step_m(DT_S)
+    for i in range(2):
+        commands = swarm.commands(i)
+        assert not [c for c in commands if c.kind == "full_state"]
+        pos = np.array([c.values[:3] for c in commands if c.kind == "position"])
+        assert len(pos) >= len(result.log.t_s)
+        assert np.linalg.norm(np.diff(result.log.setpoints_m[:, i], axis=0), axis=1).max() <= bound_m + 1e-9

@@ -358,6 +358,11 @@ class LeaderCommand:
         self._setpoint_m = None
         self.reference_m = np.asarray(leader_xy_m, float)[:2].copy()
 
+    def feedforward_lead_s(self) -> float:
+        """How far ahead of the reference, in seconds of the velocity command, the last setpoint was put (the
+        tracking lag times the feed-forward's share; 0 without the feed-forward)."""
+        return (self.drone.tracking_lag_s if self.config.feedforward_lag else 0.0) * self.feedforward_share
+
     def apf_point(self) -> np.ndarray:
         """(2,) the point where the APF is evaluated: the reference."""
         return self.reference_m.copy()

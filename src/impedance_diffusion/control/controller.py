@@ -201,7 +201,7 @@ class SwarmController:
                 (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
-                (ShapeLeaderSetpoint(self.shaper), True),
+                (ShapeLeaderSetpoint(self.shaper, self.leader), True),
             )
             if wanted
         )
@@ -251,7 +251,7 @@ class SwarmController:
                 (follow.SafetyProjection(project), True),
                 (follow.Escape(self.escape, project), self.escape is not None),
                 (people.FollowerYield(limits, project, pcfg, drone), walkers),
-                (ShapeFollowerSetpoints(self.shaper), True),
+                (ShapeFollowerSetpoints(self.shaper, cfg.formation.min_separation_m), True),
             )
             if wanted
         )
@@ -326,7 +326,7 @@ class SwarmController:
         targets = followers.targets_m.copy()
         targets[:, :2] = followers.xy_m
         targets[:, 2] = self.altitude_m
-        shaped = self.config.shaping.enabled
+        shaped = self.config.shaping.enabled and self.config.shaping.feed_forward
         return ControlOutput(
             setpoints_m=np.vstack([leader_sp[None, :], targets]),
             velocity_cmd_m_s=self.leader.velocity_m_s.copy(),

@@ -1,30 +1,44 @@
 """Setpoint shaping: the last stage of every drone's chain turns its target into a setpoint a drone can fly.
 
-Each drone's shaped setpoint ``p`` moves with a velocity ``v`` and an acceleration ``a`` (the feed-forward
-sent with it) bounded by :class:`ShapingConfig`: ``|v| <= max_speed_m_s``, ``|a| <= max_accel_m_s2``. One step
-of period ``dt`` (per drone, horizontally; the altitude is the controller's constant):
+Each drone's shaped point ``p`` (where the drone is to be) moves with a velocity ``v`` and an acceleration
+``a`` bounded by :class:`ShapingConfig`: ``|v| <= max_speed_m_s``, ``|a| <= max_accel_m_s2``. One step of
+period ``dt`` (per drone, horizontally; the altitude is the controller's constant):
 
 1. the error ``e`` to the target and the distance left once this step's travel at the current velocity is
    counted, ``d = |e| - max((v - u) . e_hat, 0) dt / 2``;
 2. the wanted velocity ``u + e_hat * min(sqrt(h^2 + 2 a_max d) - h, d / dt)``, ``h = a_max dt / 2``: the
-   fastest from which the setpoint still stops at the target at ``max_accel_m_s2``, and no faster than
-   arriving in one step (it passes a target that stops by under a millimetre, and tracks one moving at
-   speed ``w`` about ``w^2 / (2 a_max)`` behind); capped at ``max_speed_m_s``.
-   ``u`` is the velocity the target is carried at (then ``v - u`` is braked, see
-   :meth:`SetpointShaper.shape`): for the leader the target's own velocity, for a follower the leader's
-   shaped velocity (its slot moves with the leader; zero while it yields to a person), so a follower on its
-   slot does not trail it by the braking distance;
+   fastest from which the point still stops at the target at ``max_accel_m_s2``, and no faster than arriving
+   in one step; capped at ``max_speed_m_s`` and at the speed that stops at ``a_max`` where the target would
+   stop were its carrier to brake at ``a_max`` too (a carrier that brakes is not overrun).
+   ``u`` is the velocity the target is carried at (``v - u`` is braked): for the leader its velocity
+   command, for a follower the leader's shaped velocity (its slot moves with the leader), zero for a
+   follower that yields to a person, takes a goal slot or escapes along a grid path; so no drone trails a
+   smoothly moving target by the braking distance;
 3. ``a``: the change to it in one step, capped at ``max_accel_m_s2``; ``v' = v + a dt`` (a convex combination of
    two velocities within the cap, so within it too) and ``p' = p + v dt + a dt^2 / 2``.
 
-So two consecutive setpoints of a drone differ by at most ``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2``
-(:meth:`ShapingConfig.max_step_m`). Shaping lags a target that jumps, and a lagging setpoint may cut into an
-obstacle's clearance band that the chain's projections kept the target out of; the clearance check that
-follows puts it back at least ``min(clearance_m, the target's own distance)`` from every obstacle surface
-(along the obstacle's normal), with the step capped at the same bound, and drops the velocity's component
-towards the obstacle (the acceleration sent as feed-forward stays capped). The state (previous setpoint, velocity) is
-per drone and reset with the controller, from the measured positions at rest. Disabled (the default,
-``ShapingConfig(enabled=False)``), the targets are sent as they are, without feed-forward.
+The setpoint sent is ``p + lead v``. For the leader ``lead`` is its command's lag feed-forward (the drone's
+``tracking_lag_s`` times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.
+feedforward_lead_s`) and its target the command's setpoint less that lead: the drone itself flies the shaped
+point, so a yield's stop brakes the drone at ``a_max``, not only its setpoint (a setpoint that brakes while the
+drone lags ``tracking_lag_s`` behind it carries the drone on towards the person). The acceleration is scaled
+down where ``|v + lead a|`` would pass ``max_speed_m_s``. The followers' targets lead already (their slots
+are around the leader's setpoint): their ``lead`` is 0. Every step is finally capped at
+``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.max_step_m`), so two consecutive
+setpoints of a drone never differ by more.
+
+Shaping lags a target that jumps, and a lagging setpoint may break what the chain's projections kept the
+target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
+least ``min(clearance_m, the target's own distance)`` from every obstacle surface (along the obstacle's
+normal), and a follower's setpoint at least ``FormationConfig.min_separation_m`` beyond the leader's along the
+line from the leader to the follower (the targets' own leader constraint); each with the step capped at the
+same bound, the velocity's component into the constraint dropped. The state is per drone and reset with the
+controller, from the measured positions at rest. Disabled, the targets are sent as they are.
+
+The setpoints go out as position setpoints: they already lead each drone by its tracking lag, and a velocity
+feed-forward on top counts the lag twice (a drone that tracks a full-state setpoint closely then flies
+``lead v`` ahead of where the controller expects it). ``ShapingConfig(feed_forward=True)`` sends the shaped
+velocity and acceleration too (cflib's full-state setpoints), for a drone model with no lag to make up.
 """
 
 from __future__ import annotations
@@ -33,10 +47,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from impedance_diffusion.control.apf import LeaderCommand
 from impedance_diffusion.control.followers.stages import FollowerStep
 from impedance_diffusion.control.leader.stages import LeaderStep
 from impedance_diffusion.control.view import StepView
-from impedance_diffusion.validation import check_fields, check_non_negative, check_positive
+from impedance_diffusion.validation import check_bool, check_fields, check_non_negative, check_positive
 
 
 @dataclass(frozen=True)
@@ -44,22 +59,23 @@ class ShapingConfig:
     """Limits of the shaped setpoints.
 
     Attributes:
-        enabled: shape the setpoints (False, the default: the chains' targets are sent as they are, without
-            feed-forward). Off by default for now: shaped, the paper campaign on A* plans keeps 100/100 with no
-            contact and every step within the bound (0.93 m -> 0.087 m), but yields and escapes are slowed to
-            the limits and two walking-people tests touch a person by about 1 mm (docs/benchmarks.md).
+        enabled: shape the setpoints (True, the default; False: the chains' targets are sent as they are).
+        feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
+            False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
         max_accel_m_s2: acceleration bound of a setpoint, m/s^2 (4.5, the leader's command limit).
         clearance_m: surface distance from every obstacle a shaped setpoint is kept at (when its target is at
             least that far), m (0.15, the followers' target clearance; 0 turns the check off).
     """
 
-    enabled: bool = False
+    enabled: bool = True
+    feed_forward: bool = False
     max_speed_m_s: float = 2.0
     max_accel_m_s2: float = 4.5
     clearance_m: float = 0.15
 
     def __post_init__(self) -> None:
+        check_fields(self, check_bool, ("enabled", "feed_forward"))
         check_fields(self, check_positive, ("max_speed_m_s", "max_accel_m_s2"))
         check_fields(self, check_non_negative, ("clearance_m",))
 
@@ -80,6 +96,8 @@ class SetpointShaper:
     def __init__(self, num_drones: int, config: ShapingConfig, dt_s: float) -> None:
         self.config, self.dt_s, self.num_drones = config, float(dt_s), int(num_drones)
         self.position_m = np.zeros((num_drones, 2))
+        self.reference_m = np.zeros((num_drones, 2))
+        self._before_m = np.zeros((num_drones, 2))  # the setpoints of the step before
         self.velocity_m_s = np.zeros((num_drones, 2))
         self.accel_m_s2 = np.zeros((num_drones, 2))
         self._prev_target_m = np.zeros((num_drones, 2))
@@ -90,6 +108,8 @@ class SetpointShaper:
         """Start at rest at the (N, 2+) measured positions."""
         xy = np.asarray(pos_m, float)[:, :2]
         self.position_m = xy.copy()
+        self.reference_m = xy.copy()
+        self._before_m = xy.copy()
         self._prev_target_m = xy.copy()
         self._target_velocity_m_s[:] = 0.0
         self.velocity_m_s[:] = 0.0
@@ -103,6 +123,7 @@ class SetpointShaper:
         view: StepView,
         follow_target_velocity: bool = False,
         carrier_velocity_m_s: np.ndarray | None = None,
+        lead_s: float = 0.0,
     ) -> np.ndarray:
         """(S, 2) shaped setpoints of ``drones`` for their (S, 2) targets (the targets when disabled).
 
@@ -113,6 +134,8 @@ class SetpointShaper:
         ``carrier_velocity_m_s``: (S, 2) or (2,) velocity the targets are carried at instead (the followers:
         the leader's shaped velocity, which changes by at most ``max_accel_m_s2 dt`` a step); the targets'
         own jumps on top of it are shaped as without it.
+        ``lead_s``: the setpoint returned leads the shaped point by ``lead_s`` times its velocity (the targets
+        are then where the drones are to be, see the module's docstring).
         """
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         cfg, dt = self.config, self.dt_s
@@ -121,7 +144,8 @@ class SetpointShaper:
             return target.copy()
         if not self._started:
             self.reset(view.pos_m)
-        p, v = self.position_m[drones], self.velocity_m_s[drones]
+        sp, p, v = self.position_m[drones], self.reference_m[drones], self.velocity_m_s[drones]
+        self._before_m[drones] = sp
         raw = _clip_norm((target - self._prev_target_m[drones]) / dt, cfg.max_speed_m_s)
         ff = self._target_velocity_m_s[drones] + _clip_norm(
             raw - self._target_velocity_m_s[drones], cfg.max_accel_m_s2 * dt
@@ -132,6 +156,7 @@ class SetpointShaper:
             ff[:] = 0.0
         self._target_velocity_m_s[drones] = ff
         self._prev_target_m[drones] = target
+        lead = float(lead_s)
         error = target - p - ff * dt  # where the target is from where this step, at its velocity, takes p
         dist = np.linalg.norm(error, axis=1, keepdims=True)
         unit = error / np.maximum(dist, 1e-12)
@@ -141,14 +166,45 @@ class SetpointShaper:
         h = cfg.max_accel_m_s2 * dt / 2.0
         closing = np.minimum(np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * left) - h, left / dt)
         wanted = _clip_norm(ff + unit * closing, cfg.max_speed_m_s)
+        # no faster than stops at where the target stops, should its carrier brake at a_max too
+        stop = target - p + ff * np.linalg.norm(ff, axis=1, keepdims=True) / (2.0 * cfg.max_accel_m_s2)
+        stop_dist = np.maximum(np.linalg.norm(stop, axis=1) - np.linalg.norm(v, axis=1) * dt / 2.0, 0.0)
+        wanted = _clip_norm_each(wanted, np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * stop_dist) - h)
         a = _clip_norm((wanted - v) / dt, cfg.max_accel_m_s2)
+        if lead > 0.0:
+            a = a * _lead_scale(v, lead * a, cfg.max_speed_m_s)
         new_p = p + v * dt + 0.5 * a * dt * dt
         new_v = v + a * dt
+        new_sp = sp + _clip_norm(new_p + lead * new_v - sp, cfg.max_step_m(dt))
         if cfg.clearance_m > 0.0 and view.centres_m.shape[0]:
-            new_p, new_v = self._keep_clear(p, new_p, new_v, target, view)
+            new_sp, new_v = self._keep_clear(sp, new_sp, new_v, target, view)
             a = _clip_norm((new_v - v) / dt, cfg.max_accel_m_s2)  # the feed-forward stays within the bound
-        self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_p, new_v, a
-        return new_p.copy()
+        new_p = new_sp - lead * new_v
+        self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_sp, new_v, a
+        self.reference_m[drones] = new_p
+        return new_sp.copy()
+
+    def keep_from_leader(self, drones: slice, min_separation_m: float, view: StepView) -> np.ndarray:
+        """(S, 2) the shaped setpoints of followers ``drones`` at least ``min_separation_m`` beyond the leader's
+        shaped setpoint along the line from the leader to each follower now (the targets' own leader
+        constraint, :func:`~impedance_diffusion.control.formation.enforce_separation`, which a lagging shaped
+        setpoint may break), the step from the last setpoint still within the bound; the velocity loses its
+        component towards the leader where pushed."""
+        sp = self.position_m[drones]
+        if not self.config.enabled or min_separation_m <= 0.0 or sp.shape[0] == 0:
+            return sp.copy()
+        away = view.pos_m[drones, :2] - view.pos_m[0, :2]
+        normal = away / np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-9)
+        short = np.maximum(min_separation_m - ((sp - self.position_m[0]) * normal).sum(axis=1), 0.0)
+        if not short.any():
+            return sp.copy()
+        prev = self._before_m[drones]
+        pushed = prev + _clip_norm(sp + short[:, None] * normal - prev, self.config.max_step_m(self.dt_s))
+        v = self.velocity_m_s[drones]
+        v -= np.minimum((v * normal).sum(axis=1), 0.0)[:, None] * normal * (short > 0)[:, None]
+        self.position_m[drones] = self.reference_m[drones] = pushed
+        self.velocity_m_s[drones] = v
+        return pushed.copy()
 
     def _keep_clear(
         self, p: np.ndarray, new_p: np.ndarray, new_v: np.ndarray, target: np.ndarray, view: StepView
@@ -170,29 +226,53 @@ class SetpointShaper:
         return p + step, v
 
 
+def _clip_norm_each(vectors: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """(S, 2) rows scaled down to their (S,) norm ``limits`` where longer."""
+    norm = np.linalg.norm(vectors, axis=1)
+    return vectors * np.minimum(1.0, limits / np.maximum(norm, 1e-12))[:, None]
+
+
+def _lead_scale(v: np.ndarray, lead_accel: np.ndarray, limit: float) -> np.ndarray:
+    """(S, 1) largest ``s`` in [0, 1] with ``|v + s lead_accel| <= limit`` (rows of ``v`` within it)."""
+    a2 = (lead_accel * lead_accel).sum(axis=1, keepdims=True)
+    b = (v * lead_accel).sum(axis=1, keepdims=True)
+    c = np.minimum((v * v).sum(axis=1, keepdims=True) - limit * limit, 0.0)
+    root = (-b + np.sqrt(b * b - a2 * c)) / np.maximum(a2, 1e-12)
+    return np.clip(np.where(a2 > 1e-12, root, 1.0), 0.0, 1.0)
+
+
 class ShapeLeaderSetpoint:
     """The leader's setpoint after shaping (the last stage of the leader's chain)."""
 
-    def __init__(self, shaper: SetpointShaper) -> None:
-        self.shaper = shaper
+    def __init__(self, shaper: SetpointShaper, leader: LeaderCommand) -> None:
+        self.shaper, self.leader = shaper, leader
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
-        shaped = self.shaper.shape(slice(0, 1), command.setpoint_xy_m, view, follow_target_velocity=True)
+        lead = self.leader.feedforward_lead_s()
+        shaped = self.shaper.shape(
+            slice(0, 1),
+            command.setpoint_xy_m - lead * self.leader.velocity_m_s,  # where the drone is to be
+            view,
+            carrier_velocity_m_s=self.leader.velocity_m_s,
+            lead_s=lead,
+        )
         return replace(command, setpoint_xy_m=shaped[0])
 
 
 class ShapeFollowerSetpoints:
     """The followers' setpoints after shaping (the last stage of the followers' chain)."""
 
-    def __init__(self, shaper: SetpointShaper) -> None:
-        self.shaper = shaper
+    def __init__(self, shaper: SetpointShaper, min_separation_m: float = 0.0) -> None:
+        self.shaper, self.min_separation_m = shaper, float(min_separation_m)
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         """The targets shaped, carried at the leader's shaped velocity (at rest while yielding)."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
-        carrier = np.where(command.yielding[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
-        shaped = self.shaper.shape(slice(1, None), command.xy_m, view, carrier_velocity_m_s=carrier)
+        still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
+        carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
+        self.shaper.shape(slice(1, None), command.xy_m, view, carrier_velocity_m_s=carrier)
+        shaped = self.shaper.keep_from_leader(slice(1, None), self.min_separation_m, view)
         return replace(command, xy_m=shaped)
 
 

@@ -55,6 +55,8 @@ class FollowerStep:
         wanted_xy_m: (F, 2) the targets before the safety projections.
         slot_offset_m: (F, 2) the targets' offset from the paper's slot, reported as the deflection.
         pair_deflection_m: (F, O) magnitude of each follower--obstacle push.
+        off_formation: (F,) bool, the target is not carried with the leader: a goal slot or an escape's
+            carrot (a yield is in ``yielding``); None: none is.
     """
 
     leader_setpoint_m: np.ndarray
@@ -70,6 +72,7 @@ class FollowerStep:
     wanted_xy_m: np.ndarray | None = None
     slot_offset_m: np.ndarray | None = None
     pair_deflection_m: np.ndarray | None = None
+    off_formation: np.ndarray | None = None
 
 
 class FormationLinks:
@@ -209,6 +212,7 @@ class GoalSlots:
             xy_m=slots,
             slot_offset_m=slots - (pos[0, :2][None, :] + sep * self.unit),
             pair_separation_m=np.minimum(self.min_separation_m, 0.8 * gap),
+            off_formation=np.ones(slots.shape[0], dtype=bool),
         )
 
 
@@ -290,4 +294,5 @@ class Escape:
         )
         if detour is None:
             return command
-        return replace(command, xy_m=self.project(detour, view, command))
+        off = self.escape.escaping if command.off_formation is None else command.off_formation | self.escape.escaping
+        return replace(command, xy_m=self.project(detour, view, command), off_formation=off.copy())
