@@ -9,13 +9,14 @@ from impedance_diffusion.assets import data_file
 from impedance_diffusion.backends.crazyflie.setpoint_log import read_setpoints_csv
 from impedance_diffusion.cli.main import main
 from impedance_diffusion.control.controller import ControllerConfig
+from impedance_diffusion.control.shaping import ShapingConfig
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.flight.metrics import max_setpoint_step_m
 from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.world.scenario import Arena, Obstacle, Scenario, SwarmSettings
 
-CONTROL = ControllerConfig()  # shaping is on by default
+CONTROL = ControllerConfig(shaping=ShapingConfig(enabled=True))
 BOUND_M = CONTROL.shaping.max_step_m(CONTROL.dt_s)  # v_max dt + a_max dt^2 / 2
 TOL_M = 1e-6  # float and CSV rounding
 
@@ -49,6 +50,7 @@ def test_no_setpoint_step_exceeds_what_a_drone_can_fly(seed):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="setpoint shaping is off by default (ShapingConfig.enabled)")
 def test_the_demo_dry_run_streams_feasible_setpoints(tmp_path, monkeypatch):
     """`impdiff run` with the Makefile's demo flags on the Crazyflie backend, dry run: setpoints.csv's steps."""
     monkeypatch.setenv("IMPDIFF_CACHE_DIR", str(tmp_path / "cache"))

@@ -527,7 +527,7 @@ def test_a_flight_sends_the_shaped_stream_as_full_state_setpoints(fake_swarm):
     velocity and acceleration are within the shaping limits, and whose positions step by at most
     v_max dt + a_max dt^2 / 2."""
     swarm = fake_swarm(_flight_start_xy(1))
-    shaped = ControllerConfig(shaping=ShapingConfig(feed_forward=True))
+    shaped = ControllerConfig(shaping=ShapingConfig(enabled=True, feed_forward=True))
     result = _fly_on(swarm, lambda: None, 0.0, max_time_s=2.0, controller=shaped)
     limits = shaped.shaping
     bound_m = limits.max_step_m(DT_S)
@@ -547,8 +547,9 @@ def test_a_flight_sends_the_shaped_stream_as_full_state_setpoints(fake_swarm):
 def test_by_default_the_shaped_stream_goes_out_as_position_setpoints(fake_swarm):
     """The shaped setpoints already lead each drone by its tracking lag (DroneModel): no feed-forward on top."""
     swarm = fake_swarm(_flight_start_xy(1))
-    result = _fly_on(swarm, lambda: None, 0.0, max_time_s=2.0, controller=ControllerConfig())
-    bound_m = ControllerConfig().shaping.max_step_m(DT_S)
+    shaped = ControllerConfig(shaping=ShapingConfig(enabled=True))
+    result = _fly_on(swarm, lambda: None, 0.0, max_time_s=2.0, controller=shaped)
+    bound_m = shaped.shaping.max_step_m(DT_S)
     for i in range(2):
         commands = swarm.commands(i)
         assert not [c for c in commands if c.kind == "full_state"]

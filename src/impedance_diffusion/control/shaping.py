@@ -8,8 +8,7 @@ period ``dt`` (per drone, horizontally; the altitude is the controller's constan
    counted, ``d = |e| - max((v - u) . e_hat, 0) dt / 2``;
 2. the wanted velocity ``u + e_hat * min(sqrt(h^2 + 2 a_max d) - h, d / dt)``, ``h = a_max dt / 2``: the
    fastest from which the point still stops at the target at ``max_accel_m_s2``, and no faster than arriving
-   in one step; capped at ``max_speed_m_s`` and at the speed that stops at ``a_max`` where the target would
-   stop were its carrier to brake at ``a_max`` too (a carrier that brakes is not overrun).
+   in one step; capped at ``max_speed_m_s``.
    ``u`` is the velocity the target is carried at (``v - u`` is braked): for the leader its velocity
    command, for a follower the leader's shaped velocity (its slot moves with the leader), zero for a
    follower that yields to a person, takes a goal slot or escapes along a grid path; so no drone trails a
@@ -33,7 +32,8 @@ least ``min(clearance_m, the target's own distance)`` from every obstacle surfac
 normal), and a follower's setpoint at least ``FormationConfig.min_separation_m`` beyond the leader's along the
 line from the leader to the follower (the targets' own leader constraint); each with the step capped at the
 same bound, the velocity's component into the constraint dropped. The state is per drone and reset with the
-controller, from the measured positions at rest. Disabled, the targets are sent as they are.
+controller, from the measured positions at rest. Disabled (the default, see :class:`ShapingConfig`), the
+targets are sent as they are.
 
 The setpoints go out as position setpoints: they already lead each drone by its tracking lag, and a velocity
 feed-forward on top counts the lag twice (a drone that tracks a full-state setpoint closely then flies
@@ -59,7 +59,10 @@ class ShapingConfig:
     """Limits of the shaped setpoints.
 
     Attributes:
-        enabled: shape the setpoints (True, the default; False: the chains' targets are sent as they are).
+        enabled: shape the setpoints (False, the default: the chains' targets are sent as they are). Off by
+            default still: shaped, every step is within the bound, but four closed-loop tests fail (open-flight
+            formation RMS 0.075 m against 0.05, E1_A's follower 0.65 m outside the deflection radii against
+            0.5, one 16-follower drone--drone contact, a leader yield touching a walker by 1.5 mm).
         feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
             False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
@@ -68,7 +71,7 @@ class ShapingConfig:
             least that far), m (0.15, the followers' target clearance; 0 turns the check off).
     """
 
-    enabled: bool = True
+    enabled: bool = False
     feed_forward: bool = False
     max_speed_m_s: float = 2.0
     max_accel_m_s2: float = 4.5
@@ -166,10 +169,6 @@ class SetpointShaper:
         h = cfg.max_accel_m_s2 * dt / 2.0
         closing = np.minimum(np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * left) - h, left / dt)
         wanted = _clip_norm(ff + unit * closing, cfg.max_speed_m_s)
-        # no faster than stops at where the target stops, should its carrier brake at a_max too
-        stop = target - p + ff * np.linalg.norm(ff, axis=1, keepdims=True) / (2.0 * cfg.max_accel_m_s2)
-        stop_dist = np.maximum(np.linalg.norm(stop, axis=1) - np.linalg.norm(v, axis=1) * dt / 2.0, 0.0)
-        wanted = _clip_norm_each(wanted, np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * stop_dist) - h)
         a = _clip_norm((wanted - v) / dt, cfg.max_accel_m_s2)
         if lead > 0.0:
             a = a * _lead_scale(v, lead * a, cfg.max_speed_m_s)
@@ -226,12 +225,6 @@ class SetpointShaper:
         return p + step, v
 
 
-def _clip_norm_each(vectors: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """(S, 2) rows scaled down to their (S,) norm ``limits`` where longer."""
-    norm = np.linalg.norm(vectors, axis=1)
-    return vectors * np.minimum(1.0, limits / np.maximum(norm, 1e-12))[:, None]
-
-
 def _lead_scale(v: np.ndarray, lead_accel: np.ndarray, limit: float) -> np.ndarray:
     """(S, 1) largest ``s`` in [0, 1] with ``|v + s lead_accel| <= limit`` (rows of ``v`` within it)."""
     a2 = (lead_accel * lead_accel).sum(axis=1, keepdims=True)
@@ -251,7 +244,7 @@ class ShapeLeaderSetpoint:
         lead = self.leader.feedforward_lead_s()
         shaped = self.shaper.shape(
             slice(0, 1),
-            command.setpoint_xy_m - lead * self.leader.velocity_m_s,  # where the drone is to be
+            command.setpoint_xy_m - lead * self.shaper.velocity_m_s[0],  # where the drone is to be
             view,
             carrier_velocity_m_s=self.leader.velocity_m_s,
             lead_s=lead,

@@ -22,24 +22,24 @@ targets = st.lists(
 )  # anywhere in the arena, each step a jump of up to 4 m
 
 
-def _fly(world: World, sequence, start=(0.5, 0.5), follow_target_velocity=False):
+def _fly(world: World, sequence, start=(0.5, 0.5), follow_target_velocity=False, lead_s=0.0):
     shaper = SetpointShaper(1, CONFIG, DT_S)
     swarm = state([list(start)])
     shaper.reset(swarm.pos_m)
     view = world.view(swarm)
     out, vel, acc = [np.array(start)], [], []
     for target in sequence:
-        out.append(shaper.shape(slice(0, 1), np.array([target]), view, follow_target_velocity)[0])
+        out.append(shaper.shape(slice(0, 1), np.array([target]), view, follow_target_velocity, lead_s=lead_s)[0])
         vel.append(shaper.velocity_m_s[0].copy())
         acc.append(shaper.accel_m_s2[0].copy())
     return np.array(out), np.array(vel), np.array(acc)
 
 
 @settings(max_examples=60, deadline=None)
-@given(sequence=targets, lead=st.booleans())
-def test_no_step_exceeds_what_the_drone_can_fly(sequence, lead):
+@given(sequence=targets, lead=st.booleans(), lead_s=st.sampled_from([0.0, 0.2, 0.45]))
+def test_no_step_exceeds_what_the_drone_can_fly(sequence, lead, lead_s):
     world = World((pole(1.75, 1.75),), num_drones=1, people=False)
-    points, vel, acc = _fly(world, sequence, follow_target_velocity=lead)
+    points, vel, acc = _fly(world, sequence, follow_target_velocity=lead, lead_s=lead_s)
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     assert steps.max() <= BOUND_M + TOL
     assert np.linalg.norm(vel, axis=1).max() <= CONFIG.max_speed_m_s + TOL
@@ -108,3 +108,22 @@ def test_a_follower_carried_at_the_leaders_velocity_holds_its_slot():
     assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
     behind, slot = _fly_formation(carried=False)
     assert slot[0] - behind[-1, 0] > 0.08  # uncarried: about u^2 / (2 a) + the step's own travel behind
+
+
+def test_a_follower_setpoint_is_kept_beyond_the_leaders_within_the_step_bound():
+    """A follower whose target lies on the leader: its shaped setpoint stays 0.3 m beyond the leader's (along
+    the line from the leader to the follower), each step within the bound."""
+    world = World((), num_drones=2, people=False)
+    shaper = SetpointShaper(2, CONFIG, DT_S)
+    swarm = state([[1.0, 1.0], [1.0, 1.5]])
+    shaper.reset(swarm.pos_m)
+    view = world.view(swarm)
+    points = [swarm.pos_m[1, :2].copy()]
+    for _ in range(48):
+        shaper.shape(slice(0, 1), np.array([[1.0, 1.0]]), view, follow_target_velocity=True)
+        shaper.shape(slice(1, 2), np.array([[1.0, 1.0]]), view)
+        points.append(shaper.keep_from_leader(slice(1, 2), 0.3, view)[0])
+    points = np.array(points)
+    assert (points[:, 1] - 1.0).min() >= 0.3 - BOUND_M  # at most one step into it, then held beyond
+    assert points[-1, 1] == pytest.approx(1.3, abs=1e-6)
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
