@@ -18,7 +18,9 @@ period ``dt`` (per drone, horizontally; the altitude is the controller's constan
 
 The setpoint sent is ``p + lead v``. For the leader ``lead`` is its command's lag feed-forward (the drone's
 ``tracking_lag_s`` times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.
-feedforward_lead_s`) and its target the command's setpoint less that lead: the drone itself flies the shaped
+feedforward_lead_s`) and its target the command's setpoint less ``lead v`` (``v`` the shaped velocity: the
+command's setpoint is clamped to a lead ahead of the drone, so less ``lead`` times the velocity command it
+would sit on the drone and hold it back): the drone itself flies the shaped
 point, so a yield's stop brakes the drone at ``a_max``, not only its setpoint (a setpoint that brakes while the
 drone lags ``tracking_lag_s`` behind it carries the drone on towards the person). The acceleration is scaled
 down where ``|v + lead a|`` would pass ``max_speed_m_s``. The followers' targets lead already (their slots
@@ -94,12 +96,13 @@ def _clip_norm(vectors: np.ndarray, limit: float) -> np.ndarray:
 
 
 class SetpointShaper:
-    """Per-drone shaped setpoints, velocities and accelerations (N drones, leader first; horizontal)."""
+    """Per-drone shaped setpoints (``position_m``), shaped points (``point_m``: where each drone is to be, the
+    setpoint less its lead), their velocities and accelerations (N drones, leader first; horizontal)."""
 
     def __init__(self, num_drones: int, config: ShapingConfig, dt_s: float) -> None:
         self.config, self.dt_s, self.num_drones = config, float(dt_s), int(num_drones)
         self.position_m = np.zeros((num_drones, 2))
-        self.reference_m = np.zeros((num_drones, 2))
+        self.point_m = np.zeros((num_drones, 2))
         self._before_m = np.zeros((num_drones, 2))  # the setpoints of the step before
         self.velocity_m_s = np.zeros((num_drones, 2))
         self.accel_m_s2 = np.zeros((num_drones, 2))
@@ -111,7 +114,7 @@ class SetpointShaper:
         """Start at rest at the (N, 2+) measured positions."""
         xy = np.asarray(pos_m, float)[:, :2]
         self.position_m = xy.copy()
-        self.reference_m = xy.copy()
+        self.point_m = xy.copy()
         self._before_m = xy.copy()
         self._prev_target_m = xy.copy()
         self._target_velocity_m_s[:] = 0.0
@@ -132,11 +135,11 @@ class SetpointShaper:
 
         ``follow_target_velocity``: add the targets' own velocity (finite difference, its change capped at
         ``max_accel_m_s2 dt`` a step) to the wanted velocity and brake relative to it: no lag behind a smooth
-        target, an overshoot of ``u^2 / (2 a_max)`` where it stops at once (for the leader, whose command is
-        acceleration-limited already; a chattering target would be amplified).
-        ``carrier_velocity_m_s``: (S, 2) or (2,) velocity the targets are carried at instead (the followers:
-        the leader's shaped velocity, which changes by at most ``max_accel_m_s2 dt`` a step); the targets'
-        own jumps on top of it are shaped as without it.
+        target, an overshoot of ``u^2 / (2 a_max)`` where it stops at once (a chattering target would be
+        amplified).
+        ``carrier_velocity_m_s``: (S, 2) or (2,) velocity the targets are carried at instead (the leader: its
+        velocity command; the followers: the leader's shaped velocity); the targets' own jumps on top of it
+        are shaped as without it.
         ``lead_s``: the setpoint returned leads the shaped point by ``lead_s`` times its velocity (the targets
         are then where the drones are to be, see the module's docstring).
         """
@@ -147,7 +150,7 @@ class SetpointShaper:
             return target.copy()
         if not self._started:
             self.reset(view.pos_m)
-        sp, p, v = self.position_m[drones], self.reference_m[drones], self.velocity_m_s[drones]
+        sp, p, v = self.position_m[drones], self.point_m[drones], self.velocity_m_s[drones]
         self._before_m[drones] = sp
         raw = _clip_norm((target - self._prev_target_m[drones]) / dt, cfg.max_speed_m_s)
         ff = self._target_velocity_m_s[drones] + _clip_norm(
@@ -180,7 +183,7 @@ class SetpointShaper:
             a = _clip_norm((new_v - v) / dt, cfg.max_accel_m_s2)  # the feed-forward stays within the bound
         new_p = new_sp - lead * new_v
         self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_sp, new_v, a
-        self.reference_m[drones] = new_p
+        self.point_m[drones] = new_p
         return new_sp.copy()
 
     def keep_from_leader(self, drones: slice, min_separation_m: float, view: StepView) -> np.ndarray:
@@ -201,7 +204,7 @@ class SetpointShaper:
         pushed = prev + _clip_norm(sp + short[:, None] * normal - prev, self.config.max_step_m(self.dt_s))
         v = self.velocity_m_s[drones]
         v -= np.minimum((v * normal).sum(axis=1), 0.0)[:, None] * normal * (short > 0)[:, None]
-        self.position_m[drones] = self.reference_m[drones] = pushed
+        self.position_m[drones] = self.point_m[drones] = pushed
         self.velocity_m_s[drones] = v
         return pushed.copy()
 
@@ -259,7 +262,8 @@ class ShapeFollowerSetpoints:
         self.shaper, self.min_separation_m = shaper, float(min_separation_m)
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
-        """The targets shaped, carried at the leader's shaped velocity (at rest while yielding)."""
+        """The targets shaped, carried at the leader's shaped velocity (at rest while yielding, on a goal slot or
+        escaping), then kept beyond the leader's setpoint."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
         still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
