@@ -109,7 +109,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--checkpoint-every-steps", type=int, default=DetectorTrainConfig.checkpoint_every_steps
     )
+    parser.add_argument(
+        "--class-loss-weight",
+        action="append",
+        default=[],
+        metavar="CLASS=WEIGHT",
+        help="scale one class's heatmap loss (repeatable), e.g. human=2",
+    )
     args = parser.parse_args(argv)
+    try:
+        class_loss_weights = tuple(
+            (name, float(weight)) for name, weight in (item.split("=", 1) for item in args.class_loss_weight)
+        )
+    except ValueError:
+        parser.error(f"--class-loss-weight: expected CLASS=WEIGHT, got {args.class_loss_weight}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -127,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         init_from=args.init_from,
         eval_every_steps=args.eval_every_steps,
         checkpoint_every_steps=args.checkpoint_every_steps,
+        class_loss_weights=class_loss_weights,
     )
     model_config = DetectorConfig(class_names=PHOTOREAL_CLASSES) if args.photoreal_dir else None
     command = "python scripts/train_detector.py " + " ".join(argv if argv is not None else sys.argv[1:])

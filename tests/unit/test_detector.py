@@ -36,7 +36,12 @@ from impedance_diffusion.perception.detector_model import (
     ObstacleDetector,
     decode_detections,
 )
-from impedance_diffusion.perception.detector_train import DetectorTrainConfig, _dihedral, train_detector
+from impedance_diffusion.perception.detector_train import (
+    DetectorTrainConfig,
+    _dihedral,
+    focal_loss,
+    train_detector,
+)
 from impedance_diffusion.perception.embedded import EmbeddedReader, describe_counts, to_rgb_uint8
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import render_topview
@@ -323,3 +328,25 @@ def test_held_out_evaluation_and_threshold_sweep(reader):
     assert counts[0] >= counts[1] >= counts[2]
     assert sweep[0.1].num_objects == at_default.num_objects > 12
     assert at_default.f1 > 0.9 and at_default.mean_position_error_m < 0.05
+
+
+def test_class_loss_weight_scales_only_its_channel():
+    torch.manual_seed(0)
+    logits = torch.randn(2, 3, 8, 8)
+    target = torch.zeros(2, 3, 8, 8)
+    target[0, 1, 2, 3] = target[1, 2, 5, 5] = 1.0
+    plain = focal_loss(logits, target)
+    per_channel = [focal_loss(logits[:, c : c + 1], target[:, c : c + 1]) for c in range(3)]
+    # the loss is normalised by all centres, so the channels' terms add up with weights 1, 1, 3
+    centres = float((target >= 1).sum())
+    terms = [float(t) * max(float((target[:, c] >= 1).sum()), 1) / centres for c, t in enumerate(per_channel)]
+    weighted = focal_loss(logits, target, class_weights=torch.tensor([1.0, 1.0, 3.0]))
+    assert float(plain) == pytest.approx(sum(terms), rel=1e-5)
+    assert float(weighted) == pytest.approx(terms[0] + terms[1] + 3 * terms[2], rel=1e-5)
+
+
+def test_class_loss_weights_are_validated():
+    with pytest.raises(ConfigError, match="class_loss_weights"):
+        DetectorTrainConfig(class_loss_weights=(("human", 0.0),))
+    with pytest.raises(ConfigError, match="class_loss_weights"):
+        train_detector("unused", DetectorTrainConfig(class_loss_weights=(("robot", 2.0),), steps=1))

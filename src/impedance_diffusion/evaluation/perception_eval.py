@@ -14,7 +14,8 @@ Metrics, over all images and per class:
 - ``footprint_coverage``: the share of each true footprint inside some perceived footprint (mean, min,
   ``covered_90``: the share of obstacles >= 90 % covered, ``uncovered``: obstacles < 50 % covered);
 - ``false_floor_share``: the share of the free floor (seen floor outside every true footprint and outside
-  ``not_floor_px``) that perceived footprints cover.
+  ``not_floor_px``) that perceived footprints cover; ``bare_floor_obstacles``: perceived obstacles that match
+  none and touch no true footprint.
 
 Without a camera an image is taken as an orthographic top view whose longer side spans ``NOMINAL_VIEW_M``.
 """
@@ -190,7 +191,8 @@ def score_image(
     grid: FloorGrid,
     unit_m: float = 1.0,
 ) -> dict[str, Any]:
-    """Counts of one image: per class tallies (``"all"`` too) and the free-floor cells covered.
+    """Counts of one image: per class tallies (``"all"`` too), the free-floor cells covered and the false
+    obstacles on bare floor (unmatched perceived obstacles touching no true footprint).
 
     Args:
         truth, perceived: the obstacles on ``grid``.
@@ -224,7 +226,14 @@ def score_image(
     for t in truth:
         occupied |= t.cells
     free = floor & ~occupied
-    return {"tallies": tallies, "free_cells": int(free.sum()), "false_cells": int((free & union).sum())}
+    matched = {j for _, j, _ in matches}
+    bare = sum(1 for j, p in enumerate(perceived) if j not in matched and not (p.cells & occupied).any())
+    return {
+        "tallies": tallies,
+        "free_cells": int(free.sum()),
+        "false_cells": int((free & union).sum()),
+        "bare_floor_obstacles": bare,
+    }
 
 
 def _merge(into: dict[str, _Tally], other: dict[str, _Tally]) -> None:
@@ -283,9 +292,7 @@ def evaluate_perception(
     folder = Path(images_dir)
     if not folder.is_dir():
         raise InputError(f"--images {folder}: not a folder")
-    total = {name: _Tally() for name in ("all", *CLASSES)}
-    free_cells = false_cells = 0
-    images, units = [], set()
+    all_counts, images, units = [], [], set()
     for annotation in annotations:
         path = folder / annotation.file
         if not path.is_file():
@@ -303,9 +310,7 @@ def evaluate_perception(
         found = list(perceive(image, camera, arena, annotation))
         perceived = found if all(isinstance(o, FloorObject) for o in found) else obstacle_objects(found, grid)
         counts = score_image(truth, perceived, floor, grid, scale)
-        _merge(total, counts["tallies"])
-        free_cells += counts["free_cells"]
-        false_cells += counts["false_cells"]
+        all_counts.append(counts)
         summary = counts["tallies"]["all"].metrics()
         summary["false_floor_share"] = _share(counts["false_cells"], counts["free_cells"])
         images.append({"file": annotation.file, "arena_m": [arena.width_m, arena.height_m], **summary})
@@ -318,9 +323,28 @@ def evaluate_perception(
         )
     if len(units) > 1:
         raise ConfigError("some images have a camera and some not: centre errors would mix metres and pixels")
-    overall = total["all"].metrics() | {"false_floor_share": _share(false_cells, free_cells)}
+    return {"centre_error_unit": units.pop(), **summarise_counts(all_counts), "images": images}
+
+
+def summarise_counts(per_image: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Overall and per-class metrics of several images' :func:`score_image` counts.
+
+    Returns:
+        ``{"overall": metrics with false_floor_share, "per_class": {class: metrics}}`` (classes seen only).
+    """
+    total = {name: _Tally() for name in ("all", *CLASSES)}
+    free_cells = false_cells = bare = 0
+    for counts in per_image:
+        _merge(total, counts["tallies"])
+        free_cells += counts["free_cells"]
+        false_cells += counts["false_cells"]
+        bare += counts["bare_floor_obstacles"]
+    overall = total["all"].metrics() | {
+        "false_floor_share": _share(false_cells, free_cells),
+        "bare_floor_obstacles": bare,
+    }
     per_class = {k: total[k].metrics() for k in CLASSES if total[k].n_true or total[k].n_perceived}
-    return {"centre_error_unit": units.pop(), "overall": overall, "per_class": per_class, "images": images}
+    return {"overall": overall, "per_class": per_class}
 
 
 def _share(part: int, whole: int) -> float | None:

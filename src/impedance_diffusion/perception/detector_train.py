@@ -124,6 +124,8 @@ class DetectorTrainConfig(DictConfigMixin):
             (``photoreal_eval.csv``).
         photoreal_eval_images: frames of that split evaluated.
         init_from: checkpoint folder whose tensors (same name and shape) initialise the network.
+        class_loss_weights: ``(class name, weight)`` pairs scaling that class's heatmap loss (e.g. ``human``
+            to trade a few false people for fewer missed ones); classes not named weigh 1.
     """
 
     steps: int = 2200
@@ -153,9 +155,15 @@ class DetectorTrainConfig(DictConfigMixin):
     photoreal_eval_dir: str | None = None
     photoreal_eval_images: int = 200
     init_from: str | None = None
+    class_loss_weights: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         src = "DetectorTrainConfig"
+        weights = tuple((str(n), float(w)) for n, w in self.class_loss_weights)
+        for name, weight in weights:
+            if not (math.isfinite(weight) and 0.0 < weight <= 100.0):
+                raise field_error(src, "class_loss_weights", (name, weight), "a weight must be in (0, 100]")
+        set_checked(self, "class_loss_weights", weights)
         check_range(src, "photoreal_fraction", self.photoreal_fraction, 0.0, 1.0)
         if self.photoreal_fraction > 0 and not self.photoreal_dir:
             raise field_error(src, "photoreal_dir", self.photoreal_dir, "needed when photoreal_fraction > 0")
@@ -204,15 +212,27 @@ class DetectorTrainResult:
 
 
 def focal_loss(
-    logits: torch.Tensor, target: torch.Tensor, alpha: float = 2.0, beta: float = 4.0
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    alpha: float = 2.0,
+    beta: float = 4.0,
+    class_weights: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """CenterNet's penalty-reduced focal loss, summed and divided by the number of centres (cells == 1)."""
+    """CenterNet's penalty-reduced focal loss, summed and divided by the number of centres (cells == 1).
+
+    Args:
+        logits, target: (B, C, H, W) heatmap logits and targets.
+        class_weights: (C,) weight of each class channel's terms (None: all 1).
+    """
     pos = target >= 1.0
     log_p, log_not_p = nnf.logsigmoid(logits), nnf.logsigmoid(-logits)
     p = torch.sigmoid(logits)
-    pos_loss = -(log_p * (1 - p) ** alpha)[pos].sum()
-    neg_loss = -(log_not_p * p**alpha * (1 - target) ** beta)[~pos].sum()
-    return (pos_loss + neg_loss) / pos.sum().clamp(min=1)
+    pos_terms = -log_p * (1 - p) ** alpha
+    neg_terms = -log_not_p * p**alpha * (1 - target) ** beta
+    if class_weights is not None:
+        w = class_weights.to(logits.dtype).view(1, -1, 1, 1)
+        pos_terms, neg_terms = pos_terms * w, neg_terms * w
+    return (pos_terms[pos].sum() + neg_terms[~pos].sum()) / pos.sum().clamp(min=1)
 
 
 def offset_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -265,6 +285,21 @@ def training_batch(
         config.sigma_scale,
         config.min_sigma_cells,
     )
+
+
+def _class_weight_tensor(config: DetectorTrainConfig, model_config: DetectorConfig) -> torch.Tensor | None:
+    """(C,) heatmap loss weight per class of the model, or None when no class is weighted."""
+    if not config.class_loss_weights:
+        return None
+    names = tuple(model_config.class_names)
+    weights = torch.ones(len(names))
+    for name, weight in config.class_loss_weights:
+        if name not in names:
+            raise field_error(
+                "DetectorTrainConfig", "class_loss_weights", name, f"must name one of {list(names)}"
+            )
+        weights[names.index(name)] = weight
+    return weights
 
 
 _PHOTOREAL_CACHE: dict[tuple[str, int, int | None], list] = {}
@@ -409,6 +444,7 @@ def train_detector(
             model_config.class_names,
             f"must be {list(PHOTOREAL_CLASSES)} to train on photoreal frames",
         )
+    class_weights = _class_weight_tensor(config, model_config)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "last"
@@ -456,7 +492,7 @@ def train_detector(
         for group in optimizer.param_groups:
             group["lr"] = _lr_at(config, step)
         heat_logits, offsets = model(batch["images"])
-        heat_loss = focal_loss(heat_logits, batch["heat"])
+        heat_loss = focal_loss(heat_logits, batch["heat"], class_weights=class_weights)
         off_loss = offset_loss(offsets, batch["offset"], batch["offset_mask"])
         loss = heat_loss + config.offset_weight * off_loss
         optimizer.zero_grad(set_to_none=True)
