@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     reader = EmbeddedReader.from_pretrained(args.detector) if args.detector else EmbeddedReader.from_pretrained()
     retriever, config = Retriever(), MissionConfig()
-    counts, times = [], []
+    counts, times, frames = [], [], []
     for k, record in enumerate(iter_split(args.split)):
         if k >= args.frames:
             break
@@ -66,14 +66,24 @@ def main(argv: list[str] | None = None) -> int:
         world = perceive_image_world(record.image, record.camera, arena, config, reader, retriever)
         times.append(time.perf_counter() - start)
         counts.append(score_image(truth, obstacle_objects(world.obstacles, grid), floor, grid))
+        frames.append(
+            {
+                "image": record.record["image"],
+                "true": len(truth),
+                "perceived": len(world.obstacles),
+                "bare_floor_obstacles": counts[-1]["bare_floor_obstacles"],
+                "false_floor_share": round(counts[-1]["false_cells"] / max(counts[-1]["free_cells"], 1), 4),
+            }
+        )
     result = {
         "split": str(args.split),
         "frames": len(counts),
         "detector": args.detector or "shipped",
         "seconds_per_frame": round(sum(times) / max(len(times), 1), 3),
         **summarise_counts(counts),
+        "per_frame": frames,
     }
-    text = json.dumps(result, indent=2)
+    text = json.dumps({k: v for k, v in result.items() if k != "per_frame"}, indent=2)
     if args.out:
         write_json_atomic(args.out, result)
     print(text)  # noqa: T201 - the script's report

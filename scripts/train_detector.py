@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=DetectorTrainConfig.steps)
     parser.add_argument("--batch-size", type=int, default=DetectorTrainConfig.batch_size)
     parser.add_argument("--seed", type=int, default=DetectorTrainConfig.seed)
+    parser.add_argument("--learning-rate", type=float, default=DetectorTrainConfig.learning_rate)
     parser.add_argument(
         "--max-wall-s", type=float, default=None, help="stop (resumable) after this many seconds"
     )
@@ -129,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     config = DetectorTrainConfig(
         steps=args.steps,
         batch_size=args.batch_size,
+        learning_rate=args.learning_rate,
         seed=args.seed,
         max_wall_s=args.max_wall_s,
         stop_f1=None if args.no_early_stop else DetectorTrainConfig.stop_f1,
