@@ -1,8 +1,8 @@
 """Perception scored on held-out photoreal frames (``impdiff data generate --kind photoreal``).
 
-Each frame is perceived through the function ``impdiff run`` uses (:func:`perceive_image_world`: the reader on the
-rectified top view, the footprint step on the camera's own image, retrieval), with the frame's own camera and
-arena, and scored like ``impdiff eval perception`` (:mod:`impedance_diffusion.evaluation.perception_eval`): the
+Each frame is perceived by :func:`perceive_world` (what ``impdiff run`` perceives before it plans: the reader on
+the rectified top view, the footprint step on the camera's own image, retrieval), with the frame's own camera
+and arena, and scored like ``impdiff eval perception`` (:mod:`impedance_diffusion.evaluation.perception_eval`): the
 true obstacles are the frame's scenario (the five classes and ``unknown`` clutter), their footprints exact on the
 floor grid; the free floor is every seen cell outside them (floor distractors such as tape, cables and papers
 are free floor).
@@ -31,8 +31,8 @@ from impedance_diffusion.evaluation.perception_eval import (
     summarise_counts,
 )
 from impedance_diffusion.perception.embedded import EmbeddedReader
-from impedance_diffusion.pipeline import MissionConfig, perceive_image_world
 from impedance_diffusion.retrieval.retriever import Retriever
+from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
 from impedance_diffusion.world.cameras import inside_image
 from impedance_diffusion.world.scenario import Arena
 
@@ -45,13 +45,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--detector", default=None, help="detector checkpoint folder (default: the shipped)")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a PerceptionConfig field (number) for this run, e.g. base_height_fraction=0",
+    )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     logging.getLogger("impedance_diffusion.pipeline").setLevel(logging.WARNING)
     torch.set_num_threads(args.threads)
     reader = EmbeddedReader.from_pretrained(args.detector) if args.detector else EmbeddedReader.from_pretrained()
-    retriever, config = Retriever(), MissionConfig()
+    overrides = {name: float(value) for name, value in (item.split("=", 1) for item in args.set)}
+    retriever, config = Retriever(), PerceptionConfig(**overrides)
     counts, times, frames = [], [], []
     for k, record in enumerate(iter_split(args.split)):
         if k >= args.frames:
@@ -63,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
         floor = inside_image(cells_px, record.camera.width_px, record.camera.height_px)
         truth = obstacle_objects(scenario.obstacles, grid)
         start = time.perf_counter()
-        world = perceive_image_world(record.image, record.camera, arena, config, reader, retriever)
+        world = perceive_world(record.image, record.camera, reader, retriever, arena, config)
         times.append(time.perf_counter() - start)
         counts.append(score_image(truth, obstacle_objects(world.obstacles, grid), floor, grid))
         frames.append(
@@ -79,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         "split": str(args.split),
         "frames": len(counts),
         "detector": args.detector or "shipped",
+        "perception_overrides": overrides,
         "seconds_per_frame": round(sum(times) / max(len(times), 1), 3),
         **summarise_counts(counts),
         "per_frame": frames,

@@ -46,6 +46,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.semantics.change_mask import ChangeMaskConfig, change_mask
+from impedance_diffusion.world.cameras import PinholeCeilingCamera
 from impedance_diffusion.world.scenario import Arena
 
 #: The floor colour models of :class:`SegmentationConfig`.
@@ -222,22 +223,30 @@ def _block_mean(array: np.ndarray, factor: int) -> np.ndarray:
     return a.reshape(shape).mean(axis=(1, 3))
 
 
-def _upsample(small: np.ndarray, factor: int, h: int, w: int) -> np.ndarray:
-    """Bilinear upsampling of a :func:`_block_mean` grid back to (h, w, ...) pixels."""
-    if factor == 1:
-        return small[:h, :w]
-    rows = (np.arange(h) + 0.5) / factor - 0.5
-    cols = (np.arange(w) + 0.5) / factor - 0.5
-    r, c = np.meshgrid(rows, cols, indexing="ij")
-    planes = small.reshape(small.shape[0], small.shape[1], -1)
-    out = np.stack(
-        [
-            ndimage.map_coordinates(planes[..., k], [r, c], order=1, mode="nearest")
-            for k in range(planes.shape[2])
-        ],
-        axis=-1,
-    )
-    return out.reshape(h, w, *small.shape[2:])
+def _nearest_matching_cell(
+    image: np.ndarray, floor: np.ndarray, spread: np.ndarray, factor: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, the floor colour (and spread) of the grid cell among its own and its 8 neighbours whose
+    colour is nearest the pixel's: a step between two floor materials stays sharp at pixel resolution."""
+    h, w = image.shape[:2]
+    rows = np.minimum(np.arange(h) // factor, floor.shape[0] - 1)
+    cols = np.minimum(np.arange(w) // factor, floor.shape[1] - 1)
+    pixel = image.astype(np.float32)
+    best_rgb = np.empty((h, w, 3), np.float32)
+    best_spread = np.empty((h, w), np.float32)
+    best_gap = np.full((h, w), np.inf, np.float32)
+    floor32, spread32 = floor.astype(np.float32), spread.astype(np.float32)
+    for dr in (-1, 0, 1):
+        r = np.clip(rows + dr, 0, floor.shape[0] - 1)
+        for dc in (-1, 0, 1):
+            c = np.clip(cols + dc, 0, floor.shape[1] - 1)
+            candidate = floor32[r[:, None], c[None, :]]
+            gap = np.abs(pixel - candidate).sum(axis=-1)
+            better = gap < best_gap
+            best_gap[better] = gap[better]
+            best_rgb[better] = candidate[better]
+            best_spread[better] = spread32[r[:, None], c[None, :]][better]
+    return best_rgb.astype(float), best_spread.astype(float)
 
 
 def local_floor_model(
@@ -254,7 +263,9 @@ def local_floor_model(
 
     Returns:
         ``(floor_rgb (H, W, 3) float, spread (H, W) float)``: the running median colour and the running median
-        of the pixels' relative brightness deviation from it.
+        of the pixels' relative brightness deviation from it, computed on a grid of about
+        ``_WINDOW_CELLS`` cells per window; each pixel takes the value of the cell, among its own and the 8
+        around it, whose colour is nearest its own (so a floor step stays sharp).
     """
     h, w = inside.shape
     window_px = max(window_m / max(pixel_m, 1e-9), 3.0)
@@ -266,9 +277,14 @@ def local_floor_model(
         small = small[idx[0], idx[1]]
     size = max(3, int(round(window_px / factor)) | 1)
     floor = np.stack([ndimage.median_filter(small[..., c], size=size, mode="nearest") for c in range(3)], -1)
-    deviation = np.abs(small.mean(axis=-1) / np.maximum(floor.mean(axis=-1), 1.0) - 1.0)
+    rows = np.minimum(np.arange(h) // factor, floor.shape[0] - 1)
+    cols = np.minimum(np.arange(w) // factor, floor.shape[1] - 1)
+    floor_lum = floor.mean(axis=-1)[rows[:, None], cols[None, :]]
+    deviation = np.abs(image.mean(axis=-1) / np.maximum(floor_lum, 1.0) - 1.0)  # per pixel: the texture
+    deviation = _block_mean(np.where(inside, deviation, np.nan), factor)
+    deviation = np.where(np.isfinite(deviation), deviation, np.nanmedian(deviation) if small_in.any() else 0.0)
     spread = ndimage.median_filter(deviation, size=size, mode="nearest")
-    return _upsample(floor, factor, h, w), _upsample(spread, factor, h, w)
+    return _nearest_matching_cell(image, floor, spread, factor)
 
 
 def dark_rim(image: np.ndarray, max_value: int) -> np.ndarray:
@@ -401,7 +417,7 @@ def segment_obstacles(
             ):
                 flat[idx] = 0
                 continue
-            radius_m = float(depth_px[idx].max()) * math.sqrt(float(np.median(areas)))
+            radius_m = (float(depth_px[idx].max()) - 0.5) * math.sqrt(float(np.median(areas)))
             components.append(Component(k, uv[idx], floor_m[idx], areas, radius_m))
         labels = flat.reshape(h, w)
     return Segmentation(
@@ -493,6 +509,17 @@ def fit_gate(component: Component, min_opening_m: float = 0.05) -> GateFit:
     return GateFit(box.x_m, box.y_m, opening, post_r, float(np.mod(box.yaw_rad - np.pi / 2, np.pi)))
 
 
+def camera_centre_m(camera) -> tuple[float, float, float] | None:
+    """The camera's centre ``(x, y, z)`` in the arena frame, m (None: an orthographic view, or a pinhole mapping
+    pixels to a plane above the floor)."""
+    if isinstance(camera, PinholeCeilingCamera):
+        if camera.plane_z_m != 0.0:
+            return None
+        return float(camera.centre_m[0]), float(camera.centre_m[1]), float(camera.height_m)
+    position = getattr(camera, "position_m", None)
+    return None if position is None else tuple(float(v) for v in position)
+
+
 def upright_base(component: Component, labels: np.ndarray, camera, height_m: float) -> Component:
     """The part of ``component`` that is the base of an upright object ``height_m`` tall, not its lean.
 
@@ -509,10 +536,10 @@ def upright_base(component: Component, labels: np.ndarray, camera, height_m: flo
         camera: the camera of the image (``position_m``, ``metres_to_pixels``).
         height_m: the height taken for the object (a class's typical height, or less to be cautious), m.
     """
-    position = getattr(camera, "position_m", None)
+    position = camera_centre_m(camera)
     if position is None or height_m <= 0 or len(component.points_m) < 10:
         return component
-    cx, cy, cz = (float(v) for v in position)
+    cx, cy, cz = position
     if cz <= 1.05 * height_m:
         return component
     nadir = np.array([cx, cy])

@@ -474,12 +474,13 @@ def perceive_world(
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
         if kind in MAX_BOUNDING_RADIUS_M:
-            height_m = config.base_height_fraction * DEFAULT_SIZES_M[kind]["height_m"]
-            comp = upright_base(comp, segmentation.labels, camera, height_m)
             fitted = _make_obstacle("probe", kind, comp)
             if fitted.bounding_radius_m() > MAX_BOUNDING_RADIUS_M[kind]:  # too large for its class
                 kind = kind_class = UNKNOWN_CLASS
                 params, obj = retriever.table.conservative, None
+            else:  # recognised: its footprint is the base, not the lean
+                height_m = config.base_height_fraction * DEFAULT_SIZES_M[kind]["height_m"]
+                comp = upright_base(comp, segmentation.labels, camera, height_m)
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
