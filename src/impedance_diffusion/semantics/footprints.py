@@ -38,6 +38,7 @@ is then the union of its base and its top (larger than the base: a conservative 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -249,6 +250,15 @@ def _nearest_matching_cell(
     return best_rgb.astype(float), best_spread.astype(float)
 
 
+def _nan_median_filter(grid: np.ndarray, size: int) -> np.ndarray:
+    """Running median over ``size`` x ``size`` cells ignoring NaN cells; a window of NaN only takes the
+    median of the whole grid."""
+    with warnings.catch_warnings():  # windows wholly outside the floor
+        warnings.simplefilter("ignore", RuntimeWarning)
+        out = ndimage.generic_filter(grid, np.nanmedian, size=size, mode="constant", cval=np.nan)
+    return np.where(np.isfinite(out), out, np.nanmedian(grid))
+
+
 def local_floor_model(
     image: np.ndarray, inside: np.ndarray, pixel_m: float, window_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -256,8 +266,8 @@ def local_floor_model(
 
     Args:
         image: (H, W, 3) RGB (any numeric type).
-        inside: (H, W) bool, the pixels the model is estimated from (the arena's floor); elsewhere the nearest
-            such pixel's colour stands in.
+        inside: (H, W) bool, the pixels the model is estimated from (the arena's floor); the medians ignore
+            the rest.
         pixel_m: typical side of a pixel on the floor, m.
         window_m: side of the median window on the floor, m.
 
@@ -272,18 +282,17 @@ def local_floor_model(
     factor = max(1, int(window_px // _WINDOW_CELLS))
     small = _block_mean(image.astype(float), factor)
     small_in = _block_mean(inside.astype(float), factor) > 0.5
-    if small_in.any() and not small_in.all():
-        idx = ndimage.distance_transform_edt(~small_in, return_distances=False, return_indices=True)
-        small = small[idx[0], idx[1]]
+    if not small_in.any():
+        small_in[:] = True
+    small[~small_in] = np.nan  # unseen cells take no part in the medians
     size = max(3, int(round(window_px / factor)) | 1)
-    floor = np.stack([ndimage.median_filter(small[..., c], size=size, mode="nearest") for c in range(3)], -1)
+    floor = np.stack([_nan_median_filter(small[..., c], size) for c in range(3)], -1)
     rows = np.minimum(np.arange(h) // factor, floor.shape[0] - 1)
     cols = np.minimum(np.arange(w) // factor, floor.shape[1] - 1)
     floor_lum = floor.mean(axis=-1)[rows[:, None], cols[None, :]]
     deviation = np.abs(image.mean(axis=-1) / np.maximum(floor_lum, 1.0) - 1.0)  # per pixel: the texture
-    deviation = _block_mean(np.where(inside, deviation, np.nan), factor)
-    deviation = np.where(np.isfinite(deviation), deviation, np.nanmedian(deviation) if small_in.any() else 0.0)
-    spread = ndimage.median_filter(deviation, size=size, mode="nearest")
+    deviation = np.where(small_in, _block_mean(deviation, factor), np.nan)
+    spread = _nan_median_filter(deviation, size)
     return _nearest_matching_cell(image, floor, spread, factor)
 
 
