@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=DetectorTrainConfig.steps)
     parser.add_argument("--batch-size", type=int, default=DetectorTrainConfig.batch_size)
     parser.add_argument("--seed", type=int, default=DetectorTrainConfig.seed)
+    parser.add_argument("--learning-rate", type=float, default=DetectorTrainConfig.learning_rate)
     parser.add_argument(
         "--max-wall-s", type=float, default=None, help="stop (resumable) after this many seconds"
     )
@@ -109,13 +110,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--checkpoint-every-steps", type=int, default=DetectorTrainConfig.checkpoint_every_steps
     )
+    parser.add_argument(
+        "--class-loss-weight",
+        action="append",
+        default=[],
+        metavar="CLASS=WEIGHT",
+        help="scale one class's heatmap loss (repeatable), e.g. human=2",
+    )
     args = parser.parse_args(argv)
+    try:
+        class_loss_weights = tuple(
+            (name, float(weight)) for name, weight in (item.split("=", 1) for item in args.class_loss_weight)
+        )
+    except ValueError:
+        parser.error(f"--class-loss-weight: expected CLASS=WEIGHT, got {args.class_loss_weight}")
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     if args.threads:
         torch.set_num_threads(args.threads)
     config = DetectorTrainConfig(
         steps=args.steps,
         batch_size=args.batch_size,
+        learning_rate=args.learning_rate,
         seed=args.seed,
         max_wall_s=args.max_wall_s,
         stop_f1=None if args.no_early_stop else DetectorTrainConfig.stop_f1,
@@ -127,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         init_from=args.init_from,
         eval_every_steps=args.eval_every_steps,
         checkpoint_every_steps=args.checkpoint_every_steps,
+        class_loss_weights=class_loss_weights,
     )
     model_config = DetectorConfig(class_names=PHOTOREAL_CLASSES) if args.photoreal_dir else None
     command = "python scripts/train_detector.py " + " ".join(argv if argv is not None else sys.argv[1:])
