@@ -53,8 +53,8 @@ def test_cli_perceive_and_run_with_a_background_perceive_what_the_api_does(tmp_p
         centre = drawn.centre_m(scene.camera)
         assert min(np.hypot(o["x_m"] - centre[0], o["y_m"] - centre[1]) for o in cli) < 0.15, drawn.kind
 
-    assert main(["perceive", "--image", image, *CAMERA, "--json"]) == 0  # without: some wood grain is obstacles
-    assert len(json.loads(capsys.readouterr().out)["obstacles"]) > len(cli)
+    assert main(["perceive", "--image", image, *CAMERA, "--json"]) == 0  # without: the wood grain is obstacles
+    assert len(json.loads(capsys.readouterr().out)["obstacles"]) > 10
 
     out = tmp_path / "run"
     run = ["run", "--image", image, *CAMERA, "--background", background, "--start", "0.8,0.8"]

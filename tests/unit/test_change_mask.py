@@ -58,10 +58,10 @@ def test_background_removes_false_obstacles_and_keeps_every_footprint(seed, floo
         scene.image, scene.camera, ARENA, reader=reader, retriever=resolver, background=scene.background
     )
     before, after = score_world(plain, scene), score_world(with_bg, scene)
-    # with the background every drawn obstacle has a footprint and the bare floor stays free, whatever the
-    # floor colour model alone makes of the texture (tile grout is obstacles to it, wood grain mostly not)
-    assert after["false_share"] < 0.005, (before, after)
-    assert after["found"] >= before["found"], (before, after)
+    # the floor texture alone makes obstacles without the background ...
+    assert before["false_share"] > 0.05 and before["perceived"] > 10, before
+    # ... and none with it: every drawn obstacle has a footprint, the bare floor stays free
+    assert after["false_share"] < 0.005 and after["false_share"] < before["false_share"] / 20, after
     assert after["found"] == after["obstacles"] == 2, after
     assert after["perceived"] <= 4, after
     for drawn in scene.obstacles:
@@ -80,8 +80,8 @@ def test_changed_obstacles_are_unknown_boxes_over_what_was_put_down():
 
 
 def test_segmentation_with_a_background_uses_the_change_mask_not_the_floor_colour():
-    scene = textured_scene(5, "tile", kinds=())
-    plain = segment_obstacles(scene.image, scene.camera, ARENA)  # the grout lines are not floor to it
+    scene = textured_scene(4, "wood", kinds=())
+    plain = segment_obstacles(scene.image, scene.camera, ARENA)
     with_bg = segment_obstacles(scene.image, scene.camera, ARENA, background=scene.background)
     assert len(plain.components) > 10 and len(with_bg.components) == 0
 

@@ -15,11 +15,9 @@
    component with several detections is split among them; the footprint is fitted by class (a disc for
    cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
 5. every component no detection explains becomes an ``unknown`` obstacle with its box footprint and the
-   conservative parameter set (unless it is thin as a floor marking, or covers much of the floor: then it is
-   the floor model failing, see :class:`PerceptionConfig`), and so does a detection whose component is far
-   larger than its class ever is (:data:`MAX_BOUNDING_RADIUS_M`: a large dark box the detector calls a chair);
-   a detection with no component under it is dropped (nothing is on the floor there) and listed in
-   :attr:`PerceivedWorld.dropped`.
+   conservative parameter set, and so does a detection whose component is far larger than its class ever is
+   (:data:`MAX_BOUNDING_RADIUS_M`: a large dark box the detector calls a chair); a detection with no
+   component under it is dropped (nothing is on the floor there) and listed in :attr:`PerceivedWorld.dropped`.
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -44,13 +42,11 @@ from impedance_diffusion.semantics.change_mask import check_background
 from impedance_diffusion.semantics.footprints import (
     Component,
     SegmentationConfig,
-    compact_parts,
     fit_box,
     fit_disc,
     fit_gate,
     segment_obstacles,
     split_component,
-    upright_base,
 )
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.geometry import union_signed_distance_m
@@ -128,19 +124,6 @@ class PerceptionConfig:
         min_size_fraction: a detected obstacle whose fitted footprint has a bounding radius below this fraction
             of its class's default is only partly segmented (an object hardly darker than the floor): it gets
             the class's default size, centred on the detection.
-        min_unknown_radius_m: a component no detection explains whose largest inscribed disc is narrower than
-            this (m) is a floor marking (tape, a cable, a painted line), not an ``unknown`` obstacle; the
-            thinnest obstacle, a gate post, is 0.04 m in radius.
-        base_height_fraction: a recognised obstacle's footprint is the part of its component that can be the
-            base of an upright object this fraction of its class's typical height tall
-            (:func:`~impedance_diffusion.semantics.footprints.upright_base`: the silhouette's lean away from
-            the camera is cut off; less than 1 because real objects are often lower than typical).
-        unknown_tile_m: a sprawling component no detection explains (its box less than half full) becomes
-            one ``unknown`` obstacle per tile of this side
-            (:func:`~impedance_diffusion.semantics.footprints.compact_parts`), m.
-        max_unknown_share: a component no detection explains that covers more than this share of the
-            segmented floor is the floor colour model failing (a second floor material, the room beyond the
-            arena), not an obstacle: the floor is by assumption the bulk of what the camera sees.
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -149,10 +132,6 @@ class PerceptionConfig:
     match_distance_m: float = 0.15
     duplicate_distance_m: float = 0.20
     min_size_fraction: float = 0.6
-    min_unknown_radius_m: float = 0.035
-    base_height_fraction: float = 0.5
-    unknown_tile_m: float = 0.5
-    max_unknown_share: float = 0.3
 
     def __post_init__(self) -> None:
         if not isinstance(self.segmentation, SegmentationConfig):
@@ -166,15 +145,7 @@ class PerceptionConfig:
                 raise ConfigError(
                     f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be an integer in [{low}, {high}]"
                 )
-        for name in (
-            "match_distance_m",
-            "duplicate_distance_m",
-            "min_size_fraction",
-            "min_unknown_radius_m",
-            "max_unknown_share",
-            "base_height_fraction",
-            "unknown_tile_m",
-        ):
+        for name in ("match_distance_m", "duplicate_distance_m", "min_size_fraction"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
                 raise ConfigError(
@@ -478,9 +449,6 @@ def perceive_world(
             if fitted.bounding_radius_m() > MAX_BOUNDING_RADIUS_M[kind]:  # too large for its class
                 kind = kind_class = UNKNOWN_CLASS
                 params, obj = retriever.table.conservative, None
-            else:  # recognised: its footprint is the base, not the lean
-                height_m = config.base_height_fraction * DEFAULT_SIZES_M[kind]["height_m"]
-                comp = upright_base(comp, segmentation.labels, camera, height_m)
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
@@ -498,14 +466,10 @@ def perceive_world(
             )
         )
 
-    floor_area_m2 = segmentation.arena_area_m2
     for k, comp in enumerate(components):
         members = _dedupe(owners.get(k, []), scene.objects, resolutions, config.duplicate_distance_m, dropped)
         if not members:
-            thin = comp.inscribed_radius_m < config.min_unknown_radius_m
-            if not thin and comp.area_m2 <= config.max_unknown_share * floor_area_m2:
-                for part in compact_parts(comp, config.unknown_tile_m):
-                    add(UNKNOWN_CLASS, retriever.table.conservative, part, None, None)
+            add(UNKNOWN_CLASS, retriever.table.conservative, comp, None, None)
             continue
         parts = (
             [comp]
