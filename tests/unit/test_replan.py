@@ -16,11 +16,10 @@ POLE = Obstacle("pole", "cylinder", 2.5, 0.8, radius_m=0.1, height_m=2.0)
 WORLD = Scenario("w", Arena(3.5, 3.5, 1.0), (PERSON, POLE), (0.6, 1.75), (3.0, 1.75), SwarmSettings(2))
 GOAL = np.array([3.0, 1.75])
 CENTRES = np.array([[1.9, 1.75], [2.5, 0.8]])  # the person stands on the way
-PEOPLE = np.array([True, False])  # the parameter table's soft classes
 
 
 def _monitor(**kw):
-    return BlockageMonitor(WORLD.obstacles, PEOPLE, GOAL, 0.1, ReplanConfig(**kw))
+    return BlockageMonitor(WORLD.obstacles, GOAL, 0.1, ReplanConfig(**kw))
 
 
 def _feed(monitor, times, leader_xs, centres=CENTRES):
@@ -66,7 +65,7 @@ def test_disabled_never_triggers():
 
 
 def test_the_snapshot_freezes_obstacles_where_they_are_and_enlarges_people():
-    snap = snapshot_world(WORLD, WORLD.obstacles, PEOPLE, CENTRES, np.array([1.3, 1.7]), 0.3)
+    snap = snapshot_world(WORLD, WORLD.obstacles, CENTRES, np.array([1.3, 1.7]), 0.3)
     person, pole = snap.obstacles
     assert (person.x_m, person.y_m, person.motion) == (1.9, 1.75, None)
     assert person.radius_m == pytest.approx(0.55)

@@ -356,13 +356,6 @@ class LeaderCommand:
         self._setpoint_m = None
         self.reference_m = np.asarray(leader_xy_m, float)[:2].copy()
 
-    def hold_at(self, setpoint_m: np.ndarray, velocity_m_s: np.ndarray) -> None:
-        """A later stage held this step's (2,) setpoint back: the reference and the setpoint restart there and
-        the command is the (2,) ``velocity_m_s`` (so neither runs on ahead of what the drone was sent)."""
-        self.reference_m = np.asarray(setpoint_m, float)[:2].copy()
-        self._setpoint_m = self.reference_m.copy()
-        self.velocity_m_s = np.asarray(velocity_m_s, float)[:2].copy()
-
     def feedforward_lead_s(self) -> float:
         """How far ahead of the reference, in seconds of the velocity command, the last setpoint was put (the
         tracking lag times the feed-forward's share; 0 without the feed-forward)."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from impedance_diffusion.control.approach import approach_speed_m_s, limit_to_bounds
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_approach, scale_within
 
 #: Passes of the per-obstacle removal before the command is scaled as a whole.
 _PASSES = 3
@@ -77,4 +77,11 @@ def limit_stopping_velocity(
     if drone_velocity_m_s is not None:
         drone_approach = approach_speed_m_s(np.asarray(drone_velocity_m_s, float)[None, :2], n)
         allowed = allowed - np.maximum(drone_approach - allowed, 0.0)
-    return limit_to_bounds(v, n, allowed, _PASSES)
+    for _ in range(_PASSES):
+        excess = approach_speed_m_s(v[None], n) - allowed  # (O,) approach speed above the bound
+        i = int(np.argmax(excess))
+        if excess[i] <= 1e-9:
+            return v
+        v = limit_approach(v, n[i], allowed[i])
+    # a narrow gap: scale down as a whole (to a stop where a bound is below zero)
+    return v * float(scale_within(approach_speed_m_s(v[None], n), allowed, 1e-9))

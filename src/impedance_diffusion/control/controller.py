@@ -6,18 +6,16 @@ each :meth:`SwarmController.step` reads (the names are the stage classes):
 1. **view** (:class:`~impedance_diffusion.control.view.StepView`): one batched obstacle query of the APF
    point, the goal, the followers and the leader; the active obstacle; the people model's walkers;
 2. **leader**: FollowWaypoint, ApfCommand, [TtcRepulsion, ApproachLimit, LeaderGapAcceptance, LeaderYield],
-   LeaderSetpoint, [YieldClearance, LeaderSeparation], ShapeLeaderSetpoint;
+   LeaderSetpoint, [YieldClearance], ShapeLeaderSetpoint;
 3. **followers**: FormationLinks, FormationDynamics, [LaneSlotTurn], FormationTargets, ObstacleDeflection,
-   [GoalSlots], [FollowerGapAcceptance], SafetyProjection, [Escape], [FollowerYield, FollowerSeparation],
-   ShapeFollowerSetpoints
+   [GoalSlots], [FollowerGapAcceptance], SafetyProjection, [Escape], [FollowerYield], ShapeFollowerSetpoints
    (the shaping stages: :mod:`~impedance_diffusion.control.shaping`);
 4. the :class:`~impedance_diffusion.control.state.ControlOutput` of both, with the step's events (yields,
    escapes, lane waits and crossings that began or ended): the flight loop reads the output, never the
    controller's attributes, and re-plans through :meth:`SwarmController.replace_path`.
 
 Bracketed stages are in the lists when their settings enable them (people stages:
-:mod:`~impedance_diffusion.control.people.stages` and, the protective separation from people,
-:mod:`~impedance_diffusion.control.people.separation`; the rest in :mod:`~impedance_diffusion.control.leader` and
+:mod:`~impedance_diffusion.control.people.stages`; the rest in :mod:`~impedance_diffusion.control.leader` and
 :mod:`~impedance_diffusion.control.followers`). With ``ObstacleImpedanceConfig()`` (``horizon_s=None``)
 and ``Clearances(obstacle_m=0)`` the drone--obstacle step is the paper's literal equation with no projection; the
 default config uses a 0.3 s deflection horizon and a 0.15 m clearance, the settings that fly the paper's 20
@@ -54,11 +52,6 @@ from impedance_diffusion.control.people import stages as people
 from impedance_diffusion.control.people.gap_acceptance import CROSS, FREE, WAIT
 from impedance_diffusion.control.people.lane_slots import LaneSlots
 from impedance_diffusion.control.people.model import PeopleModel
-from impedance_diffusion.control.people.separation import (
-    FollowerSeparation,
-    LeaderSeparation,
-    SeparationMonitor,
-)
 from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import PeopleConfig
 from impedance_diffusion.control.route import Route
@@ -179,7 +172,7 @@ class SwarmController:
         self.altitude_m = float(altitude_m)
         dt = cfg.dt_s
         table = self.table = ObstacleTable.build(parameters, field_, DEFAULT_CLASS, HARD_CLASS)
-        self.route = Route(path_m, field_, WAYPOINT_SPACING_M, table.soft)
+        self.route = Route(path_m, field_, WAYPOINT_SPACING_M)
         self.min_radius_m = min_formation_radius_m(self.angles_rad, MIN_SLOT_SPACING_M)
         pcfg = cfg.people
         drone = cfg.drone
@@ -201,7 +194,6 @@ class SwarmController:
         )
         self.leader = LeaderCommand(cfg.apf, dt, drone)
         self.shaper = SetpointShaper(1 + f, cfg.shaping, dt)
-        separation = SeparationMonitor(table, drone)
         gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
         walkers = self.people is not None
         self.leader_stages = tuple(
@@ -215,7 +207,6 @@ class SwarmController:
                 (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
-                (LeaderSeparation(separation, self.leader), pcfg.enabled and separation.active),
                 (ShapeLeaderSetpoint(self.shaper, self.leader), True),
             )
             if wanted
@@ -266,7 +257,6 @@ class SwarmController:
                 (follow.SafetyProjection(project), True),
                 (follow.Escape(self.escape, project), self.escape is not None),
                 (people.FollowerYield(limits, project, pcfg, drone), walkers),
-                (FollowerSeparation(separation, project), pcfg.enabled and separation.active and f > 0),
                 (ShapeFollowerSetpoints(self.shaper, cfg.formation.min_separation_m), True),
             )
             if wanted

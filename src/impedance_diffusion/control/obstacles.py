@@ -36,8 +36,6 @@ class ObstacleTable:
         speed_limit_m_s: (O,) speed limit near the obstacle (inf: none).
         speed_limit_radius_m: (O,) surface distance within which that limit holds (0: none).
         radius_m: (O,) bounding radius of each footprint.
-        hard_clearance_m: (O,) smallest surface-to-surface distance a drone keeps from each, standing or
-            moving (Table I's ``min_clearance_m``; 0.30 m for a person by default, 0 for a hard obstacle).
         default: parameters of the default class (no obstacle in the scene).
         default_link: (3,) the default class's drone--drone link.
         hard_link: (3,) the hard class's drone--drone link (used while the active obstacle is soft).
@@ -53,7 +51,6 @@ class ObstacleTable:
     speed_limit_m_s: np.ndarray
     speed_limit_radius_m: np.ndarray
     radius_m: np.ndarray
-    hard_clearance_m: np.ndarray
     default: ParametersLike
     default_link: np.ndarray
     hard_link: np.ndarray
@@ -77,7 +74,6 @@ class ObstacleTable:
             speed_limit_m_s=np.array([np.inf if v is None else float(v) for v in limit], float),
             speed_limit_radius_m=np.array([p.speed_limit_radius_m or 0.0 for p in per], float),
             radius_m=np.array([o.bounding_radius_m() for o in field_.obstacles], float),
-            hard_clearance_m=np.array([p.hard_clearance_m for p in per], float),
             default=default,
             default_link=link_array([default.drone_drone])[0],
             hard_link=link_array([parameters.for_class(hard_class).drone_drone])[0],

@@ -59,11 +59,6 @@ class ParametersLike(Protocol):
         """Surface distance within which that limit holds (m; None with no limit)."""
         ...
 
-    @property
-    def hard_clearance_m(self) -> float:
-        """Smallest surface-to-surface distance a drone keeps from the obstacle, standing or moving (m; 0: none)."""
-        ...
-
 
 class ParameterSource(Protocol):
     """Maps obstacles and obstacle classes to their parameters."""

@@ -71,6 +71,7 @@ class StepView:
             at their look-ahead positions (when any moves) and the arena walls (inward normals).
         active: the active obstacle.
         walking: (O,) bool, the people model's walkers now.
+        walking_before: (O,) bool, its walkers of the previous step.
         walkers: the walkers' centres, velocities and radii (None: nobody walks, or the layer is off).
         obstacle_velocity_m_s: (O, 2) the tracked (smoothed) velocities (zero with the people layer off).
         leader_velocity_m_s: (3,) finite-difference velocity of the measured leader.
@@ -78,7 +79,6 @@ class StepView:
             at its APF point.
         goal_reached: the measured leader is within the goal tolerance of the goal.
         field: the obstacle geometry (for :meth:`query`).
-        arena: the arena whose walls bound the flight (None: no walls known).
     """
 
     t_s: float
@@ -93,13 +93,13 @@ class StepView:
     follower_normal: np.ndarray
     active: ActiveObstacle
     walking: np.ndarray
+    walking_before: np.ndarray
     walkers: Walkers | None
     obstacle_velocity_m_s: np.ndarray
     leader_velocity_m_s: np.ndarray
     speed_caps_m_s: np.ndarray
     goal_reached: bool
     field: ObstacleField
-    arena: Arena | None = None
 
     @property
     def num_followers(self) -> int:
@@ -144,14 +144,6 @@ class StepView:
     def query(self, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(S, O) distances and (S, O, 2) normals of computed points against this step's centres."""
         return self.field.query(points_m, self.centres_m)
-
-    def wall_dist_m(self, points_m: np.ndarray) -> np.ndarray:
-        """(S,) distance of (S, 2) points from the nearest arena wall (inf without an arena)."""
-        p = np.asarray(points_m, float).reshape(-1, 2)
-        if self.arena is None:
-            return np.full(p.shape[0], np.inf)
-        a = self.arena
-        return np.minimum(np.minimum(p[:, 0], a.width_m - p[:, 0]), np.minimum(p[:, 1], a.height_m - p[:, 1]))
 
 
 class FiniteDifference:
@@ -243,6 +235,7 @@ class ViewBuilder:
             f_normal = np.concatenate([normal[2 : 2 + f], both_n[1, 2 : 2 + f]], axis=1)
         if self.arena is not None:
             f_dist, f_normal = _with_walls(self.arena, pos[1:, :2], f_dist, f_normal)
+        walking_before = self.walking.copy()
         walkers, velocity = None, np.zeros((self.field.num_obstacles, 2))
         if self.people and self.field.num_obstacles:
             velocity, self.walking = self.tracks.velocity_m_s.copy(), self.tracks.walking.copy()
@@ -265,6 +258,7 @@ class ViewBuilder:
             follower_normal=f_normal,
             active=self._active(dist[0]),
             walking=self.walking.copy(),
+            walking_before=walking_before,
             walkers=walkers,
             obstacle_velocity_m_s=velocity,
             leader_velocity_m_s=leader_vel if leader_vel is not None else np.zeros(3),
@@ -273,7 +267,6 @@ class ViewBuilder:
                 np.hypot(pos[0, 0] - goal_m[0], pos[0, 1] - goal_m[1]) <= self.goal_tolerance_m
             ),
             field=self.field,
-            arena=self.arena,
         )
 
     def _active(self, dist_apf: np.ndarray) -> ActiveObstacle:

@@ -421,11 +421,7 @@ def fly(
     monitor = None
     if replanner is not None and config.replan.enabled:
         monitor = BlockageMonitor(
-            control_field.obstacles,
-            _people(parameters, control_field),
-            np.asarray(scenario.goal_m),
-            ccfg.apf.goal_tolerance_m,
-            config.replan,
+            control_field.obstacles, np.asarray(scenario.goal_m), ccfg.apf.goal_tolerance_m, config.replan
         )
     reporter = backend if isinstance(backend, CollisionReporter) else None
     truth_source = backend if isinstance(backend, GroundTruthSource) else None
@@ -472,7 +468,6 @@ def fly(
                                     reading,
                                     seen,
                                     blocker,
-                                    monitor.people,
                                     config,
                                 )
                             )
@@ -572,11 +567,6 @@ def fly(
     return FlightResult(success, failure, time_to_goal, metrics, log, collisions, files)
 
 
-def _people(parameters: ParameterSource, field_: ObstacleField) -> np.ndarray:
-    """(O,) bool: the obstacles whose class is soft in ``parameters`` (a person, by the parameter table alone)."""
-    return np.array([bool(parameters.for_obstacle(o.name, o.kind).soft) for o in field_.obstacles], dtype=bool)
-
-
 class _YieldCounter:
     """How often the drones began to yield to a person (the output's ``yield_started`` events, summed over the
     N drones) and for how long (drone-seconds, from its per-step (N,) yield flags)."""
@@ -600,19 +590,12 @@ def _replan(
     reading: SwarmState,
     centres_m: np.ndarray,
     blocker: str,
-    monitor_people: np.ndarray,
     config: FlightConfig,
 ) -> ReplanEvent:
-    """Plan from the leader to the goal on the world as seen now and hand the path to the controller
-    (``monitor_people``: (O,) bool, the obstacles that are people)."""
+    """Plan from the leader to the goal on the world as seen now and hand the path to the controller."""
     leader = reading.pos_m[0, :2]
     world = snapshot_world(
-        scenario,
-        control_field.obstacles,
-        monitor_people,
-        centres_m,
-        leader,
-        config.replan.person_margin_m,
+        scenario, control_field.obstacles, centres_m, leader, config.replan.person_margin_m
     )
     started = time.perf_counter()
     try:

@@ -20,8 +20,7 @@ File layout::
         global_path_tolerance_m: 0.4
         max_speed_near_m_s: 1.2       # optional, with speed_limit_radius_m: every drone within that surface
         speed_limit_radius_m: 0.8     # distance of an obstacle of the class flies at most this fast
-        min_clearance_m: 0.3          # optional: a drone keeps this far from the class's surface (m; default
-                                      # 0.30 for a soft class, none for a hard one)
+        min_clearance_m: 0.3          # optional: smallest drone-to-surface distance to the class, metres
         descriptions: ["a chair", ...]
     scenarios:                  # optional: whole-scene descriptions mapping to a set of classes
       - name: chairs_and_person
@@ -390,7 +389,7 @@ def _parse_params(source: str, field: str, value: Any, default_soft: bool) -> Im
 
 
 def _parse_min_clearance(source: str, field: str, value: dict) -> dict[str, float]:
-    """The optional ``min_clearance_m`` of the class (a number >= 0), or nothing."""
+    """The optional ``min_clearance_m`` of the class (a number > 0), or nothing."""
     if "min_clearance_m" not in value:
         return {}
     return {"min_clearance_m": _number(source, f"{field}.min_clearance_m", value["min_clearance_m"])}

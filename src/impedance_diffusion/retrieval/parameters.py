@@ -17,15 +17,11 @@ from impedance_diffusion.validation import (
     check_bool,
     check_fields,
     check_instance,
-    check_non_negative,
     check_positive,
     config_to_dict,
 )
 
 UNKNOWN_CLASS = "unknown"
-#: Smallest surface-to-surface distance from a drone to a person (a soft class), standing or walking, where the
-#: class gives no ``min_clearance_m`` of its own, metres.
-PERSON_MIN_CLEARANCE_M = 0.30
 """Class name reported when retrieval cannot identify an obstacle; it maps to the conservative set."""
 
 
@@ -74,8 +70,7 @@ class ImpedanceParameters:
         speed_limit_radius_m: influence radius of that limit, surface distance in metres (given together with
             ``max_speed_near_m_s``).
         min_clearance_m: smallest surface-to-surface distance a drone keeps from an obstacle of the class,
-            standing or moving, metres, >= 0 (None: :data:`PERSON_MIN_CLEARANCE_M` for a soft class, none for a
-            hard one; the database gives people 0.30). The global plan keeps the people's too
+            metres, > 0 (None: no class-specific minimum; people: 0.30). The global plan keeps it too
             (:mod:`impedance_diffusion.planning.person_margin`).
     """
 
@@ -108,14 +103,7 @@ class ImpedanceParameters:
         if limits[0] is not None:
             check_fields(self, check_positive, ("max_speed_near_m_s", "speed_limit_radius_m"))
         if self.min_clearance_m is not None:
-            check_fields(self, check_non_negative, ("min_clearance_m",))
-
-    @property
-    def hard_clearance_m(self) -> float:
-        """The hard minimum clearance in force (``min_clearance_m``, or its default for the class)."""
-        if self.min_clearance_m is not None:
-            return float(self.min_clearance_m)
-        return PERSON_MIN_CLEARANCE_M if self.soft else 0.0
+            check_fields(self, check_positive, ("min_clearance_m",))
 
     def to_dict(self) -> dict[str, object]:
         """The parameters as a JSON/YAML-ready mapping (the database file's layout; absent limits omitted)."""
@@ -167,7 +155,7 @@ def most_cautious(params: Mapping[str, ImpedanceParameters]) -> ImpedanceParamet
         obstacle_deflection_m=max(p.obstacle_deflection_m for p in values),
         global_path_tolerance_m=max(p.global_path_tolerance_m for p in values),
         soft=True,
-        min_clearance_m=max(p.hard_clearance_m for p in values),
+        min_clearance_m=max((p.min_clearance_m for p in values if p.min_clearance_m is not None), default=None),
         **_most_cautious_speed_limit(values),
     )
 

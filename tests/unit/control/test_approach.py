@@ -3,13 +3,7 @@
 import numpy as np
 import pytest
 
-from impedance_diffusion.control.approach import (
-    approach_speed_m_s,
-    limit_approach,
-    limit_speed,
-    nearest_within_bounds,
-    scale_within,
-)
+from impedance_diffusion.control.approach import approach_speed_m_s, limit_approach, limit_speed, scale_within
 
 AWAY = np.array([1.0, 0.0])  # the surface lies on the -x side; its normal points to +x
 
@@ -47,18 +41,3 @@ def test_limit_speed_keeps_direction():
     assert limit_speed(np.array([3.0, 4.0]), 1.0) == pytest.approx([0.6, 0.8])
     rows = limit_speed(np.array([[3.0, 4.0], [0.1, 0.0]]), np.array([2.5, 1.0]))
     assert rows == pytest.approx(np.array([[1.5, 2.0], [0.1, 0.0]]))
-
-
-def test_nearest_within_bounds_finds_the_corner_two_one_at_a_time_passes_miss():
-    # two surfaces at right angles; the velocity asked points into both
-    normals = np.array([[1.0, 0.0], [0.0, 1.0]])
-    v = nearest_within_bounds(np.array([-1.0, -1.0]), normals, np.array([-0.2, 0.1]))
-    assert v == pytest.approx([0.2, -0.1])  # recede from the first at 0.2, approach the second at 0.1
-    assert nearest_within_bounds(np.array([0.5, 0.5]), normals, np.array([0.0, 0.0])) == pytest.approx([0.5, 0.5])
-
-
-def test_nearest_within_bounds_of_bounds_that_cannot_all_hold_breaks_the_worst_least():
-    normals = np.array([[1.0, 0.0], [-1.0, 0.0]])  # recede from both of two facing surfaces: impossible
-    bound = np.array([-0.5, -0.5])
-    v = nearest_within_bounds(np.array([0.3, 0.2]), normals, bound)
-    assert (approach_speed_m_s(v[None], normals) - bound).max() <= 0.8 + 1e-9  # no worse than the one asked

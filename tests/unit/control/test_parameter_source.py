@@ -3,8 +3,6 @@ relies on (a table answers by class; perception answers per obstacle)."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -61,8 +59,6 @@ def check_parameters(params: ParametersLike) -> None:
             assert isinstance(value, bool)
         elif name in ("max_speed_near_m_s", "speed_limit_radius_m"):
             assert value is None or (isinstance(value, float) and value > 0), (name, value)
-        elif name == "hard_clearance_m":
-            assert isinstance(value, float) and value >= 0.0, (name, value)
         else:
             assert isinstance(value, float) and value > 0, (name, value)
 
@@ -78,7 +74,6 @@ def test_the_protocols_declare_what_the_controller_reads():
         "soft",
         "max_speed_near_m_s",
         "speed_limit_radius_m",
-        "hard_clearance_m",
     }
 
 
@@ -110,11 +105,3 @@ def test_the_controller_takes_each_obstacle_s_parameters_from_for_obstacle(sourc
     )
     expected = [EXPECTED[kind][o.name].obstacle_deflection_m for o in OBSTACLES]
     np.testing.assert_allclose(controller.table.deflection_m, expected)
-
-
-def test_a_persons_hard_clearance_defaults_to_030_m_and_is_set_per_class():
-    assert TABLE["human"].hard_clearance_m == pytest.approx(0.30)
-    assert TABLE["cylinder"].hard_clearance_m == 0.0
-    assert TABLE.conservative.hard_clearance_m == pytest.approx(0.30)
-    wider = dataclasses.replace(TABLE["cylinder"], min_clearance_m=0.2)
-    assert wider.hard_clearance_m == pytest.approx(0.2)

@@ -33,7 +33,7 @@ def test_followers_keep_clear_of_walls_and_of_where_moving_obstacles_will_be():
     np.testing.assert_allclose(view.follower_dist_m[0, 2:4], ahead)
 
 
-def test_walkers_come_from_the_tracks():
+def test_walkers_come_from_the_people_model_and_the_lag_check_reads_last_steps():
     world = World((pole(1.5, 1.75), person(2.5, 1.0)))
     first = world.view(state([[1.0, 1.75], [0.7, 2.0], [0.7, 1.5]]))
     assert first.walkers is None and not first.walking.any()
@@ -41,6 +41,7 @@ def test_walkers_come_from_the_tracks():
         state([[1.0, 1.75], [0.7, 2.0], [0.7, 1.5]], t_s=0.1), centres_m=[[1.5, 1.75], [2.5, 1.1]]
     )
     np.testing.assert_array_equal(second.walking, [False, True])
+    np.testing.assert_array_equal(second.walking_before, [False, False])
     np.testing.assert_allclose(second.walkers.velocity_m_s, [[0.0, 1.0]])
     np.testing.assert_allclose(second.leader_velocity_m_s, 0.0)
 

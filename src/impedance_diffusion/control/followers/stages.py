@@ -232,23 +232,19 @@ class TargetProjection:
         self.formation, self.impedance, self.clearance_m = formation, impedance, clearance_m
         self.num_obstacles, self.rounds = num_obstacles, rounds
 
-    def separate(self, xy: np.ndarray, view: StepView, command: FollowerStep) -> np.ndarray:
-        """(F, 2) targets kept apart from each other and from the leader (the drones' separation alone)."""
-        return enforce_separation(
-            xy,
-            view.followers_xy_m,
-            view.leader_xy_m,
-            command.leader_setpoint_m[:2],
-            self.formation.min_separation_m,
-            pair_separation_m=command.pair_separation_m,
-            slide_cap_m=self.impedance.escape_slide_m,
-            repulsion_gain=PAIR_REPULSION_GAIN,
-        )
-
     def __call__(self, xy: np.ndarray, view: StepView, command: FollowerStep) -> np.ndarray:
-        imp = self.impedance
+        f, imp = self.formation, self.impedance
         for _ in range(self.rounds):
-            xy = self.separate(xy, view, command)
+            xy = enforce_separation(
+                xy,
+                view.followers_xy_m,
+                view.leader_xy_m,
+                command.leader_setpoint_m[:2],
+                f.min_separation_m,
+                pair_separation_m=command.pair_separation_m,
+                slide_cap_m=imp.escape_slide_m,
+                repulsion_gain=PAIR_REPULSION_GAIN,
+            )
             xy = keep_clear(
                 xy,
                 view.followers_xy_m,

@@ -59,8 +59,8 @@ class FollowWaypoint:
 
 class ApfCommand:
     """The APF velocity at the APF point (attraction to the waypoint, repulsion with the safety radii capped at
-    the path's and the goal's clearance); the lag is compensated unless a person is near (a walker within its
-    class's speed-limit or deflection radius)."""
+    the path's and the goal's clearance); the lag is compensated unless a person is near (a walker of the last
+    step within its class's speed-limit or deflection radius)."""
 
     def __init__(self, route: Route, table: ObstacleTable, config: APFConfig, drone: DroneModel) -> None:
         self.route, self.table, self.config, self.drone = route, table, config, drone
@@ -75,7 +75,7 @@ class ApfCommand:
         if route.at_final and cfg.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(view.goal_dist_m, cfg))
         reach = np.where(  # a walker's class without a speed-limit radius: its deflection radius
-            view.walking,
+            view.walking_before,
             np.maximum(table.speed_limit_radius_m, table.deflection_m),
             table.speed_limit_radius_m,
         )

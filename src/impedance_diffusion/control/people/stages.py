@@ -72,15 +72,14 @@ class SpeedLimits:
 
 
 def static_gap(view: StepView) -> Callable[[np.ndarray], np.ndarray]:
-    """(N, 2) points -> (N,) smallest surface distance from the obstacles not walking now and the arena walls
-    (the yield's stopping-trajectory check: a yield never runs a drone into a wall)."""
+    """(N, 2) points -> (N,) smallest surface distance from the obstacles not walking now (the yield's
+    stopping-trajectory check)."""
     still = ~view.walking
 
     def gap(points_m: np.ndarray) -> np.ndarray:
-        walls = view.wall_dist_m(points_m)
         if not still.any():
-            return walls
-        return np.minimum(view.query(points_m)[0][:, still].min(axis=1), walls)
+            return np.full(len(points_m), np.inf)
+        return view.query(points_m)[0][:, still].min(axis=1)
 
     return gap
 
@@ -284,8 +283,6 @@ class FollowerYield:
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         caps = view.speed_caps_m_s[1:]
-        if view.walkers is None:  # nobody walks: no follower yields
-            command = replace(command, yielding=np.zeros_like(command.yielding))
         if view.walkers is None and not np.isfinite(caps).any():
             return command
         cfg, lead = self.config, self.drone.tracking_lag_s

@@ -84,9 +84,8 @@ class PeopleConfig:
             limit; each drone is limited by its own distances); default True. Capping the speed itself
             instead was measured and not kept (``docs/benchmarks.md``).
         horizon_s: prediction horizon of the constant-velocity model, s; default 1.5.
-        min_separation_m: required distance from a drone's centre to a walker's footprint in the yield, TTC and
-            gap-acceptance predictions, m; default 0.35 (a person's 0.30 m clearance, surface to surface,
-            plus the drone's 0.05 m radius).
+        min_separation_m: required surface distance from a drone's centre to a walker's footprint, m;
+            default 0.30.
         yield_speed_m_s: a yield may move this fast even where a class's speed limit is lower (getting out of
             a person's way is not slowed to the approach limit), m/s; default 1.0.
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
@@ -98,7 +97,7 @@ class PeopleConfig:
     enabled: bool = True
     speed_limits: bool = True
     horizon_s: float = 1.5
-    min_separation_m: float = 0.35
+    min_separation_m: float = 0.30
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)

@@ -18,7 +18,7 @@ PATH = np.array([[0.5, 1.75], [3.0, 1.75]])
 
 def test_the_waypoint_moves_on_once_the_apf_point_is_within_the_tolerance():
     world = World((pole(2.0, 3.0),))
-    route = Route(PATH, world.field, 0.1, world.table.soft)
+    route = Route(PATH, world.field, 0.1)
     stage = FollowWaypoint(route)
     at_start = world.view(state([[0.5, 1.75], [0.3, 2.0], [0.3, 1.5]]))
     first = stage.apply(at_start, LeaderStep())
@@ -33,7 +33,7 @@ def test_the_waypoint_moves_on_once_the_apf_point_is_within_the_tolerance():
 def test_the_apf_pushes_a_leader_that_strays_towards_a_pole_away_from_it():
     def command(obstacles):
         world = World(obstacles)
-        route = Route(PATH, world.field, 0.1, world.table.soft)
+        route = Route(PATH, world.field, 0.1)
         view = world.view(state([[1.4, 1.9], [1.2, 2.0], [1.2, 1.5]]))
         return ApfCommand(route, world.table, APFConfig(), DroneModel()).apply(
             view, LeaderStep(waypoint_m=np.array([1.6, 1.75]))
@@ -44,13 +44,13 @@ def test_the_apf_pushes_a_leader_that_strays_towards_a_pole_away_from_it():
     assert free.velocity_m_s[0] > 0 and free.compensate_lag
 
 
-def test_the_lag_is_not_compensated_near_a_person_walking_now():
+def test_the_lag_is_not_compensated_near_a_person_who_walked_last_step():
     world = World((person(1.8, 1.75),))
-    route = Route(PATH, world.field, 0.1, world.table.soft)
+    route = Route(PATH, world.field, 0.1)
     stage = ApfCommand(route, world.table, APFConfig(), DroneModel())
     world.view(state([[1.0, 1.75], [0.8, 2.0], [0.8, 1.5]]))
     view = world.view(state([[1.0, 1.75], [0.8, 2.0], [0.8, 1.5]], t_s=0.1), centres_m=[[1.8, 1.85]])
-    assert view.walking.any()  # this step's walkers (the first step saw nobody walk)
+    assert view.walking.any() and not view.walking_before.any()
     start = LeaderStep(waypoint_m=np.array([1.2, 1.75]))
     near = stage.apply(view, start)
     radius = world.table.speed_limit_radius_m[0]

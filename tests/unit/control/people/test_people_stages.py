@@ -86,7 +86,7 @@ def test_the_approach_limit_bounds_the_speed_towards_a_person():
 
 def test_the_leader_yields_before_a_walker_crossing_its_way():
     world, view = _walking_world(y_now=2.05)
-    route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1, world.table.soft)
+    route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1)
     leader = LeaderCommand(APFConfig(), 1 / 24)
     leader.reset(np.array(SWARM[0]))
     leader.velocity_m_s = np.array([1.2, 0.0])
@@ -103,7 +103,7 @@ def test_the_leader_yields_before_a_walker_crossing_its_way():
     )
 
 
-def test_without_walkers_slow_targets_pass_and_no_follower_is_left_yielding():
+def test_without_walkers_slow_targets_pass_and_the_last_yield_flags_stay():
     world = World((pole(3.2, 3.2),))
     view = world.view(state(SWARM))
     cfg = ControllerConfig()
@@ -115,7 +115,7 @@ def test_without_walkers_slow_targets_pass_and_no_follower_is_left_yielding():
     )
     out = FollowerYield(limits, project, CFG, DroneModel()).apply(view, step)
     np.testing.assert_allclose(out.xy_m, slow)
-    np.testing.assert_array_equal(out.yielding, [False, False])  # nobody walks: the last yield has ended
+    np.testing.assert_array_equal(out.yielding, [True, False])  # decided again only when someone walks
 
 
 def test_a_follower_whose_target_runs_into_a_walker_yields():
