@@ -160,8 +160,8 @@ def test_a_non_finite_setpoint_is_never_sent_and_lands(normal_calls, monkeypatch
     step = SwarmController.step
     count = {"n": 0}
 
-    def poisoned(self, state, obstacles=None):
-        out = step(self, state, obstacles)
+    def poisoned(self, state, obstacles=None, obstacle_vel_m_s=None):
+        out = step(self, state, obstacles, obstacle_vel_m_s)
         count["n"] += 1
         if count["n"] == FAULT_STEP + 1:
             out.setpoints_m[2, 1] = np.nan
