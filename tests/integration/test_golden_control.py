@@ -25,6 +25,8 @@ SUBSET = {
         {"scenario": "E6_A", "run": 1},
         {"scenario": "E7_B", "run": 2},
     ],
+    "paper_diffusion": [{"scenario": "E6_A", "run": 0}],
+    "paper_fpv": [{"scenario": "E3_A", "run": 0}],
     "walkers": [{"scenario": "E8_B", "speed_m_s": 1.4, "run": 0}],
 }
 
