@@ -167,7 +167,8 @@ class MissionResult:
         world: the scenario the swarm flew (the ground truth, or the perceived world).
         ground_truth: ``"scenario"`` (the simulator had the true scenario), ``"perceived"`` (the perceived world
             was also the simulated one) or ``"real"`` (a hardware backend flew the real arena).
-        view: the planner's rectified top view (None when the planner planned on geometry alone).
+        view: the top view the planner was given: the rectified image, or with ``plan_on="perceived"`` the
+            perceived world drawn in its training look (None when the planner planned on geometry alone).
     """
 
     plan: Plan

@@ -356,13 +356,7 @@ def parse_pixel(text: str | None, name: str) -> tuple[float, float]:
     """``'u,v'`` -> ``(u_px, v_px)``; ``name`` is the option, for the error message."""
     if text is None:
         raise InputError(f"--{name} u,v is required with --image")
-    try:
-        u, v = (float(part) for part in text.split(","))
-    except ValueError:
-        raise InputError(f"--{name} = {short_repr(text)}: expected two numbers 'u,v'") from None
-    if not (math.isfinite(u) and math.isfinite(v)):
-        raise InputError(f"--{name} = {short_repr(text)}: the pixel coordinates must be finite")
-    return u, v
+    return parse_pair(text, f"--{name}", "'u,v' (pixels)")
 
 
 def check_start_goal_px(start: tuple[float, float], goal: tuple[float, float], image: np.ndarray) -> None:
@@ -375,14 +369,15 @@ def check_start_goal_px(start: tuple[float, float], goal: tuple[float, float], i
         raise InputError(f"--goal = {goal[0]:g},{goal[1]:g}: start and goal are the same point")
 
 
-def parse_pair(text: str | None, option: str) -> tuple[float, float] | None:
-    """``'A,B'`` -> two finite floats (None stays None); a one-line :class:`InputError` otherwise."""
+def parse_pair(text: str | None, option: str, form: str = "'A,B'") -> tuple[float, float] | None:
+    """``'A,B'`` -> two finite floats (None stays None); a one-line :class:`InputError` naming ``option`` and
+    the expected ``form`` otherwise."""
     if text is None:
         return None
     try:
         a, b = (float(v) for v in text.split(","))
     except ValueError:
-        raise InputError(f"{option} = {short_repr(text)}: expected two numbers 'A,B'") from None
+        raise InputError(f"{option} = {short_repr(text)}: expected two numbers {form}") from None
     if not (math.isfinite(a) and math.isfinite(b)):
         raise InputError(f"{option} = {short_repr(text)}: expected finite numbers")
     return a, b

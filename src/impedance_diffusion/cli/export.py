@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 from pathlib import Path
 
 from impedance_diffusion.atomic_io import prepare_output_file, write_text_atomic
-from impedance_diffusion.cli.common import add_json_flag, emit_result
-from impedance_diffusion.errors import InputError, short_repr
+from impedance_diffusion.cli.common import add_json_flag, emit_result, parse_pair
+from impedance_diffusion.errors import InputError
 from impedance_diffusion.flight.export import (
     CRAZYFLIE_MAX_PIECES,
     EXPORT_FORMATS,
@@ -112,13 +111,7 @@ def read_text(path: Path) -> str:
 
 def parse_origin(text: str) -> tuple[float, float]:
     """``'X,Y'`` -> the arena point ``(x_m, y_m)`` that is the world's origin; one-line error otherwise."""
-    try:
-        x, y = (float(part) for part in text.split(","))
-    except ValueError:
-        raise InputError(f"--origin = {short_repr(text)}: expected two numbers 'X,Y' (metres)") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise InputError(f"--origin = {short_repr(text)}: the coordinates must be finite")
-    return x, y
+    return parse_pair(text, "--origin", "'X,Y' (metres)")
 
 
 def world_frame(args: argparse.Namespace):
