@@ -5,8 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.flight.replan import BlockageMonitor, ReplanConfig, snapshot_world
+from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings
 
 PERSON = Obstacle(
@@ -18,8 +21,16 @@ GOAL = np.array([3.0, 1.75])
 CENTRES = np.array([[1.9, 1.75], [2.5, 0.8]])  # the person stands on the way
 
 
+def _people(obstacles):
+    """Which obstacles are people: the Table I parameter table's ``soft`` column."""
+    return ObstacleTable.build(default_parameter_table(), ObstacleField(obstacles), "cylinder", "cylinder").soft
+
+
+PEOPLE = _people(WORLD.obstacles)
+
+
 def _monitor(**kw):
-    return BlockageMonitor(WORLD.obstacles, GOAL, 0.1, ReplanConfig(**kw))
+    return BlockageMonitor(WORLD.obstacles, PEOPLE, GOAL, 0.1, ReplanConfig(**kw))
 
 
 def _feed(monitor, times, leader_xs, centres=CENTRES):
@@ -65,12 +76,36 @@ def test_disabled_never_triggers():
 
 
 def test_the_snapshot_freezes_obstacles_where_they_are_and_enlarges_people():
-    snap = snapshot_world(WORLD, WORLD.obstacles, CENTRES, np.array([1.3, 1.7]), 0.3)
+    assert PEOPLE.tolist() == [True, False]
+    snap = snapshot_world(WORLD, WORLD.obstacles, PEOPLE, CENTRES, np.array([1.3, 1.7]), 0.3)
     person, pole = snap.obstacles
     assert (person.x_m, person.y_m, person.motion) == (1.9, 1.75, None)
     assert person.radius_m == pytest.approx(0.55)
     assert pole == POLE  # a standing obstacle is unchanged
     assert snap.start_m == (1.3, 1.7) and snap.goal_m == WORLD.goal_m
+
+
+def test_an_unrecognised_obstacle_is_a_person_because_its_parameters_are_soft():
+    # perception could not name it: the most cautious parameter set is soft, so it blocks and is enlarged
+    # like a person, while a named pole stays what its class says
+    blob = Obstacle("blob_0", "unknown", 1.9, 1.75, radius_m=0.25, height_m=1.0)
+    obstacles = (blob, POLE)
+    people = _people(obstacles)
+    assert people.tolist() == [True, False]
+    monitor = BlockageMonitor(obstacles, people, GOAL, 0.1, ReplanConfig(blocked_time_s=1.0))
+    times = np.arange(0.0, 3.0, 0.05)
+    assert _feed(monitor, times, np.full(times.shape, 1.3))[0][1] == "blob_0"
+    snap = snapshot_world(WORLD, obstacles, people, CENTRES, np.array([1.3, 1.7]), 0.3)
+    assert snap.obstacles[0].radius_m == pytest.approx(0.55) and snap.obstacles[1] == POLE
+
+
+def test_a_person_by_class_name_alone_is_not_one_when_the_table_says_hard():
+    not_people = np.zeros(2, bool)
+    monitor = BlockageMonitor(WORLD.obstacles, not_people, GOAL, 0.1, ReplanConfig(blocked_time_s=1.0))
+    times = np.arange(0.0, 5.0, 0.05)
+    assert _feed(monitor, times, np.full(times.shape, 1.3)) == []
+    snap = snapshot_world(WORLD, WORLD.obstacles, not_people, CENTRES, np.array([1.3, 1.7]), 0.3)
+    assert snap.obstacles[0].radius_m == pytest.approx(PERSON.radius_m)
 
 
 @pytest.mark.parametrize(

@@ -172,7 +172,7 @@ class SwarmController:
         self.altitude_m = float(altitude_m)
         dt = cfg.dt_s
         table = self.table = ObstacleTable.build(parameters, field_, DEFAULT_CLASS, HARD_CLASS)
-        self.route = Route(path_m, field_, WAYPOINT_SPACING_M)
+        self.route = Route(path_m, field_, WAYPOINT_SPACING_M, table.soft)
         self.min_radius_m = min_formation_radius_m(self.angles_rad, MIN_SLOT_SPACING_M)
         pcfg = cfg.people
         drone = cfg.drone

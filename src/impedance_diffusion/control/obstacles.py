@@ -27,7 +27,8 @@ class ObstacleTable:
 
     Attributes:
         kinds: (O,) scenario class of each obstacle.
-        soft: (O,) bool, the class is soft (a person: formation links switch near it).
+        soft: (O,) bool, the obstacle is a person (its parameters are soft): the one definition of a person that
+            the controller's stages, the flight loop and re-planning share.
         drone_drone: (O, 3) the class's drone--drone link ``[m, k, d]``.
         drone_obstacle: (O, 3) the class's drone--obstacle link ``[m, k, d]``.
         separation_m: (O,) formation radius while the obstacle is the active one.

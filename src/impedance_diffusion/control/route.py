@@ -1,4 +1,4 @@
-"""The leader's route: the waypoints it tracks, their clearance from the standing obstacles, re-planning."""
+"""The leader's route: the waypoints it tracks, their clearance from the obstacles that are not people, re-planning."""
 
 from __future__ import annotations
 
@@ -13,12 +13,17 @@ class Route:
 
     Args:
         path_m: (M, 2) global path, start to goal.
-        field_: obstacle geometry (the waypoints' clearance from the obstacles that stand).
+        field_: obstacle geometry (the waypoints' clearance from the obstacles that are not people).
         spacing_m: the path is resampled to waypoints this far apart.
+        people: (O,) bool, which obstacles are people (the parameter table's ``soft`` column): a person may
+            step into the path, so the path's clearance from where they stood when it was planned bounds nothing.
     """
 
-    def __init__(self, path_m: np.ndarray, field_: ObstacleField, spacing_m: float) -> None:
+    def __init__(
+        self, path_m: np.ndarray, field_: ObstacleField, spacing_m: float, people: np.ndarray
+    ) -> None:
         self.field, self.spacing_m = field_, spacing_m
+        self.people = np.asarray(people, bool).reshape(field_.num_obstacles)
         self.replace(path_m)
 
     def replace(self, path_m: np.ndarray) -> None:
@@ -26,9 +31,8 @@ class Route:
         self.tracker = WaypointTracker(path_m, self.spacing_m)
         f = self.field
         clearance = f.query(self.tracker.waypoints_m)[0] if f.num_obstacles else np.zeros((1, 0))
-        moving = np.array([o.motion is not None for o in f.obstacles], dtype=bool)
-        #: (M, O) distance of each waypoint from each obstacle (inf for those that move).
-        self.waypoint_clearance_m = np.where(moving[None, :], np.inf, clearance)
+        #: (M, O) distance of each waypoint from each obstacle (inf for people).
+        self.waypoint_clearance_m = np.where(self.people[None, :], np.inf, clearance)
 
     @property
     def goal_m(self) -> np.ndarray:

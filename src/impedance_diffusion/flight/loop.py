@@ -418,10 +418,15 @@ def fly(
     collisions: list[CollisionEvent] = []
     replans: list[ReplanEvent] = []
     yields = _YieldCounter(ccfg.dt_s)
+    table = ObstacleTable.build(parameters, control_field, DEFAULT_CLASS, HARD_CLASS)
     monitor = None
     if replanner is not None and config.replan.enabled:
         monitor = BlockageMonitor(
-            control_field.obstacles, np.asarray(scenario.goal_m), ccfg.apf.goal_tolerance_m, config.replan
+            control_field.obstacles,
+            table.soft,
+            np.asarray(scenario.goal_m),
+            ccfg.apf.goal_tolerance_m,
+            config.replan,
         )
     reporter = backend if isinstance(backend, CollisionReporter) else None
     truth_source = backend if isinstance(backend, GroundTruthSource) else None
@@ -467,6 +472,7 @@ def fly(
                                     now,
                                     reading,
                                     seen,
+                                    table.soft,
                                     blocker,
                                     config,
                                 )
@@ -534,10 +540,7 @@ def fly(
         goal_zone_m=ccfg.people.lane_slots.trigger_distance_m,
     )
     success = failure is None
-    if out is not None:
-        d_def = out.deflection_radius_m
-    else:  # no step was flown
-        d_def = ObstacleTable.build(parameters, control_field, DEFAULT_CLASS, HARD_CLASS).deflection_m
+    d_def = out.deflection_radius_m if out is not None else table.deflection_m  # None: no step was flown
     metrics = compute_flight_metrics(
         log,
         field_,
@@ -589,13 +592,15 @@ def _replan(
     t_s: float,
     reading: SwarmState,
     centres_m: np.ndarray,
+    people: np.ndarray,
     blocker: str,
     config: FlightConfig,
 ) -> ReplanEvent:
-    """Plan from the leader to the goal on the world as seen now and hand the path to the controller."""
+    """Plan from the leader to the goal on the world as seen now (``people``: (O,) bool, the obstacle table's
+    ``soft`` column) and hand the path to the controller."""
     leader = reading.pos_m[0, :2]
     world = snapshot_world(
-        scenario, control_field.obstacles, centres_m, leader, config.replan.person_margin_m
+        scenario, control_field.obstacles, people, centres_m, leader, config.replan.person_margin_m
     )
     started = time.perf_counter()
     try:

@@ -24,16 +24,12 @@ from impedance_diffusion.validation import DictConfigMixin, check_bool, check_in
 from impedance_diffusion.world.scenario import Obstacle, Scenario
 
 __all__ = [
-    "PEOPLE_KINDS",
     "BlockageMonitor",
     "ReplanConfig",
     "ReplanEvent",
     "Replanner",
     "snapshot_world",
 ]
-
-PEOPLE_KINDS = frozenset({"human"})
-"""Obstacle classes that can block the way by walking into it."""
 
 
 class Replanner(Protocol):
@@ -115,6 +111,8 @@ class BlockageMonitor:
     Args:
         obstacles: the obstacles the controller flies (their order is that of the centres given to
             :meth:`update`).
+        people: (O,) bool, which of them are people (``control.obstacles.people_mask``: the parameter table's
+            ``soft`` column).
         goal_m: (2,) goal, metres.
         goal_tolerance_m: a leader this close to the goal is never blocked.
         config: settings.
@@ -123,6 +121,7 @@ class BlockageMonitor:
     def __init__(
         self,
         obstacles: tuple[Obstacle, ...],
+        people: np.ndarray,
         goal_m: np.ndarray,
         goal_tolerance_m: float,
         config: ReplanConfig,
@@ -130,7 +129,7 @@ class BlockageMonitor:
         self.config = config
         self.goal_m = np.asarray(goal_m, float).reshape(2)
         self.goal_tolerance_m = float(goal_tolerance_m)
-        self.people = np.array([o.kind in PEOPLE_KINDS for o in obstacles], dtype=bool)
+        self.people = np.asarray(people, bool).reshape(len(obstacles))
         self.names = tuple(o.name for o in obstacles)
         self.replans = 0
         self._best_m: float | None = None
@@ -174,6 +173,7 @@ class BlockageMonitor:
 def snapshot_world(
     world: Scenario,
     obstacles: tuple[Obstacle, ...],
+    people: np.ndarray,
     centres_m: np.ndarray,
     start_m: np.ndarray,
     person_margin_m: float,
@@ -183,15 +183,16 @@ def snapshot_world(
     Args:
         world: the scenario flown (arena, goal and swarm are kept).
         obstacles: the obstacles the controller flies.
+        people: (O,) bool, which of them are people (as :class:`BlockageMonitor`'s).
         centres_m: (O, 2) their centres now, metres.
         start_m: (2,) the leader's position, metres (the new path's start).
         person_margin_m: added to every person's radius, metres.
     """
     centres = np.asarray(centres_m, float).reshape(-1, 2)
     frozen = []
-    for obstacle, (x, y) in zip(obstacles, centres, strict=True):
+    for obstacle, is_person, (x, y) in zip(obstacles, np.asarray(people, bool), centres, strict=True):
         moved = replace(obstacle, x_m=float(x), y_m=float(y), motion=None)
-        if obstacle.kind in PEOPLE_KINDS:
+        if is_person:
             moved = replace(moved, radius_m=obstacle.radius_m + person_margin_m)
         frozen.append(moved)
     start = np.asarray(start_m, float).reshape(2)

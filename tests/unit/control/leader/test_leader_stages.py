@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from impedance_diffusion.control.apf import APFConfig, LeaderCommand
 from impedance_diffusion.control.drone import DroneModel
@@ -18,7 +19,7 @@ PATH = np.array([[0.5, 1.75], [3.0, 1.75]])
 
 def test_the_waypoint_moves_on_once_the_apf_point_is_within_the_tolerance():
     world = World((pole(2.0, 3.0),))
-    route = Route(PATH, world.field, 0.1)
+    route = Route(PATH, world.field, 0.1, world.table.soft)
     stage = FollowWaypoint(route)
     at_start = world.view(state([[0.5, 1.75], [0.3, 2.0], [0.3, 1.5]]))
     first = stage.apply(at_start, LeaderStep())
@@ -33,7 +34,7 @@ def test_the_waypoint_moves_on_once_the_apf_point_is_within_the_tolerance():
 def test_the_apf_pushes_a_leader_that_strays_towards_a_pole_away_from_it():
     def command(obstacles):
         world = World(obstacles)
-        route = Route(PATH, world.field, 0.1)
+        route = Route(PATH, world.field, 0.1, world.table.soft)
         view = world.view(state([[1.4, 1.9], [1.2, 2.0], [1.2, 1.5]]))
         return ApfCommand(route, world.table, APFConfig(), DroneModel()).apply(
             view, LeaderStep(waypoint_m=np.array([1.6, 1.75]))
@@ -46,7 +47,7 @@ def test_the_apf_pushes_a_leader_that_strays_towards_a_pole_away_from_it():
 
 def test_the_lag_is_not_compensated_near_a_person_who_walked_last_step():
     world = World((person(1.8, 1.75),))
-    route = Route(PATH, world.field, 0.1)
+    route = Route(PATH, world.field, 0.1, world.table.soft)
     stage = ApfCommand(route, world.table, APFConfig(), DroneModel())
     world.view(state([[1.0, 1.75], [0.8, 2.0], [0.8, 1.5]]))
     view = world.view(state([[1.0, 1.75], [0.8, 2.0], [0.8, 1.5]], t_s=0.1), centres_m=[[1.8, 1.85]])
@@ -73,3 +74,14 @@ def test_a_yield_setpoint_is_the_measured_position_plus_the_command_over_the_lag
     free = LeaderSetpoint(leader, world.table).apply(view, replace(step, velocity_m_s=np.array([1.0, 0.0])))
     np.testing.assert_allclose(leader.velocity_m_s, [DroneModel().max_accel_m_s2 / 24, 0.0])  # limited in acceleration
     assert 1.0 < free.setpoint_xy_m[0] < 1.0 + 1.0 * (1 / 24 + DroneModel().tracking_lag_s)
+
+
+def test_a_standing_person_is_never_capped_at_the_paths_clearance():
+    # a person may step into the path, so where they stood when it was planned bounds nothing; a pole's
+    # clearance from the path does
+    world = World((person(1.8, 2.1), pole(2.4, 1.4)))
+    assert world.table.soft.tolist() == [True, False]
+    route = Route(PATH, world.field, 0.1, world.table.soft)
+    clearance = route.waypoint_clearance_m
+    assert np.isinf(clearance[:, 0]).all()
+    assert np.isfinite(clearance[:, 1]).all() and clearance[:, 1].min() == pytest.approx(0.35 - 0.15, abs=0.06)

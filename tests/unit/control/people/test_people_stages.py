@@ -86,7 +86,7 @@ def test_the_approach_limit_bounds_the_speed_towards_a_person():
 
 def test_the_leader_yields_before_a_walker_crossing_its_way():
     world, view = _walking_world(y_now=2.05)
-    route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1)
+    route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1, world.table.soft)
     leader = LeaderCommand(APFConfig(), 1 / 24)
     leader.reset(np.array(SWARM[0]))
     leader.velocity_m_s = np.array([1.2, 0.0])
