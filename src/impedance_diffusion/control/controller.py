@@ -26,7 +26,7 @@ obstacle table (:class:`~impedance_diffusion.control.obstacles.ObstacleTable`).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -174,8 +174,11 @@ class SwarmController:
         table = self.table = ObstacleTable.build(parameters, field_, DEFAULT_CLASS, HARD_CLASS)
         self.route = Route(path_m, field_, WAYPOINT_SPACING_M, table.soft)
         self.min_radius_m = min_formation_radius_m(self.angles_rad, MIN_SLOT_SPACING_M)
-        pcfg = cfg.people
         drone = cfg.drone
+        pcfg = replace(
+            cfg.people,
+            min_separation_m=max(cfg.people.min_separation_m, table.person_keep_m(drone.radius_m)),
+        )
         self.tracks = ObstacleTracks(field_.num_obstacles)
         self.people = PeopleModel(self.tracks, 1 + f, pcfg, drone) if pcfg.enabled else None
         limits = people.SpeedLimits(table, pcfg, cfg.apf.max_speed_m_s)

@@ -36,6 +36,7 @@ class ObstacleTable:
         tolerance_m: (O,) waypoint tolerance while the obstacle is the active one.
         speed_limit_m_s: (O,) speed limit near the obstacle (inf: none).
         speed_limit_radius_m: (O,) surface distance within which that limit holds (0: none).
+        min_clearance_m: (O,) the class's smallest surface-to-surface distance from a drone (0: none of its own).
         radius_m: (O,) bounding radius of each footprint.
         default: parameters of the default class (no obstacle in the scene).
         default_link: (3,) the default class's drone--drone link.
@@ -51,6 +52,7 @@ class ObstacleTable:
     tolerance_m: np.ndarray
     speed_limit_m_s: np.ndarray
     speed_limit_radius_m: np.ndarray
+    min_clearance_m: np.ndarray
     radius_m: np.ndarray
     default: ParametersLike
     default_link: np.ndarray
@@ -74,6 +76,7 @@ class ObstacleTable:
             tolerance_m=np.array([p.global_path_tolerance_m for p in per], float),
             speed_limit_m_s=np.array([np.inf if v is None else float(v) for v in limit], float),
             speed_limit_radius_m=np.array([p.speed_limit_radius_m or 0.0 for p in per], float),
+            min_clearance_m=np.array([p.min_clearance_m or 0.0 for p in per], float),
             radius_m=np.array([o.bounding_radius_m() for o in field_.obstacles], float),
             default=default,
             default_link=link_array([default.drone_drone])[0],
@@ -83,6 +86,12 @@ class ObstacleTable:
     @property
     def num_obstacles(self) -> int:
         return self.soft.size
+
+    def person_keep_m(self, drone_radius_m: float) -> float:
+        """Distance a drone's centre keeps from a person's footprint by the table: the largest
+        ``min_clearance_m`` of its people plus ``drone_radius_m`` (0 with no person that has one)."""
+        clearance = self.min_clearance_m[self.soft]
+        return float(clearance.max()) + drone_radius_m if clearance.size and clearance.max() > 0 else 0.0
 
     @property
     def has_speed_limits(self) -> bool:

@@ -59,6 +59,11 @@ class ParametersLike(Protocol):
         """Surface distance within which that limit holds (m; None with no limit)."""
         ...
 
+    @property
+    def min_clearance_m(self) -> float | None:
+        """Smallest surface-to-surface distance a drone keeps from the obstacle (m; None: none of its own)."""
+        ...
+
 
 class ParameterSource(Protocol):
     """Maps obstacles and obstacle classes to their parameters."""

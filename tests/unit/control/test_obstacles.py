@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.world.obstacle_field import ObstacleField
@@ -41,3 +42,17 @@ def test_an_empty_scene_has_an_empty_table_and_the_default_class():
     table = ObstacleTable.build(TABLE, ObstacleField(()), "cylinder", "cylinder")
     assert table.num_obstacles == 0 and not table.has_speed_limits
     assert table.default == TABLE.for_class("cylinder")
+
+
+
+def test_the_person_keep_distance_is_table_i_s_person_clearance_plus_the_drone_radius():
+    from impedance_diffusion.control.drone import DroneModel
+    from impedance_diffusion.control.people.yielding import PeopleConfig
+
+    table = ObstacleTable.build(TABLE, ObstacleField((person(1.0, 1.0), pole(2.0, 1.0))), "cylinder", "cylinder")
+    assert table.min_clearance_m.tolist() == [0.30, 0.0]
+    keep = table.person_keep_m(DroneModel().radius_m)
+    assert keep == pytest.approx(0.35)
+    assert PeopleConfig().min_separation_m == pytest.approx(keep)  # the people layer's default is this figure
+    no_people = ObstacleTable.build(TABLE, ObstacleField((pole(2.0, 1.0),)), "cylinder", "cylinder")
+    assert no_people.person_keep_m(0.05) == 0.0

@@ -57,7 +57,7 @@ def check_parameters(params: ParametersLike) -> None:
             assert all(getattr(link, m) > 0 for m in members(LinkLike)), (name, link)
         elif name == "soft":
             assert isinstance(value, bool)
-        elif name in ("max_speed_near_m_s", "speed_limit_radius_m"):
+        elif name in ("max_speed_near_m_s", "speed_limit_radius_m", "min_clearance_m"):
             assert value is None or (isinstance(value, float) and value > 0), (name, value)
         else:
             assert isinstance(value, float) and value > 0, (name, value)
@@ -74,6 +74,7 @@ def test_the_protocols_declare_what_the_controller_reads():
         "soft",
         "max_speed_near_m_s",
         "speed_limit_radius_m",
+        "min_clearance_m",
     }
 
 

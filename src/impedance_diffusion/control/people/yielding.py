@@ -84,8 +84,12 @@ class PeopleConfig:
             limit; each drone is limited by its own distances); default True. Capping the speed itself
             instead was measured and not kept (``docs/benchmarks.md``).
         horizon_s: prediction horizon of the constant-velocity model, s; default 1.5.
-        min_separation_m: required surface distance from a drone's centre to a walker's footprint, m;
-            default 0.30.
+        min_separation_m: required surface distance from a drone's centre to a walker's footprint, m; default
+            0.35, Table I's 0.30 m person clearance (``min_clearance_m``) plus the drone's 0.05 m radius. The
+            controller keeps the larger of this and what its parameter table asks of its people
+            (:meth:`~impedance_diffusion.control.obstacles.ObstacleTable.person_keep_m`), so raising the
+            person clearance in the table raises it here. 0.30 was measured against 0.35
+            (``docs/benchmarks.md``).
         yield_speed_m_s: a yield may move this fast even where a class's speed limit is lower (getting out of
             a person's way is not slowed to the approach limit), m/s; default 1.0.
         lane_slots: near the goal, the formation turns so its slots keep clear of people's lanes
@@ -97,7 +101,7 @@ class PeopleConfig:
     enabled: bool = True
     speed_limits: bool = True
     horizon_s: float = 1.5
-    min_separation_m: float = 0.30
+    min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
@@ -210,10 +214,12 @@ def yield_candidates(
     """(K, 2) velocities tried when the desired one is unsafe, the desired velocity first.
 
     Slower versions of it (3/4, 1/2, 1/4), turns of +-30, +-60 and +-90 degrees at full and half speed,
-    hovering, backing off along ``back_dir`` (a unit vector, e.g. back along the path) at 0.2-0.6 m/s, and
-    moving along each of the (P, 2) unit ``away_dirs`` (away from each walker) at 0.3-0.9 m/s, and stepping
+    hovering, backing off along ``back_dir`` (a unit vector, e.g. back along the path) at 0.2-1.2 m/s, and
+    moving along each of the (P, 2) unit ``away_dirs`` (away from each walker) at 0.3-1.2 m/s, and stepping
     out of each walker's lane along the (P, 2) unit ``side_dirs`` (perpendicular to its walk, on the drone's
-    side) at 0.3-1.2 m/s.
+    side) at 0.3-1.2 m/s: a drone that can only back away keeps its distance from a person walking at it at
+    up to 1.2 m/s (the back-off was capped at 0.6 m/s and the move away at 0.9 m/s before,
+    ``docs/benchmarks.md``).
     """
     v = np.asarray(desired_m_s, float)[:2]
     out = [v * s for s in (1.0, 0.75, 0.5, 0.25)]
@@ -224,10 +230,10 @@ def yield_candidates(
     out.append(np.zeros(2))
     if back_dir is not None:
         b = np.asarray(back_dir, float)[:2]
-        out += [b * s for s in (0.2, 0.4, 0.6)]
+        out += [b * s for s in (0.2, 0.4, 0.6, 0.9, 1.2)]
     if away_dirs is not None:
         for d in np.asarray(away_dirs, float).reshape(-1, 2):
-            out += [d * s for s in (0.3, 0.6, 0.9)]
+            out += [d * s for s in (0.3, 0.6, 0.9, 1.2)]
     if side_dirs is not None:
         for d in np.asarray(side_dirs, float).reshape(-1, 2):
             out += [d * s for s in (0.3, 0.6, 0.9, 1.2)]

@@ -72,3 +72,31 @@ def test_a_yield_keeps_the_drones_stopping_trajectory_clear_of_a_chair():
 def test_yield_accel_is_validated():
     with pytest.raises(ConfigError, match="braking_m_s2"):
         DroneModel(braking_m_s2=0.0)
+
+
+def _corridor_gap(points_m: np.ndarray) -> np.ndarray:
+    """Surface distance from the two walls of a 0.6 m wide corridor along x (walls at y = +-0.3)."""
+    return 0.3 - np.abs(np.asarray(points_m, float)[:, 1])
+
+
+def test_a_drone_in_a_corridor_backs_away_at_least_as_fast_as_the_person_coming_down_it():
+    # the walls rule out stepping aside, a person walks at 1.0 m/s straight at the hovering drone 0.40 m
+    # away: only backing away at least as fast keeps the separation (a back-off capped at 0.6 m/s, or a move
+    # away at 0.9 m/s, loses 0.15 m of it over the horizon)
+    drone, still, walker_speed_m_s = np.zeros(2), np.zeros(2), 1.0
+    walker, walker_v = np.array([[0.65, 0.0]]), np.array([[-walker_speed_m_s, 0.0]])
+    radius = np.array([0.25])
+    v, yielded = choose_safe_velocity(
+        drone,
+        np.array([0.5, 0.0]),
+        walker,
+        walker_v,
+        radius,
+        CFG,
+        back_dir=np.array([-1.0, 0.0]),
+        max_speed_m_s=1.2,
+        static_gap_m=_corridor_gap,
+        drone_vel_m_s=still,
+    )
+    assert yielded
+    assert abs(v[1]) < 1e-9 and v[0] <= -walker_speed_m_s  # straight back, at least the person's speed
