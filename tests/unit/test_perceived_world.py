@@ -13,6 +13,7 @@ from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription
 from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.retrieval.database import default_parameter_table
+from impedance_diffusion.semantics.class_size import fits_class_size, lean_m
 from impedance_diffusion.semantics.footprints import SegmentationConfig, footprint_iou, segment_obstacles
 from impedance_diffusion.semantics.tracker import PerceivedWorldTracker, TrackerConfig
 from impedance_diffusion.semantics.world import (
@@ -244,3 +245,47 @@ def test_a_camera_that_sees_past_the_arena_edge_adds_no_edge_obstacle():
     assert [o.kind for o in world.obstacles] == ["cylinder"]
     with pytest.raises(ConfigError, match="edge_band_m"):
         SegmentationConfig(edge_band_m=-1.0)
+
+
+@pytest.mark.parametrize(
+    ("called", "length_m", "width_m", "kind"),
+    [
+        ("trolley", 1.0, 0.7, "unknown"),  # a crate: no trolley is 0.7 m wide
+        ("trolley", 1.3, 0.5, "unknown"),  # nor 1.3 m long
+        ("trolley", 0.8, 0.5, "trolley"),
+        ("chair", 0.8, 0.6, "unknown"),
+        ("chair", 0.5, 0.45, "chair"),
+        ("cylinder", 0.6, 0.6, "unknown"),  # a 0.6 m box is no pole
+        ("human", 0.45, 0.45, "human"),
+    ],
+)
+def test_a_detection_whose_footprint_does_not_fit_its_class_size_is_unknown(called, length_m, width_m, kind):
+    box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=length_m, width_m=width_m)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    world = perceive_world(
+        render_topview(_scene(box), camera), camera, FixedReader([(called, 2.0, 1.6)]), RESOLVER, ARENA
+    )
+    (item,) = world.items
+    assert item.obstacle.kind == kind
+    assert item.params == (TABLE.conservative if kind == "unknown" else TABLE.for_class(called))
+    assert _iou(item.obstacle, box) > 0.6
+
+
+def test_the_size_a_class_may_show_grows_with_its_lean_away_from_the_camera():
+    """Seen from 4.4 m, a 1 m tall trolley 1.7 m from the nadir leans 0.5 m outward, one 1.25 m away 0.37 m:
+    a footprint 0.9 m wide along the lean there may be a trolley; under the camera or across the lean not."""
+    camera = PinholeCeilingCamera(width_px=960, height_px=540)  # nadir (1.75, 1.75)
+    assert lean_m(camera, (1.75, 1.75), 1.0)[0] == 0.0
+    assert lean_m(camera, (3.45, 1.75), 1.0)[0] == pytest.approx(0.5)
+    assert lean_m(OrthoTopCamera(3.5, 3.5, 350, 350), (3.45, 1.75), 1.0)[0] == 0.0
+    ortho = OrthoTopCamera(3.5, 3.5, 700, 700)
+
+    def component(x_m: float, yaw_rad: float):
+        box = Obstacle("b", "unknown", x_m, 1.75, yaw_rad=yaw_rad, length_m=0.95, width_m=0.9)
+        (comp,) = segment_obstacles(render_topview(_scene(box), ortho), ortho, ARENA).components
+        return comp
+
+    assert fits_class_size("trolley", component(3.0, math.pi / 2), camera, 0.05)  # its width along the lean
+    assert not fits_class_size("trolley", component(1.75, math.pi / 2), camera, 0.05)  # no lean at the nadir
+    assert not fits_class_size("trolley", component(3.0, 0.0), camera, 0.05)  # its width across the lean
+    assert fits_class_size("unknown", component(1.75, 0.0), camera, 0.05)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy.ndimage import label
 
+from impedance_diffusion.world import class_sizes as sizes
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.render import occupancy_grid
 from impedance_diffusion.world.scenario import Motion, Obstacle, Scenario
@@ -18,15 +19,20 @@ OBSTACLE_CLASSES: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "hu
 def random_obstacle(
     kind: str, name: str, centre_m: tuple[float, float], rng: np.random.Generator
 ) -> Obstacle:
-    """One obstacle of ``kind`` at ``centre_m`` with random size and orientation (physically plausible ranges)."""
+    """One obstacle of ``kind`` at ``centre_m``, random orientation, size drawn from its class's range.
+
+    The ranges are :mod:`impedance_diffusion.world.class_sizes`'s.
+    """
     yaw = float(rng.uniform(-math.pi, math.pi))
     x, y = centre_m
     if kind == "cylinder":
-        return Obstacle(name, kind, x, y, radius_m=float(rng.uniform(0.06, 0.20)), height_m=2.0)
+        return Obstacle(name, kind, x, y, radius_m=float(rng.uniform(*sizes.CYLINDER_RADIUS_M)), height_m=2.0)
     if kind == "human":
-        return Obstacle(name, kind, x, y, yaw_rad=yaw, radius_m=float(rng.uniform(0.22, 0.28)), height_m=1.75)
+        return Obstacle(
+            name, kind, x, y, yaw_rad=yaw, radius_m=float(rng.uniform(*sizes.HUMAN_RADIUS_M)), height_m=1.75
+        )
     if kind == "chair":
-        side = float(rng.uniform(0.40, 0.55))
+        side = float(rng.uniform(*sizes.CHAIR_SIDE_M))
         return Obstacle(
             name,
             kind,
@@ -34,7 +40,7 @@ def random_obstacle(
             y,
             yaw_rad=yaw,
             length_m=side,
-            width_m=side * float(rng.uniform(0.9, 1.1)),
+            width_m=side * float(rng.uniform(*sizes.CHAIR_ASPECT)),
             height_m=0.9,
         )
     if kind == "trolley":
@@ -44,8 +50,8 @@ def random_obstacle(
             x,
             y,
             yaw_rad=yaw,
-            length_m=float(rng.uniform(0.6, 1.0)),
-            width_m=float(rng.uniform(0.4, 0.6)),
+            length_m=float(rng.uniform(*sizes.TROLLEY_LENGTH_M)),
+            width_m=float(rng.uniform(*sizes.TROLLEY_WIDTH_M)),
             height_m=1.0,
         )
     if kind == "gate":
@@ -55,8 +61,8 @@ def random_obstacle(
             x,
             y,
             yaw_rad=yaw,
-            opening_m=float(rng.uniform(0.6, 1.0)),
-            post_radius_m=float(rng.uniform(0.04, 0.07)),
+            opening_m=float(rng.uniform(*sizes.GATE_OPENING_M)),
+            post_radius_m=float(rng.uniform(*sizes.GATE_POST_RADIUS_M)),
             height_m=1.6,
         )
     raise ValueError(f"unknown obstacle class {kind!r}")

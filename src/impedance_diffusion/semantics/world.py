@@ -15,9 +15,11 @@
    component with several detections is split among them; the footprint is fitted by class (a disc for
    cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
 5. every component no detection explains becomes an ``unknown`` obstacle with its box footprint and the
-   conservative parameter set, and so does a detection whose component is far larger than its class ever is
-   (:data:`MAX_BOUNDING_RADIUS_M`: a large dark box the detector calls a chair); a detection with no
-   component under it is dropped (nothing is on the floor there) and listed in :attr:`PerceivedWorld.dropped`.
+   conservative parameter set, and so does a detection whose fitted footprint does not fit its class's
+   physical size range (:mod:`~impedance_diffusion.semantics.class_size`: a 1.0 x 0.7 m dark crate the
+   detector calls a trolley is wider than any trolley), allowing for the fit's error and for how far the
+   camera sees the class's top lean outward; a detection with no component under it is dropped (nothing is
+   on the floor there) and listed in :attr:`PerceivedWorld.dropped`.
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -39,6 +41,7 @@ from impedance_diffusion.retrieval.parameters import UNKNOWN_CLASS, ImpedancePar
 from impedance_diffusion.retrieval.retriever import PhraseResolution
 from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters
 from impedance_diffusion.semantics.change_mask import check_background
+from impedance_diffusion.semantics.class_size import DISC_KINDS, fits_class_size
 from impedance_diffusion.semantics.footprints import (
     Component,
     SegmentationConfig,
@@ -59,19 +62,8 @@ from impedance_diffusion.world.scenario import (
     SwarmSettings,
 )
 
-#: Classes whose footprint is fitted as a disc.
-DISC_KINDS = frozenset({"cylinder", "human"})
 #: Classes whose footprint is an oriented box (``length_m`` along ``yaw_rad``, ``width_m`` across).
 BOX_KINDS = frozenset({"chair", "trolley", "wall", UNKNOWN_CLASS})
-#: Largest bounding radius (m) an obstacle of each class plausibly has (the random scenes' largest, plus a
-#: margin); a detection whose image component is larger is not trusted: it becomes an ``unknown`` obstacle.
-MAX_BOUNDING_RADIUS_M: dict[str, float] = {
-    "cylinder": 0.25,
-    "human": 0.35,
-    "chair": 0.45,
-    "trolley": 0.65,
-    "gate": 0.75,
-}
 
 
 class Resolver(Protocol):
@@ -124,6 +116,9 @@ class PerceptionConfig:
         min_size_fraction: a detected obstacle whose fitted footprint has a bounding radius below this fraction
             of its class's default is only partly segmented (an object hardly darker than the floor): it gets
             the class's default size, centred on the detection.
+        class_size_margin_m: how much longer or wider than its class's largest footprint (and its lean) a
+            detection's footprint may be before it is called ``unknown`` (the fit's error), metres
+            (:func:`~impedance_diffusion.semantics.class_size.fits_class_size`).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -132,6 +127,7 @@ class PerceptionConfig:
     match_distance_m: float = 0.15
     duplicate_distance_m: float = 0.20
     min_size_fraction: float = 0.6
+    class_size_margin_m: float = 0.05
 
     def __post_init__(self) -> None:
         if not isinstance(self.segmentation, SegmentationConfig):
@@ -145,7 +141,7 @@ class PerceptionConfig:
                 raise ConfigError(
                     f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be an integer in [{low}, {high}]"
                 )
-        for name in ("match_distance_m", "duplicate_distance_m", "min_size_fraction"):
+        for name in ("match_distance_m", "duplicate_distance_m", "min_size_fraction", "class_size_margin_m"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
                 raise ConfigError(
@@ -444,11 +440,9 @@ def perceive_world(
         index: int | None,
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
-        if kind in MAX_BOUNDING_RADIUS_M:
-            fitted = _make_obstacle("probe", kind, comp)
-            if fitted.bounding_radius_m() > MAX_BOUNDING_RADIUS_M[kind]:  # too large for its class
-                kind = kind_class = UNKNOWN_CLASS
-                params, obj = retriever.table.conservative, None
+        if not fits_class_size(kind, comp, camera, config.class_size_margin_m):
+            kind = kind_class = UNKNOWN_CLASS
+            params, obj = retriever.table.conservative, None
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
