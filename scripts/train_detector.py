@@ -1,9 +1,25 @@
 """Train the embedded obstacle detector, evaluate it and (optionally) install it as the shipped checkpoint.
 
-The shipped checkpoint (src/impedance_diffusion/checkpoints/detector) was produced by:
+The shipped checkpoint (src/impedance_diffusion/checkpoints/detector) is the flat-look detector of
 
     OMP_NUM_THREADS=1 python scripts/train_detector.py --out runs/detector --threads 1 --max-wall-s 1560 \
         --no-early-stop --install --no-progress
+
+fine-tuned twice on photoreal frames (1,700 frames: the first 34 shards of ``impdiff data generate --kind
+photoreal --split train --n 6000 --shard-size 50 --seed 0``; held out: ``--split test --n 100 --shard-size 20
+--seed 1``), each stage started from the one before (``--init-from``) and its provenance in ``config.json``:
+
+    python scripts/train_detector.py --out RUN2 --threads 1 --steps 1500 --no-early-stop --no-progress \
+        --photoreal-dir TRAIN --photoreal-fraction 0.6 --photoreal-eval-dir HELDOUT --photoreal-eval-images 100 \
+        --init-from src/impedance_diffusion/checkpoints/detector --eval-every-steps 250 \
+        --checkpoint-every-steps 50 --eval-images 100 --class-loss-weight human=2
+    python scripts/train_detector.py --out RUN3 --threads 1 --steps 1500 --learning-rate 0.001 --no-early-stop \
+        --no-progress --photoreal-dir TRAIN --photoreal-fraction 0.5 --photoreal-eval-dir HELDOUT \
+        --photoreal-eval-images 100 --init-from RUN2/final --eval-every-steps 500 --checkpoint-every-steps 50 \
+        --eval-images 300 --class-loss-weight human=2
+
+``RUN3/final`` was copied into the package with its score threshold (0.3) and the evaluation of
+``scripts/bench_detector_flat.py`` and ``scripts/bench_photoreal_perception.py`` (docs/benchmarks.md).
 
 Training on photoreal frames as well (``impdiff data generate --kind photoreal``) adds ``--photoreal-dir`` (a
 six-class detector: the five and ``unknown``), ``--photoreal-eval-dir`` for held-out frames and ``--init-from``

@@ -6,10 +6,11 @@ perception calls it ``unknown`` (:func:`impedance_diffusion.semantics.world.perc
 
 A footprint from an overhead camera is its base grown outward by the object's *lean*: a point ``h`` above
 the floor at a distance ``r`` from the camera's nadir is seen ``r h / (H - h)`` farther out (camera height
-``H``). The largest footprint a class may show is therefore its largest base (:func:`largest_footprint_m`)
-plus the fit's error (``margin_m``) plus the lean of an object of the class's typical height, split between
-the footprint's long and short side by the angle between its long axis and the direction to the nadir. An
-orthographic view or a plane homography has no nadir and shows no lean.
+``H``). The largest footprint a chair or trolley may show is therefore its largest base
+(:func:`largest_footprint_m`) plus the fit's error (``margin_m``) plus the lean of an object of the class's
+typical height, split between the footprint's long and short side by the angle between its long axis and the
+direction to the nadir (:data:`LEANING_KINDS`); other classes are allowed their largest base and the margin.
+An orthographic view or a plane homography has no nadir and shows no lean.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ from impedance_diffusion.world.scenario import DEFAULT_SIZES_M
 
 #: Classes whose footprint is fitted as a disc (area-equivalent radius).
 DISC_KINDS = frozenset({"cylinder", "human"})
+#: Classes allowed their lean: their footprint is the box fitted to the whole image component, which covers
+#: the lean. A disc or a gate's two posts fitted to a leaning component would leave its base uncovered, so
+#: such a component larger than the class is an ``unknown`` box that covers it.
+LEANING_KINDS = frozenset({"chair", "trolley"})
 
 
 def camera_position_m(camera) -> tuple[float, float, float] | None:
@@ -55,6 +60,15 @@ def lean_m(camera, point_m: tuple[float, float], height_m: float) -> tuple[float
     return math.hypot(dx, dy) * height_m / (camera_height_m - height_m), math.atan2(dy, dx)
 
 
+def _fitted_extents_m(kind: str, component: Component) -> tuple[float, float]:
+    """The longer and shorter extent (m) of the footprint fitted to ``component`` as class ``kind``."""
+    if kind in DISC_KINDS:
+        diameter_m = 2 * fit_disc(component).radius_m
+        return diameter_m, diameter_m
+    box = fit_box(component)  # a gate: post edge to post edge, and a post's diameter
+    return box.length_m, box.width_m
+
+
 def fits_class_size(kind: str, component: Component, camera, margin_m: float) -> bool:
     """Whether ``component``, seen by ``camera``, is small enough to be an obstacle of class ``kind``.
 
@@ -67,15 +81,15 @@ def fits_class_size(kind: str, component: Component, camera, margin_m: float) ->
     largest = largest_footprint_m(kind)
     if largest is None:
         return True
+    if kind not in LEANING_KINDS:
+        long_m, short_m = _fitted_extents_m(kind, component)
+        return long_m <= largest[0] + margin_m and short_m <= largest[1] + margin_m
     centre = tuple(component.centroid_m)
     lean, towards_rad = lean_m(
         camera, (float(centre[0]), float(centre[1])), DEFAULT_SIZES_M[kind]["height_m"]
     )
     if not math.isfinite(lean):
         return True
-    if kind in DISC_KINDS:  # a disc seen leaning is a stadium: pi R^2 + 2 R lean of area
-        radius_m = largest[0] / 2 + margin_m / 2
-        return fit_disc(component).radius_m <= math.sqrt(radius_m**2 + 2 * radius_m * lean / math.pi)
     box = fit_box(component)
     angle = towards_rad - box.yaw_rad
     long_ok = box.length_m <= largest[0] + margin_m + lean * abs(math.cos(angle))
