@@ -128,3 +128,30 @@ def test_the_astar_policy_keeps_the_person_margin_at_every_inflation() -> None:
 def test_a_person_margin_below_the_clearance_is_refused() -> None:
     with pytest.raises(ConfigError, match="person_margin_m"):
         AStarPolicyConfig(person_margin_m=0.2)
+
+
+def test_an_unrecognised_obstacle_keeps_the_person_margin_in_the_plan_as_in_flight() -> None:
+    """An ``unknown`` obstacle may be a person, and the controller flies past it with the soft, most cautious
+    set: the plan keeps the person margin from it too, where a box of a known class keeps its inflation."""
+    table = default_parameter_table()
+    assert table.conservative.soft  # the controller's view of an unknown obstacle
+    box = {"length_m": 2 * RADIUS_M, "width_m": 2 * RADIUS_M, "height_m": 0.8}
+    scenes = {
+        kind: Scenario(
+            kind,
+            Arena(3.5, 3.5, 1.0),
+            (Obstacle("blocker", kind, *CENTRE_M, **box),),
+            (0.5, 1.75),
+            (3.0, 1.75),
+            SwarmSettings(0),
+        )
+        for kind in ("unknown", "trolley")
+    }
+    tight = ScenarioAStarPlanner(AStarPolicyConfig(inflations_m=(0.1,)))
+    gaps = {k: _closest_surface_m(s, plan_on_scenario(tight, s).path_m) for k, s in scenes.items()}
+    assert gaps["unknown"] >= PERSON_PLAN_MARGIN_M - 0.25 * 3.5 / tight.image_size_px
+    assert gaps["trolley"] < PERSON_PLAN_MARGIN_M - 0.1
+    path = _passing_path_px(scenes["unknown"], 96, 0.2)
+    camera = scenario_camera(scenes["unknown"], 96)
+    assert not judge(path, 1.0, occupancy_estimate(scenes["unknown"], camera), ValidityConfig()).valid
+    assert judge(path, 1.0, occupancy_estimate(scenes["trolley"], camera), ValidityConfig()).valid

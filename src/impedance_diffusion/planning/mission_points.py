@@ -67,7 +67,7 @@ def invalid_plan_hint(
     if world is not None:
         margin_m = person_plan_margin_m()
         for name, point in (("start", start_m), ("goal", goal_m)):
-            near = [(d, o) for d, o in _distances_m(world, point) if o.is_soft and d < margin_m]
+            near = [(d, o) for d, o in _distances_m(world, point) if o.keeps_person_margin and d < margin_m]
             if near:
                 dist_m, person = near[0]
                 return (

@@ -5,7 +5,10 @@ enforces in flight: the person class's ``min_clearance_m`` in the Table I parame
 impedance database, 0.30 m) from the drone's body to the person's footprint (surface to surface), that is
 :func:`person_plan_margin_m` from the drone's centre. The A* policy and the validity check of every learned
 plan inflate people by this margin (hard obstacles keep their own inflation), so a path that grazes a person
-is re-sampled or refused, never flown.
+is re-sampled or refused, never flown. So are ``unknown`` obstacles (``Obstacle.keeps_person_margin``): what
+perception could not name may be a person, and the controller flies past it with the most cautious, soft,
+parameter set, as past a person; a plan that kept only the hard inflation there promised a route the
+controller would not fly.
 """
 
 from __future__ import annotations

@@ -248,7 +248,7 @@ def occupancy_estimate(
     """(H, W) bool occupancy estimate of a scenario in ``camera``'s pixels, conservative for exact checks.
 
     A pixel is blocked when any point of it may lie within ``inflate_m`` of an obstacle (or off the arena),
-    or within ``person_margin_m`` of a person (a soft obstacle): its centre's clearance is below that margin
+    or within ``person_margin_m`` of a person or an unrecognised obstacle: its centre's clearance is below that margin
     plus half the pixel's diagonal. So a path that touches only free cells (:func:`path_collides` False)
     keeps ``inflate_m`` from every obstacle and ``person_margin_m`` from every person everywhere along it.
 
@@ -279,7 +279,7 @@ def occupancy_estimates(scenario, camera) -> tuple[np.ndarray, np.ndarray | None
     the diffusion planner judges its model's route on (no person margin; see ``route_occupancies`` of
     :meth:`~impedance_diffusion.planning.diffusion.planner.DiffusionPlanner.plan_batch`), else None."""
     occupancy = occupancy_estimate(scenario, camera)
-    if not any(o.is_soft for o in scenario.obstacles):
+    if not any(o.keeps_person_margin for o in scenario.obstacles):
         return occupancy, None
     return occupancy, occupancy_estimate(scenario, camera, person_margin_m=0.0)
 

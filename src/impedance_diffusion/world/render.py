@@ -127,15 +127,15 @@ def occupancy_grid(
     """(H, W) bool: True where the pixel's floor point is within ``inflate_m`` of an obstacle or off the arena.
 
     A pixel counts as blocked when any part of it may touch the inflated obstacle: its centre's clearance is
-    below ``inflate_m`` plus half the pixel size. Soft obstacles (people) are inflated by the larger of
-    ``inflate_m`` and ``person_margin_m`` (metres, drone centre to the person's footprint).
+    below ``inflate_m`` plus half the pixel size. People and unrecognised obstacles (``keeps_person_margin``)
+    are inflated by the larger of ``inflate_m`` and ``person_margin_m`` (metres, drone centre to footprint).
     """
     h, w = camera.height_px, camera.width_px
     floor_m = camera.pixels_to_metres(pixel_grid(w, h))
     px_m = local_metres_per_pixel(camera).ravel()
-    soft = tuple(p for o in scenario.obstacles if o.is_soft for p in o.footprint(t_s))
+    soft = tuple(p for o in scenario.obstacles if o.keeps_person_margin for p in o.footprint(t_s))
     if person_margin_m > inflate_m and soft:
-        hard = tuple(p for o in scenario.obstacles if not o.is_soft for p in o.footprint(t_s))
+        hard = tuple(p for o in scenario.obstacles if not o.keeps_person_margin for p in o.footprint(t_s))
         blocked = union_signed_distance_m(hard, floor_m) < inflate_m + 0.5 * px_m
         blocked |= union_signed_distance_m(soft, floor_m) < person_margin_m + 0.5 * px_m
     else:

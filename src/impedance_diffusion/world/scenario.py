@@ -19,6 +19,10 @@ from impedance_diffusion.world.geometry import Disc, OrientedBox, Primitive, uni
 OBSTACLE_KINDS: tuple[str, ...] = ("cylinder", "chair", "trolley", "gate", "human", "wall", "unknown")
 #: Classes the paper calls soft (compliant interaction); all others are hard.
 SOFT_KINDS: frozenset[str] = frozenset({"human"})
+#: Classes a global plan keeps the person margin from (:mod:`impedance_diffusion.planning.person_margin`):
+#: people, and anything perception could not name, since it may be one; the controller gives both the soft
+#: parameters (``unknown`` flies with the most cautious set, which is soft).
+PERSON_MARGIN_KINDS: frozenset[str] = frozenset({"human", "unknown"})
 #: Fastest walking speed of a moving obstacle (a brisk walk is about 1.5 m/s).
 MAX_MOTION_SPEED_M_S = 5.0
 
@@ -194,6 +198,11 @@ class Obstacle:
     @property
     def is_soft(self) -> bool:
         return self.kind in SOFT_KINDS
+
+    @property
+    def keeps_person_margin(self) -> bool:
+        """Whether a plan keeps the person margin from it (a person, or an unrecognised obstacle)."""
+        return self.kind in PERSON_MARGIN_KINDS
 
     def position_at(self, t_s: float = 0.0) -> tuple[float, float]:
         """Centre (x, y) in metres at time ``t_s``."""
