@@ -24,10 +24,11 @@ gl:
 
 venv: $(VENV)/.installed
 
-# The main job, image first, on the shipped ceiling image of E6 (what `impdiff demo` runs with these defaults).
+# The main job, image first, on the shipped photoreal ceiling images of E6 (what `impdiff demo` runs).
 DEMO_DATA := src/impedance_diffusion/data_files
 demo: venv
-	$(VENV)/bin/impdiff run --image $(DEMO_DATA)/e6_ceiling_1920x1080.png --camera pinhole:4.4,78 \
+	$(VENV)/bin/impdiff run --image $(DEMO_DATA)/e6_photoreal_1920x1080.jpg \
+		--background $(DEMO_DATA)/e6_photoreal_empty_1920x1080.jpg --camera pinhole:4.4,78 \
 		--arena 3.5,3.5 --start 0.8,1.75 --goal 2.7,1.75 \
 		--ground-truth src/impedance_diffusion/scenarios/paper/e6_a.yaml --out out/demo
 

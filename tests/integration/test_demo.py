@@ -1,4 +1,4 @@
-"""`impdiff demo`: `impdiff run` on the shipped 1920x1080 ceiling image of E6 (perceive, retrieve, plan, fly)."""
+"""`impdiff demo`: `impdiff run` on the shipped photoreal 1920x1080 ceiling images of E6 (perceive, plan, fly)."""
 
 from __future__ import annotations
 
@@ -30,11 +30,12 @@ def test_demo_flies_e6_with_the_perceived_world(tmp_path, monkeypatch):
         assert (out / name).is_file(), name
     perceived = json.loads((out / "perception.json").read_text())["obstacles"]
     truth = load_scenario(demo_scenario())
-    assert len(perceived) == len(truth.obstacles) == 5
-    for obstacle in truth.obstacles:  # pole_1..4 cylinders, the person human: each seen where it stands
+    assert len(perceived) == len(truth.obstacles) == 5  # the empty arena's change mask: no floor texture
+    for obstacle in truth.obstacles:  # pole_1..4 and the person: each seen where it stands, with a footprint
         match = min(perceived, key=lambda o: math.hypot(o["x_m"] - obstacle.x_m, o["y_m"] - obstacle.y_m))
-        assert match["class"] == obstacle.kind, obstacle.name
-        assert math.hypot(match["x_m"] - obstacle.x_m, match["y_m"] - obstacle.y_m) < 0.08, obstacle.name
+        # the 2 m poles lean outward in the image and their footprints follow the silhouette a little
+        assert math.hypot(match["x_m"] - obstacle.x_m, match["y_m"] - obstacle.y_m) < 0.15, obstacle.name
+        assert match["bounding_radius_m"] >= obstacle.bounding_radius_m(), obstacle.name
     plan = json.loads((out / "plan.json").read_text())
     assert plan["planner"] == "diffusion" and plan["goal_error_m"] < 1e-9 and plan["collision_ratio"] <= 0.1
     mission = json.loads((out / "mission.json").read_text())

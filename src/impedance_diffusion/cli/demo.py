@@ -1,10 +1,11 @@
-"""`impdiff demo`: the main job on the embedded defaults: `impdiff run` on the shipped ceiling image of E6.
+"""`impdiff demo`: the main job on the embedded defaults: `impdiff run` on the shipped ceiling images of E6.
 
-The package ships the paper's E6 as the authors' ceiling camera sees it (``data_files/e6_ceiling_1920x1080.png``,
-pinhole 4.4 m, 78 deg diagonal) and the mission on it (``data_files/demo_mission.yaml``: camera, arena, start,
-goal). The demo rectifies that image, perceives it with the embedded reader, retrieves the impedance parameters
-(VLM-RAG), plans with the shipped diffusion checkpoint and flies the swarm in the embedded simulator, with E6
-as the simulator's ground truth.
+The package ships the paper's E6 as a photoreal ceiling camera sees it (``data_files/e6_photoreal_1920x1080.jpg``,
+pinhole 4.4 m, 78 deg diagonal, with the same camera's empty arena ``e6_photoreal_empty_1920x1080.jpg``) and the
+mission on it (``data_files/demo_mission.yaml``: images, camera, arena, start, goal). The demo rectifies the
+image, perceives it with the embedded reader and the empty arena's change mask, retrieves the impedance
+parameters (VLM-RAG), plans with the shipped diffusion checkpoint on the perceived world and flies the swarm in
+the embedded simulator, with E6 as the simulator's ground truth.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Register `demo`."""
     demo = sub.add_parser(
         "demo",
-        help="impdiff run on the shipped ceiling image of the paper's E6 (perceive, plan, fly; writes OUT/)",
+        help="impdiff run on the shipped ceiling images of the paper's E6 (perceive, plan, fly; writes OUT/)",
     )
     demo.add_argument("--out", default="out/demo", help="output folder")
     add_planner_argument(demo)
@@ -45,6 +46,8 @@ def demo_mission() -> dict:
     if missing:
         raise ConfigError(f"{path}: missing {', '.join(missing)}")
     mission["image"] = str(data_file(mission["image"]))
+    if mission.get("background") is not None:
+        mission["background"] = str(data_file(mission["background"]))
     mission["ground_truth"] = str(as_path(paper_scenarios_resource() / mission["ground_truth"]))
     return mission
 
@@ -57,4 +60,5 @@ def cmd_demo(args: argparse.Namespace) -> int:
     args.goal, args.goal_px = ",".join(map(str, mission["goal_m"])), None
     args.arena = ",".join(map(str, mission["arena_m"]))
     args.altitude_m, args.backend, args.swarm, args.followers, args.dry_run = 1.0, "sim", None, None, False
+    args.background = mission.get("background")
     return run_image_mission(args, mission["image"], mission["camera"], mission["ground_truth"])
