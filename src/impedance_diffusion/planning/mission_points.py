@@ -62,8 +62,8 @@ def check_points_clear(
 def invalid_plan_hint(
     world: Scenario | None, start_m: tuple[float, float], goal_m: tuple[float, float]
 ) -> str:
-    """What to do about an invalid plan: move a start or goal that lies within a person's margin, else the
-    ``--allow-invalid`` option (for a world with no person near either end)."""
+    """What to do about an invalid plan: move a start or goal that lies within a person's margin (a person's
+    or an unrecognised obstacle's), else the ``--allow-invalid`` option (nothing of the kind near either end)."""
     if world is not None:
         margin_m = person_plan_margin_m()
         for name, point in (("start", start_m), ("goal", goal_m)):
@@ -72,6 +72,6 @@ def invalid_plan_hint(
                 dist_m, person = near[0]
                 return (
                     f"the {name} is {max(dist_m, 0.0):.2f} m from {_describe(person)}, closer than the "
-                    f"{margin_m:g} m a plan keeps: move the {name} away from the person"
+                    f"{margin_m:g} m a plan keeps: move the {name} away from it"
                 )
     return "--allow-invalid flies it"

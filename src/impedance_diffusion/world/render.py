@@ -133,11 +133,11 @@ def occupancy_grid(
     h, w = camera.height_px, camera.width_px
     floor_m = camera.pixels_to_metres(pixel_grid(w, h))
     px_m = local_metres_per_pixel(camera).ravel()
-    soft = tuple(p for o in scenario.obstacles if o.keeps_person_margin for p in o.footprint(t_s))
-    if person_margin_m > inflate_m and soft:
-        hard = tuple(p for o in scenario.obstacles if not o.keeps_person_margin for p in o.footprint(t_s))
-        blocked = union_signed_distance_m(hard, floor_m) < inflate_m + 0.5 * px_m
-        blocked |= union_signed_distance_m(soft, floor_m) < person_margin_m + 0.5 * px_m
+    personal = tuple(p for o in scenario.obstacles if o.keeps_person_margin for p in o.footprint(t_s))
+    if person_margin_m > inflate_m and personal:
+        others = tuple(p for o in scenario.obstacles if not o.keeps_person_margin for p in o.footprint(t_s))
+        blocked = union_signed_distance_m(others, floor_m) < inflate_m + 0.5 * px_m
+        blocked |= union_signed_distance_m(personal, floor_m) < person_margin_m + 0.5 * px_m
     else:
         blocked = union_signed_distance_m(scenario.footprint(t_s), floor_m) < inflate_m + 0.5 * px_m
     blocked |= ~scenario.arena.contains(floor_m)
