@@ -36,6 +36,8 @@ def test_demo_flies_e6_with_the_perceived_world(tmp_path, monkeypatch):
         # the 2 m poles lean outward in the image and their footprints follow the silhouette a little
         assert math.hypot(match["x_m"] - obstacle.x_m, match["y_m"] - obstacle.y_m) < 0.15, obstacle.name
         assert match["bounding_radius_m"] >= obstacle.bounding_radius_m(), obstacle.name
+        # the poles are named; the person, grown by its shadow past any person's size, may be `unknown`
+        assert match["class"] in ((obstacle.kind,) if obstacle.kind == "cylinder" else ("human", "unknown"))
     plan = json.loads((out / "plan.json").read_text())
     assert plan["planner"] == "diffusion" and plan["goal_error_m"] < 1e-9 and plan["collision_ratio"] <= 0.1
     mission = json.loads((out / "mission.json").read_text())
@@ -44,3 +46,5 @@ def test_demo_flies_e6_with_the_perceived_world(tmp_path, monkeypatch):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["success"] and metrics["collisions"] == 0
     assert all(gap > 0.0 for gap in metrics["min_clearance_m"].values())  # body-to-surface gaps
+    # the plan keeps the person margin from the person, named or not, and the flight about its clearance
+    assert metrics["min_clearance_m"]["human"] >= 0.25
