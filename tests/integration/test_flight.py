@@ -1,6 +1,7 @@
 """Closed-loop flights on the embedded simulator, their output files, and a small campaign."""
 
 import json
+from pathlib import Path
 
 import imageio.v2 as imageio
 import numpy as np
@@ -137,8 +138,25 @@ def test_goal_inside_the_safety_radius_is_reached_only_with_the_cap():
 
 
 def test_planned_narrow_passage_needs_the_path_cap():
-    """E6: a plan through the 0.33 m gap between a pole and the person. The plain APF stalls at the gap
+    """E1_B's stored P1 plan threads the gap between the gate's post and the pole. The plain APF stalls there
     (repulsion from both sides balances the attraction); capping d_safe at the plan's clearance flies it."""
+    from impedance_diffusion.world.scenario_io import load_scenario
+
+    from ..conftest import PAPER_SCENARIOS
+
+    sc = load_scenario(PAPER_SCENARIOS / "e1_b.yaml")
+    path = np.load(Path(__file__).parents[1] / "golden" / "plans" / "diffusion.npz")["E1_B"]
+    quiet = {"write_plots": False, "write_animation": False, "max_time_s": 20.0}
+    capped = fly(sc, path, table(), FlightConfig(**quiet))
+    assert capped.success and capped.metrics["collisions"] == 0
+    plain = ControllerConfig(apf=APFConfig(cap_safety_radius_at_path=False))
+    assert fly(sc, path, table(), FlightConfig(controller=plain, **quiet)).failure_reason == "timeout"
+
+
+def test_a_plan_squeezing_between_a_pole_and_a_person_is_not_flown_through():
+    """E6: a hand-drawn path through the 0.33 m gap between a pole and the standing person (no planner draws it:
+    plans keep 0.35 m from people). The cap applies to hard obstacles only, so the person repels in full and the
+    leader holds back instead of squeezing past (through the gap the body would pass within 0.1 m of the person)."""
     from impedance_diffusion.world.scenario_io import load_scenario
 
     from ..conftest import PAPER_SCENARIOS
@@ -148,10 +166,9 @@ def test_planned_narrow_passage_needs_the_path_cap():
         [(0.8, 1.75), (1.2, 1.75), (1.5, 1.9), (1.85, 2.17), (2.2, 1.95), (2.45, 1.75), (2.7, 1.75)]
     )
     quiet = {"write_plots": False, "write_animation": False, "max_time_s": 20.0}
-    capped = fly(sc, path, table(), FlightConfig(**quiet))
-    assert capped.success and capped.metrics["collisions"] == 0
-    plain = ControllerConfig(apf=APFConfig(cap_safety_radius_at_path=False))
-    assert fly(sc, path, table(), FlightConfig(controller=plain, **quiet)).failure_reason == "timeout"
+    result = fly(sc, path, table(), FlightConfig(**quiet))
+    assert not result.success and result.metrics["collisions"] == 0
+    assert result.metrics["min_clearance_m"]["human"] >= 0.25
 
 
 def test_timeout():

@@ -211,6 +211,8 @@ def test_camera_files_and_specs(tmp_path):
         ("pinhole:4.4", "HEIGHT_M,FOV_DEG"),
         ("pinhole:nan,78", "height_m"),
         ("pinhole:4.4,200", "diagonal_fov_deg"),
+        ("pinhole:1,1E-322", "diagonal_fov_deg"),  # a field of view so narrow the focal length overflows
+        ("fisheye:1,1e-322", "fov_deg"),
         ("ortho:-1,2", "arena_width_m"),
         ("homography:/nonexistent/h.yaml", "file not found"),
         ("calib:/nonexistent/c.yaml", "file not found"),

@@ -41,6 +41,11 @@ def as_points(points: np.ndarray) -> np.ndarray:
     return np.asarray(points, dtype=float).reshape(-1, 2)
 
 
+#: Narrowest field of view a camera may have, degrees (below it the focal length overflows; no real lens is
+#: this narrow).
+MIN_FOV_DEG = 0.1
+
+
 def check_image_size(source: str, width_px: object, height_px: object) -> tuple[int, int]:
     """Validate an image size: two integers in [1, :data:`MAX_IMAGE_SIDE_PX`].
 

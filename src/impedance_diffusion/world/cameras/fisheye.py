@@ -17,7 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import ConfigError, short_repr
-from impedance_diffusion.world.cameras.base import as_points, check_image_size, check_positive_finite
+from impedance_diffusion.world.cameras.base import (
+    MIN_FOV_DEG,
+    as_points,
+    check_image_size,
+    check_positive_finite,
+)
 from impedance_diffusion.world.cameras.calibrated import look_down_rotation
 
 #: Newton iterations of the undistortion at most, and the angle change (rad) that ends them.
@@ -97,8 +102,8 @@ class FisheyeCamera:
         """An ideal equidistant fisheye (``k = 0``) straight down from ``height_m`` over ``centre_m``, whose
         ``fov_deg`` spans the image's shorter side (the image circle inscribed in the frame)."""
         check_positive_finite("fisheye", "height_m", height_m)
-        if not (isinstance(fov_deg, int | float) and 0 < fov_deg <= 360):
-            raise ConfigError(f"fisheye: field 'fov_deg' = {short_repr(fov_deg)}: must be in (0, 360]")
+        if not (isinstance(fov_deg, int | float) and MIN_FOV_DEG <= fov_deg <= 360):
+            raise ConfigError(f"fisheye: field 'fov_deg' = {short_repr(fov_deg)}: must be in [{MIN_FOV_DEG:g}, 360]")
         f = (min(width_px, height_px) / 2) / math.radians(fov_deg / 2)
         return cls(
             f,

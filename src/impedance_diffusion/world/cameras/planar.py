@@ -8,7 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from impedance_diffusion.errors import ConfigError, short_repr
-from impedance_diffusion.world.cameras.base import as_points, check_image_size, check_positive_finite
+from impedance_diffusion.world.cameras.base import (
+    MIN_FOV_DEG,
+    as_points,
+    check_image_size,
+    check_positive_finite,
+)
 
 
 def _check_point(source: str, name: str, value: object) -> tuple[float, float]:
@@ -96,9 +101,10 @@ class PinholeCeilingCamera:
     def __post_init__(self) -> None:
         src = "PinholeCeilingCamera"
         check_positive_finite(src, "height_m", self.height_m)
-        if not (isinstance(self.diagonal_fov_deg, int | float) and 0 < self.diagonal_fov_deg < 180):
+        fov = self.diagonal_fov_deg
+        if not (isinstance(fov, int | float) and MIN_FOV_DEG <= fov < 180):
             raise ConfigError(
-                f"{src}: field 'diagonal_fov_deg' = {short_repr(self.diagonal_fov_deg)}: must be in (0, 180)"
+                f"{src}: field 'diagonal_fov_deg' = {short_repr(fov)}: must be in [{MIN_FOV_DEG:g}, 180)"
             )
         if not (isinstance(self.plane_z_m, int | float) and 0 <= self.plane_z_m < self.height_m):
             raise ConfigError(
