@@ -257,7 +257,7 @@ class SwarmController:
                 (follow.SafetyProjection(project), True),
                 (follow.Escape(self.escape, project), self.escape is not None),
                 (people.FollowerYield(limits, project, pcfg, drone), walkers),
-                (ShapeFollowerSetpoints(self.shaper, cfg.formation.min_separation_m), True),
+                (ShapeFollowerSetpoints(self.shaper, cfg.formation.min_separation_m, self.leader), True),
             )
             if wanted
         )

@@ -106,6 +106,7 @@ class SetpointShaper:
         self._before_m = np.zeros((num_drones, 2))  # the setpoints of the step before
         self.velocity_m_s = np.zeros((num_drones, 2))
         self.accel_m_s2 = np.zeros((num_drones, 2))
+        self._led_m = np.zeros((num_drones, 2))  # each setpoint's lead over its shaped point
         self._prev_target_m = np.zeros((num_drones, 2))
         self._target_velocity_m_s = np.zeros((num_drones, 2))
         self._started = False
@@ -120,6 +121,7 @@ class SetpointShaper:
         self._target_velocity_m_s[:] = 0.0
         self.velocity_m_s[:] = 0.0
         self.accel_m_s2[:] = 0.0
+        self._led_m[:] = 0.0
         self._started = True
 
     def shape(
@@ -130,6 +132,9 @@ class SetpointShaper:
         follow_target_velocity: bool = False,
         carrier_velocity_m_s: np.ndarray | None = None,
         lead_s: float = 0.0,
+        setpoint_target_xy_m: np.ndarray | None = None,
+        lead_carrier: bool = False,
+        max_lead_m: float | None = None,
     ) -> np.ndarray:
         """(S, 2) shaped setpoints of ``drones`` for their (S, 2) targets (the targets when disabled).
 
@@ -173,15 +178,24 @@ class SetpointShaper:
         closing = np.minimum(np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * left) - h, left / dt)
         wanted = _clip_norm(ff + unit * closing, cfg.max_speed_m_s)
         a = _clip_norm((wanted - v) / dt, cfg.max_accel_m_s2)
-        if lead > 0.0:
+        if lead > 0.0 and not lead_carrier:
             a = a * _lead_scale(v, lead * a, cfg.max_speed_m_s)
         new_p = p + v * dt + 0.5 * a * dt * dt
         new_v = v + a * dt
-        new_sp = sp + _clip_norm(new_p + lead * new_v - sp, cfg.max_step_m(dt))
+        led = lead * (ff if lead_carrier else new_v)
+        wanted_sp = new_p + led
+        if max_lead_m is not None:  # no farther ahead of the drone than its command's reference lead
+            here = view.pos_m[drones, :2]
+            wanted_sp = here + _clip_norm(wanted_sp - here, max_lead_m)
+        new_sp = sp + _clip_norm(wanted_sp - sp, cfg.max_step_m(dt))
         if cfg.clearance_m > 0.0 and view.centres_m.shape[0]:
-            new_sp, new_v = self._keep_clear(sp, new_sp, new_v, target, view)
+            wanted = target if setpoint_target_xy_m is None else np.asarray(setpoint_target_xy_m, float)
+            new_sp, new_v = self._keep_clear(sp, new_sp, new_v, wanted.reshape(-1, 2), view)
             a = _clip_norm((new_v - v) / dt, cfg.max_accel_m_s2)  # the feed-forward stays within the bound
-        new_p = new_sp - lead * new_v
+        if not lead_carrier:
+            led = lead * new_v
+        new_p = new_sp - led
+        self._led_m[drones] = led
         self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_sp, new_v, a
         self.point_m[drones] = new_p
         return new_sp.copy()
@@ -204,7 +218,8 @@ class SetpointShaper:
         pushed = prev + _clip_norm(sp + short[:, None] * normal - prev, self.config.max_step_m(self.dt_s))
         v = self.velocity_m_s[drones]
         v -= np.minimum((v * normal).sum(axis=1), 0.0)[:, None] * normal * (short > 0)[:, None]
-        self.position_m[drones] = self.point_m[drones] = pushed
+        self.position_m[drones] = pushed
+        self.point_m[drones] = pushed - self._led_m[drones]
         self.velocity_m_s[drones] = v
         return pushed.copy()
 
@@ -244,22 +259,32 @@ class ShapeLeaderSetpoint:
         self.shaper, self.leader = shaper, leader
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
-        lead = self.leader.feedforward_lead_s()
+        if not self.shaper.config.enabled:
+            return command
+        lead, leader = self.leader.feedforward_lead_s(), self.leader
+        target = command.setpoint_xy_m - lead * leader.velocity_m_s if command.yielding else leader.reference_m
+        max_lead = leader.config.max_reference_lead_m
+        if command.max_speed_m_s is not None:
+            max_lead = min(max_lead, command.max_speed_m_s * leader.drone.tracking_lag_s)
         shaped = self.shaper.shape(
             slice(0, 1),
-            command.setpoint_xy_m - lead * self.shaper.velocity_m_s[0],  # where the drone is to be
+            target,
             view,
-            carrier_velocity_m_s=self.leader.velocity_m_s,
+            carrier_velocity_m_s=leader.velocity_m_s,
             lead_s=lead,
+            max_lead_m=None if command.yielding else max_lead,
         )
+        leader.reference_m = self.shaper.point_m[0].copy()  # the reference is where the drone is to be
         return replace(command, setpoint_xy_m=shaped[0])
 
 
 class ShapeFollowerSetpoints:
     """The followers' setpoints after shaping (the last stage of the followers' chain)."""
 
-    def __init__(self, shaper: SetpointShaper, min_separation_m: float = 0.0) -> None:
-        self.shaper, self.min_separation_m = shaper, float(min_separation_m)
+    def __init__(
+        self, shaper: SetpointShaper, min_separation_m: float = 0.0, leader: LeaderCommand | None = None
+    ) -> None:
+        self.shaper, self.min_separation_m, self.leader = shaper, float(min_separation_m), leader
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         """The targets shaped, carried at the leader's shaped velocity (at rest while yielding, on a goal slot or
@@ -267,8 +292,17 @@ class ShapeFollowerSetpoints:
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
         still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
+        lead = self.leader.feedforward_lead_s() if self.leader is not None else 0.0
         carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
-        self.shaper.shape(slice(1, None), command.xy_m, view, carrier_velocity_m_s=carrier)
+        self.shaper.shape(
+            slice(1, None),
+            command.xy_m - lead * carrier,  # where each drone is to be: its slot around the leader's point
+            view,
+            carrier_velocity_m_s=carrier,
+            lead_s=lead,
+            setpoint_target_xy_m=command.xy_m,
+            lead_carrier=True,
+        )
         shaped = self.shaper.keep_from_leader(slice(1, None), self.min_separation_m, view)
         return replace(command, xy_m=shaped)
 
