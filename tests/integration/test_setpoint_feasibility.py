@@ -49,6 +49,21 @@ def test_no_setpoint_step_exceeds_what_a_drone_can_fly(seed):
     assert result.metrics["collisions"] == 0
 
 
+def test_shaped_followers_hold_their_slots_and_the_leader_cruises_steadily_in_open_flight():
+    """Shaped, the followers' setpoints move with the leader's (lag-led) setpoint, so the drones keep the
+    formation while the leader speeds up and slows down; the leader's shaped speed does not oscillate."""
+    scenario = Scenario("open", Arena(3.5, 3.5, 1.0), (), (0.7, 1.75), (2.8, 1.75), SwarmSettings(2))
+    config = FlightConfig(write_plots=False, write_animation=False, max_time_s=25.0, controller=CONTROL)
+    path = np.array([scenario.start_m, scenario.goal_m])
+    result = fly(scenario, path, default_parameter_table(), config, rng=np.random.default_rng(0))
+    assert result.success
+    assert result.metrics["formation_error_rms_m"] < 0.03
+    x = result.log.pos_m[:, 0, 0]
+    setpoint_speed = np.linalg.norm(np.diff(result.log.setpoints_m[:, 0, :2], axis=0), axis=1) / CONTROL.dt_s
+    cruise = setpoint_speed[(x[1:] > 1.2) & (x[1:] < 2.2)]
+    assert cruise.size > 10 and cruise.max() - cruise.min() < 0.1, np.round(cruise, 2)
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="setpoint shaping is off by default (ShapingConfig.enabled)")
 def test_the_demo_dry_run_streams_feasible_setpoints(tmp_path, monkeypatch):

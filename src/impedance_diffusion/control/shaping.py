@@ -16,17 +16,29 @@ period ``dt`` (per drone, horizontally; the altitude is the controller's constan
 3. ``a``: the change to it in one step, capped at ``max_accel_m_s2``; ``v' = v + a dt`` (a convex combination of
    two velocities within the cap, so within it too) and ``p' = p + v dt + a dt^2 / 2``.
 
-The setpoint sent is ``p + lead v``. For the leader ``lead`` is its command's lag feed-forward (the drone's
-``tracking_lag_s`` times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.
-feedforward_lead_s`) and its target the command's setpoint less ``lead v`` (``v`` the shaped velocity: the
-command's setpoint is clamped to a lead ahead of the drone, so less ``lead`` times the velocity command it
-would sit on the drone and hold it back): the drone itself flies the shaped
-point, so a yield's stop brakes the drone at ``a_max``, not only its setpoint (a setpoint that brakes while the
-drone lags ``tracking_lag_s`` behind it carries the drone on towards the person). The acceleration is scaled
-down where ``|v + lead a|`` would pass ``max_speed_m_s``. The followers' targets lead already (their slots
-are around the leader's setpoint): their ``lead`` is 0. Every step is finally capped at
-``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.max_step_m`), so two consecutive
-setpoints of a drone never differ by more.
+The setpoint sent is ``p`` plus a lead, ``lead`` the leader's lag feed-forward (the drone's ``tracking_lag_s``
+times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.feedforward_lead_s`):
+
+- the leader's setpoint is ``p + lead v``, the acceleration scaled down where ``|v + lead a|`` would pass
+  ``max_speed_m_s``. Its target is the command's reference (where the drone is to be) and the shaped point
+  is written back as the reference, so the reference integrates the velocity command from the shaped point
+  and the drone flies it at the command's speed. (A target built from the command's setpoint less ``lead``
+  times the shaped velocity closes a loop of gain ``lead / dt`` (10.8 at 24 Hz) through the shaper's own
+  velocity: it chattered at the step bound, 0.8-1.1 m/s in an open cruise.) The setpoint is held within the
+  command's reference lead of the measured drone (the unshaped command's own clamp), so the drone is never
+  pulled faster than the command's speed. While yielding the target is the command's setpoint less ``lead``
+  times the velocity command, and the drone itself flies the shaped point, so a yield's stop brakes the
+  drone at ``a_max``, not only its setpoint;
+- a follower's target is its slot around the leader's setpoint, which moves with ``v_L + lead a_L``: its
+  shaped point is carried at the leader's shaped velocity ``v_L`` towards the slot less ``lead v_L`` (the slot
+  around the leader's shaped point) and its setpoint is ``p + lead v_L``. A follower on its slot then moves
+  with the leader's setpoint exactly, also while the leader speeds up or slows down (a setpoint shaped
+  towards the slot itself trailed it by ``lead a_L``: open-flight formation RMS 0.075 m against 0.0001 m
+  unshaped); the follower's own corrections are not led, so the drone's lag still smooths a target that
+  jumps. A follower at rest (yielding, on a goal slot, escaping) has no lead.
+
+Every step is finally capped at ``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.
+max_step_m`), so two consecutive setpoints of a drone never differ by more.
 
 Shaping lags a target that jumps, and a lagging setpoint may break what the chain's projections kept the
 target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
@@ -62,9 +74,9 @@ class ShapingConfig:
 
     Attributes:
         enabled: shape the setpoints (False, the default: the chains' targets are sent as they are). Off by
-            default still: shaped, every step is within the bound, but four closed-loop tests fail (open-flight
-            formation RMS 0.075 m against 0.05, E1_A's follower 0.65 m outside the deflection radii against
-            0.5, one 16-follower drone--drone contact, a leader yield touching a walker by 1.5 mm).
+            default still: shaped, every step is within the bound, but one closed-loop test fails (the
+            paper-literal obstacle impedance pushes 0.050 m against 0.03: the pushes follow the second
+            difference of the targets, which ride on the leader's lag-led setpoint).
         feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
             False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
@@ -146,7 +158,12 @@ class SetpointShaper:
         velocity command; the followers: the leader's shaped velocity); the targets' own jumps on top of it
         are shaped as without it.
         ``lead_s``: the setpoint returned leads the shaped point by ``lead_s`` times its velocity (the targets
-        are then where the drones are to be, see the module's docstring).
+        are then where the drones are to be, see the module's docstring), or times the carrier velocity with
+        ``lead_carrier``.
+        ``setpoint_target_xy_m``: (S, 2) the targets as setpoints (the obstacle re-check keeps a setpoint as far
+        out as these; default ``target_xy_m``).
+        ``max_lead_m``: the setpoints are held within this distance of the measured drones (the shaped points
+        are then pulled back with them).
         """
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         cfg, dt = self.config, self.dt_s
@@ -287,8 +304,9 @@ class ShapeFollowerSetpoints:
         self.shaper, self.min_separation_m, self.leader = shaper, float(min_separation_m), leader
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
-        """The targets shaped, carried at the leader's shaped velocity (at rest while yielding, on a goal slot or
-        escaping), then kept beyond the leader's setpoint."""
+        """The targets shaped, carried at the leader's shaped velocity and led by ``lead`` times it as the
+        leader's setpoint is (at rest and without a lead while yielding, on a goal slot or escaping), then kept
+        beyond the leader's setpoint."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
         still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
