@@ -26,9 +26,10 @@ times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCo
   times the shaped velocity closes a loop of gain ``lead / dt`` (10.8 at 24 Hz) through the shaper's own
   velocity: it chattered at the step bound, 0.8-1.1 m/s in an open cruise.) The setpoint is held within the
   command's reference lead of the measured drone (the unshaped command's own clamp), so the drone is never
-  pulled faster than the command's speed. While yielding the target is the command's setpoint less ``lead``
-  times the velocity command, and the drone itself flies the shaped point, so a yield's stop brakes the
-  drone at ``a_max``, not only its setpoint;
+  pulled faster than the command's speed. While yielding the setpoint goes straight at the yield's setpoint,
+  by the step bound each step (:meth:`SetpointShaper.step_towards`): shaped like a target, it stayed
+  0.3-0.5 m ahead of the drone while the yield's setpoint lay behind it, and the leader touched walkers at
+  1.0-1.4 m/s;
 - a follower's target is its slot around the leader's setpoint, which moves with ``v_L + lead a_L``: its
   shaped point is carried at the leader's shaped velocity ``v_L`` towards the slot less ``lead v_L`` (the slot
   around the leader's shaped point) and its setpoint is ``p + lead v_L``. A follower on its slot then moves
@@ -160,8 +161,8 @@ class SetpointShaper:
         ``lead_s``: the setpoint returned leads the shaped point by ``lead_s`` times its velocity (the targets
         are then where the drones are to be, see the module's docstring), or times the carrier velocity with
         ``lead_carrier``.
-        ``setpoint_target_xy_m``: (S, 2) the targets as setpoints (the obstacle re-check keeps a setpoint as far
-        out as these; default ``target_xy_m``).
+        ``setpoint_target_xy_m``: (S, 2) the targets as setpoints (the obstacle re-check keeps a setpoint as
+        far out as these; default ``target_xy_m``).
         ``max_lead_m``: the setpoints are held within this distance of the measured drones (the shaped points
         are then pulled back with them).
         """
@@ -215,6 +216,26 @@ class SetpointShaper:
         self._led_m[drones] = led
         self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_sp, new_v, a
         self.point_m[drones] = new_p
+        return new_sp.copy()
+
+    def step_towards(self, drones: slice, target_xy_m: np.ndarray, view: StepView) -> np.ndarray:
+        """(S, 2) setpoints moved straight towards the (S, 2) targets by at most the step bound (a yield's
+        setpoint: reached as fast as a drone may be sent); the shaped points are the setpoints, at the
+        velocity of that step (its speed within ``max_speed_m_s``)."""
+        target = np.asarray(target_xy_m, float).reshape(-1, 2)
+        if not self.config.enabled:
+            self.position_m[drones] = target
+            return target.copy()
+        if not self._started:
+            self.reset(view.pos_m)
+        sp, dt = self.position_m[drones], self.dt_s
+        new_sp = sp + _clip_norm(target - sp, self.config.max_step_m(dt))
+        v = _clip_norm((new_sp - sp) / dt, self.config.max_speed_m_s)
+        self.accel_m_s2[drones] = _clip_norm((v - self.velocity_m_s[drones]) / dt, self.config.max_accel_m_s2)
+        self._before_m[drones] = sp
+        self.position_m[drones] = self.point_m[drones] = new_sp
+        self.velocity_m_s[drones], self._led_m[drones] = v, 0.0
+        self._prev_target_m[drones] = target
         return new_sp.copy()
 
     def keep_from_leader(self, drones: slice, min_separation_m: float, view: StepView) -> np.ndarray:
@@ -279,17 +300,20 @@ class ShapeLeaderSetpoint:
         if not self.shaper.config.enabled:
             return command
         lead, leader = self.leader.feedforward_lead_s(), self.leader
-        target = command.setpoint_xy_m - lead * leader.velocity_m_s if command.yielding else leader.reference_m
+        if command.yielding:
+            shaped = self.shaper.step_towards(slice(0, 1), command.setpoint_xy_m, view)
+            leader.reference_m = shaped[0].copy()
+            return replace(command, setpoint_xy_m=shaped[0])
         max_lead = leader.config.max_reference_lead_m
         if command.max_speed_m_s is not None:
             max_lead = min(max_lead, command.max_speed_m_s * leader.drone.tracking_lag_s)
         shaped = self.shaper.shape(
             slice(0, 1),
-            target,
+            leader.reference_m,
             view,
             carrier_velocity_m_s=leader.velocity_m_s,
             lead_s=lead,
-            max_lead_m=None if command.yielding else max_lead,
+            max_lead_m=max_lead,
         )
         leader.reference_m = self.shaper.point_m[0].copy()  # the reference is where the drone is to be
         return replace(command, setpoint_xy_m=shaped[0])
@@ -305,8 +329,8 @@ class ShapeFollowerSetpoints:
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         """The targets shaped, carried at the leader's shaped velocity and led by ``lead`` times it as the
-        leader's setpoint is (at rest and without a lead while yielding, on a goal slot or escaping), then kept
-        beyond the leader's setpoint."""
+        leader's setpoint is (at rest and without a lead while yielding, on a goal slot or escaping), then
+        kept beyond the leader's setpoint."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
         still = command.yielding if command.off_formation is None else command.yielding | command.off_formation

@@ -127,3 +127,18 @@ def test_a_follower_setpoint_is_kept_beyond_the_leaders_within_the_step_bound():
     assert (points[:, 1] - 1.0).min() >= 0.3 - BOUND_M  # at most one step into it, then held beyond
     assert points[-1, 1] == pytest.approx(1.3, abs=1e-6)
     assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
+
+
+def test_a_yields_setpoint_is_reached_at_the_step_bound():
+    """``step_towards`` (the leader's yield): straight at the target by the bound each step, then on it."""
+    world = World((), num_drones=1, people=False)
+    shaper = SetpointShaper(1, CONFIG, DT_S)
+    swarm = state([[1.0, 1.0]])
+    shaper.reset(swarm.pos_m)
+    view = world.view(swarm)
+    target = np.array([[1.5, 1.0]])
+    points = [np.array([1.0, 1.0])] + [shaper.step_towards(slice(0, 1), target, view)[0] for _ in range(8)]
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    assert steps[:5] == pytest.approx([BOUND_M] * 5) and steps.max() <= BOUND_M + TOL
+    assert np.allclose(points[-1], (1.5, 1.0)) and np.allclose(np.array(points)[:, 1], 1.0)
+    assert np.linalg.norm(shaper.velocity_m_s[0]) <= CONFIG.max_speed_m_s + TOL
