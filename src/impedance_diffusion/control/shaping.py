@@ -222,7 +222,8 @@ class SetpointShaper:
     def step_towards(self, drones: slice, target_xy_m: np.ndarray, view: StepView) -> np.ndarray:
         """(S, 2) setpoints moved straight towards the (S, 2) targets by at most the step bound (a yield's
         setpoint: reached as fast as a drone may be sent); the shaped points are the setpoints, at the
-        velocity of that step (its speed within ``max_speed_m_s``)."""
+        velocity of that step (its speed within ``max_speed_m_s``; the acceleration bound is not kept, the
+        acceleration reported is capped at it)."""
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         if not self.config.enabled:
             self.position_m[drones] = target
