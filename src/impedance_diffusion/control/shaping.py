@@ -16,17 +16,30 @@ period ``dt`` (per drone, horizontally; the altitude is the controller's constan
 3. ``a``: the change to it in one step, capped at ``max_accel_m_s2``; ``v' = v + a dt`` (a convex combination of
    two velocities within the cap, so within it too) and ``p' = p + v dt + a dt^2 / 2``.
 
-The setpoint sent is ``p + lead v``. For the leader ``lead`` is its command's lag feed-forward (the drone's
-``tracking_lag_s`` times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.
-feedforward_lead_s`) and its target the command's setpoint less ``lead v`` (``v`` the shaped velocity: the
-command's setpoint is clamped to a lead ahead of the drone, so less ``lead`` times the velocity command it
-would sit on the drone and hold it back): the drone itself flies the shaped
-point, so a yield's stop brakes the drone at ``a_max``, not only its setpoint (a setpoint that brakes while the
-drone lags ``tracking_lag_s`` behind it carries the drone on towards the person). The acceleration is scaled
-down where ``|v + lead a|`` would pass ``max_speed_m_s``. The followers' targets lead already (their slots
-are around the leader's setpoint): their ``lead`` is 0. Every step is finally capped at
-``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.max_step_m`), so two consecutive
-setpoints of a drone never differ by more.
+The setpoint sent is ``p`` plus a lead, ``lead`` the leader's lag feed-forward (the drone's ``tracking_lag_s``
+times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCommand.feedforward_lead_s`):
+
+- the leader's setpoint is ``p + lead v``, the acceleration scaled down where ``|v + lead a|`` would pass
+  ``max_speed_m_s``. Its target is the command's reference (where the drone is to be) and the shaped point
+  is written back as the reference, so the reference integrates the velocity command from the shaped point
+  and the drone flies it at the command's speed. (A target built from the command's setpoint less ``lead``
+  times the shaped velocity closes a loop of gain ``lead / dt`` (10.8 at 24 Hz) through the shaper's own
+  velocity: it chattered at the step bound, 0.8-1.1 m/s in an open cruise.) The setpoint is held within the
+  command's reference lead of the measured drone (the unshaped command's own clamp), so the drone is never
+  pulled faster than the command's speed. While yielding the setpoint goes straight at the yield's setpoint,
+  by the step bound each step (:meth:`SetpointShaper.step_towards`): shaped like a target, it stayed
+  0.3-0.5 m ahead of the drone while the yield's setpoint lay behind it, and the leader touched walkers at
+  1.0-1.4 m/s;
+- a follower's target is its slot around the leader's setpoint, which moves with ``v_L + lead a_L``: its
+  shaped point is carried at the leader's shaped velocity ``v_L`` towards the slot less ``lead v_L`` (the slot
+  around the leader's shaped point) and its setpoint is ``p + lead v_L``. A follower on its slot then moves
+  with the leader's setpoint exactly, also while the leader speeds up or slows down (a setpoint shaped
+  towards the slot itself trailed it by ``lead a_L``: open-flight formation RMS 0.075 m against 0.0001 m
+  unshaped); the follower's own corrections are not led, so the drone's lag still smooths a target that
+  jumps. A follower at rest (yielding, on a goal slot, escaping) has no lead.
+
+Every step is finally capped at ``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.
+max_step_m`), so two consecutive setpoints of a drone never differ by more.
 
 Shaping lags a target that jumps, and a lagging setpoint may break what the chain's projections kept the
 target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
@@ -62,9 +75,10 @@ class ShapingConfig:
 
     Attributes:
         enabled: shape the setpoints (False, the default: the chains' targets are sent as they are). Off by
-            default still: shaped, every step is within the bound, but four closed-loop tests fail (open-flight
-            formation RMS 0.075 m against 0.05, E1_A's follower 0.65 m outside the deflection radii against
-            0.5, one 16-follower drone--drone contact, a leader yield touching a walker by 1.5 mm).
+            default still: shaped, every step is within the bound, but the leader touches a walker at
+            1.0-1.4 m/s in 16 of the walker sweep's 50 runs at those speeds, 11 of 20 paper scenes with 16
+            followers have a drone--drone contact, and two closed-loop tests fail (the paper-literal obstacle
+            impedance pushes 0.050 m against 0.03; a leader yield touches a walker on E7_B by 1.2 mm).
         feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
             False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
@@ -106,6 +120,7 @@ class SetpointShaper:
         self._before_m = np.zeros((num_drones, 2))  # the setpoints of the step before
         self.velocity_m_s = np.zeros((num_drones, 2))
         self.accel_m_s2 = np.zeros((num_drones, 2))
+        self._led_m = np.zeros((num_drones, 2))  # each setpoint's lead over its shaped point
         self._prev_target_m = np.zeros((num_drones, 2))
         self._target_velocity_m_s = np.zeros((num_drones, 2))
         self._started = False
@@ -120,6 +135,7 @@ class SetpointShaper:
         self._target_velocity_m_s[:] = 0.0
         self.velocity_m_s[:] = 0.0
         self.accel_m_s2[:] = 0.0
+        self._led_m[:] = 0.0
         self._started = True
 
     def shape(
@@ -130,6 +146,9 @@ class SetpointShaper:
         follow_target_velocity: bool = False,
         carrier_velocity_m_s: np.ndarray | None = None,
         lead_s: float = 0.0,
+        setpoint_target_xy_m: np.ndarray | None = None,
+        lead_carrier: bool = False,
+        max_lead_m: float | None = None,
     ) -> np.ndarray:
         """(S, 2) shaped setpoints of ``drones`` for their (S, 2) targets (the targets when disabled).
 
@@ -141,7 +160,12 @@ class SetpointShaper:
         velocity command; the followers: the leader's shaped velocity); the targets' own jumps on top of it
         are shaped as without it.
         ``lead_s``: the setpoint returned leads the shaped point by ``lead_s`` times its velocity (the targets
-        are then where the drones are to be, see the module's docstring).
+        are then where the drones are to be, see the module's docstring), or times the carrier velocity with
+        ``lead_carrier``.
+        ``setpoint_target_xy_m``: (S, 2) the targets as setpoints (the obstacle re-check keeps a setpoint as
+        far out as these; default ``target_xy_m``).
+        ``max_lead_m``: the setpoints are held within this distance of the measured drones (the shaped points
+        are then pulled back with them).
         """
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         cfg, dt = self.config, self.dt_s
@@ -173,17 +197,47 @@ class SetpointShaper:
         closing = np.minimum(np.sqrt(h * h + 2.0 * cfg.max_accel_m_s2 * left) - h, left / dt)
         wanted = _clip_norm(ff + unit * closing, cfg.max_speed_m_s)
         a = _clip_norm((wanted - v) / dt, cfg.max_accel_m_s2)
-        if lead > 0.0:
+        if lead > 0.0 and not lead_carrier:
             a = a * _lead_scale(v, lead * a, cfg.max_speed_m_s)
         new_p = p + v * dt + 0.5 * a * dt * dt
         new_v = v + a * dt
-        new_sp = sp + _clip_norm(new_p + lead * new_v - sp, cfg.max_step_m(dt))
+        led = lead * (ff if lead_carrier else new_v)
+        wanted_sp = new_p + led
+        if max_lead_m is not None:  # no farther ahead of the drone than its command's reference lead
+            here = view.pos_m[drones, :2]
+            wanted_sp = here + _clip_norm(wanted_sp - here, max_lead_m)
+        new_sp = sp + _clip_norm(wanted_sp - sp, cfg.max_step_m(dt))
         if cfg.clearance_m > 0.0 and view.centres_m.shape[0]:
-            new_sp, new_v = self._keep_clear(sp, new_sp, new_v, target, view)
+            wanted = target if setpoint_target_xy_m is None else np.asarray(setpoint_target_xy_m, float)
+            new_sp, new_v = self._keep_clear(sp, new_sp, new_v, wanted.reshape(-1, 2), view)
             a = _clip_norm((new_v - v) / dt, cfg.max_accel_m_s2)  # the feed-forward stays within the bound
-        new_p = new_sp - lead * new_v
+        if not lead_carrier:
+            led = lead * new_v
+        new_p = new_sp - led
+        self._led_m[drones] = led
         self.position_m[drones], self.velocity_m_s[drones], self.accel_m_s2[drones] = new_sp, new_v, a
         self.point_m[drones] = new_p
+        return new_sp.copy()
+
+    def step_towards(self, drones: slice, target_xy_m: np.ndarray, view: StepView) -> np.ndarray:
+        """(S, 2) setpoints moved straight towards the (S, 2) targets by at most the step bound (a yield's
+        setpoint: reached as fast as a drone may be sent); the shaped points are the setpoints, at the
+        velocity of that step (its speed within ``max_speed_m_s``; the acceleration bound is not kept, the
+        acceleration reported is capped at it)."""
+        target = np.asarray(target_xy_m, float).reshape(-1, 2)
+        if not self.config.enabled:
+            self.position_m[drones] = target
+            return target.copy()
+        if not self._started:
+            self.reset(view.pos_m)
+        sp, dt = self.position_m[drones], self.dt_s
+        new_sp = sp + _clip_norm(target - sp, self.config.max_step_m(dt))
+        v = _clip_norm((new_sp - sp) / dt, self.config.max_speed_m_s)
+        self.accel_m_s2[drones] = _clip_norm((v - self.velocity_m_s[drones]) / dt, self.config.max_accel_m_s2)
+        self._before_m[drones] = sp
+        self.position_m[drones] = self.point_m[drones] = new_sp
+        self.velocity_m_s[drones], self._led_m[drones] = v, 0.0
+        self._prev_target_m[drones] = target
         return new_sp.copy()
 
     def keep_from_leader(self, drones: slice, min_separation_m: float, view: StepView) -> np.ndarray:
@@ -204,7 +258,8 @@ class SetpointShaper:
         pushed = prev + _clip_norm(sp + short[:, None] * normal - prev, self.config.max_step_m(self.dt_s))
         v = self.velocity_m_s[drones]
         v -= np.minimum((v * normal).sum(axis=1), 0.0)[:, None] * normal * (short > 0)[:, None]
-        self.position_m[drones] = self.point_m[drones] = pushed
+        self.position_m[drones] = pushed
+        self.point_m[drones] = pushed - self._led_m[drones]
         self.velocity_m_s[drones] = v
         return pushed.copy()
 
@@ -244,31 +299,54 @@ class ShapeLeaderSetpoint:
         self.shaper, self.leader = shaper, leader
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
-        lead = self.leader.feedforward_lead_s()
+        if not self.shaper.config.enabled:
+            return command
+        lead, leader = self.leader.feedforward_lead_s(), self.leader
+        if command.yielding:
+            shaped = self.shaper.step_towards(slice(0, 1), command.setpoint_xy_m, view)
+            leader.reference_m = shaped[0].copy()
+            return replace(command, setpoint_xy_m=shaped[0])
+        max_lead = leader.config.max_reference_lead_m
+        if command.max_speed_m_s is not None:
+            max_lead = min(max_lead, command.max_speed_m_s * leader.drone.tracking_lag_s)
         shaped = self.shaper.shape(
             slice(0, 1),
-            command.setpoint_xy_m - lead * self.shaper.velocity_m_s[0],  # where the drone is to be
+            leader.reference_m,
             view,
-            carrier_velocity_m_s=self.leader.velocity_m_s,
+            carrier_velocity_m_s=leader.velocity_m_s,
             lead_s=lead,
+            max_lead_m=max_lead,
         )
+        leader.reference_m = self.shaper.point_m[0].copy()  # the reference is where the drone is to be
         return replace(command, setpoint_xy_m=shaped[0])
 
 
 class ShapeFollowerSetpoints:
     """The followers' setpoints after shaping (the last stage of the followers' chain)."""
 
-    def __init__(self, shaper: SetpointShaper, min_separation_m: float = 0.0) -> None:
-        self.shaper, self.min_separation_m = shaper, float(min_separation_m)
+    def __init__(
+        self, shaper: SetpointShaper, min_separation_m: float = 0.0, leader: LeaderCommand | None = None
+    ) -> None:
+        self.shaper, self.min_separation_m, self.leader = shaper, float(min_separation_m), leader
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
-        """The targets shaped, carried at the leader's shaped velocity (at rest while yielding, on a goal slot or
-        escaping), then kept beyond the leader's setpoint."""
+        """The targets shaped, carried at the leader's shaped velocity and led by ``lead`` times it as the
+        leader's setpoint is (at rest and without a lead while yielding, on a goal slot or escaping), then
+        kept beyond the leader's setpoint."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
         still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
+        lead = self.leader.feedforward_lead_s() if self.leader is not None else 0.0
         carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
-        self.shaper.shape(slice(1, None), command.xy_m, view, carrier_velocity_m_s=carrier)
+        self.shaper.shape(
+            slice(1, None),
+            command.xy_m - lead * carrier,  # where each drone is to be: its slot around the leader's point
+            view,
+            carrier_velocity_m_s=carrier,
+            lead_s=lead,
+            setpoint_target_xy_m=command.xy_m,
+            lead_carrier=True,
+        )
         shaped = self.shaper.keep_from_leader(slice(1, None), self.min_separation_m, view)
         return replace(command, xy_m=shaped)
 
