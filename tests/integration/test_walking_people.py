@@ -130,7 +130,9 @@ def test_goal_slots_turn_clear_of_a_walkers_lane_and_the_swarm_settles():
     before = fly(
         sc, path, default_parameter_table(), replace(cfg, controller=off), rng=np.random.default_rng(2)
     )
-    assert not before.success  # with the paper's slots, in the walker's way, the followers do not settle
+    final = before.log.pos_m[-1, 1:, :2]
+    # with the paper's slots a follower settles in the walker's way (the yields keep it off the person)
+    assert (np.abs(final[:, 0] - 2.3) - 0.25 < 0.4).any()
 
 
 def test_an_open_flight_cruises_at_the_papers_speed():
@@ -246,13 +248,32 @@ def test_followers_cross_a_fast_walkers_lane_in_a_gap_and_arrive():
     assert (result.log.pos_m[-1, 1:, 0] > 2.4 + 0.55).all()  # both followers are past the walker's band
 
 
-def test_without_gap_acceptance_a_follower_does_not_get_across():
-    sc = _lane_walker(2.4, 1.4)
-    path = np.array([sc.start_m, sc.goal_m])
-    cfg = _gap_acceptance(False)
-    slots = replace(
-        cfg.controller.slot_assignment, enabled=False
-    )  # goal slots not fixed clear of the lane
-    cfg = replace(cfg, controller=replace(cfg.controller, slot_assignment=slots))
-    result = fly(sc, path, default_parameter_table(), cfg, rng=np.random.default_rng(0))
-    assert not result.success  # the test above is not vacuous
+def test_without_gap_acceptance_the_swarm_does_not_get_across_e7_bs_lane_at_1_4_m_s():
+    """The walker sweep's E7_B at 1.4 m/s (its stored A* plan, seed 0): with gap acceptance the swarm waits and
+    crosses in a gap; the yields alone never get it across before the time limit (all five seeds of the sweep
+    time out without it)."""
+    import importlib.util
+
+    repo = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("golden_control", repo / "scripts" / "golden_control.py")
+    golden = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(golden)
+
+    def e7_b_run_0():
+        """(scenario, plan, rng) of the sweep's E7_B at 1.4 m/s, seed 0, afresh."""
+        for keys, scenario, path, rng, _ in golden.runs_of("walkers", {"E7_B"}):
+            if keys["speed_m_s"] == 1.4 and keys["run"] == 0:
+                return scenario, path, rng
+        raise AssertionError("the sweep has no E7_B at 1.4 m/s")
+
+    cfg = golden.campaign_flight_config()
+    scenario, path, rng = e7_b_run_0()
+    crossed = fly(scenario, path, default_parameter_table(), cfg, rng=rng)
+    assert crossed.success and crossed.collisions == []
+    off = _gap_acceptance(False).controller.people
+    without = replace(cfg, controller=replace(cfg.controller, people=off))
+    scenario, path, rng = e7_b_run_0()
+    stuck = fly(scenario, path, default_parameter_table(), without, rng=rng)
+    assert stuck.failure_reason == "timeout" and stuck.collisions == []
+
+
