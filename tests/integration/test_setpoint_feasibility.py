@@ -64,6 +64,32 @@ def test_shaped_followers_hold_their_slots_and_the_leader_cruises_steadily_in_op
     assert cruise.size > 10 and cruise.max() - cruise.min() < 0.1, np.round(cruise, 2)
 
 
+def _largest_steps_m(setpoints_csv) -> dict[int, float]:
+    """drone -> largest step between two consecutive setpoints of a dry run's setpoints.csv, metres."""
+    rows = read_setpoints_csv(setpoints_csv)  # t_s, drone, x, y, z, yaw (world frame)
+    drones = np.unique(rows[:, 1]).astype(int)
+    assert drones.size >= 2 and rows.shape[0] > 50 * drones.size
+    steps = {}
+    for drone in drones:
+        xyz = rows[rows[:, 1] == drone, 2:5]
+        steps[int(drone)] = float(np.linalg.norm(np.diff(xyz, axis=0), axis=1).max())
+    return steps
+
+
+def test_shape_setpoints_makes_the_crazyflie_dry_run_stream_feasible(tmp_path):
+    """`impdiff fly ... --backend crazyflie --dry-run --shape-setpoints`: every drone's setpoints.csv step
+    within the bound; without the option a follower's setpoint jumps past it."""
+    from ..conftest import PAPER_SCENARIOS
+
+    common = [str(PAPER_SCENARIOS / "e6_a.yaml"), "--planner", "astar", "--no-animation"]
+    common += ["--backend", "crazyflie", "--dry-run", "--swarm", str(data_file("swarm_example.yaml"))]
+    assert main(["fly", *common, "--out", str(tmp_path / "shaped"), "--shape-setpoints"]) == 0
+    shaped = _largest_steps_m(tmp_path / "shaped" / "setpoints.csv")
+    assert max(shaped.values()) <= BOUND_M + TOL_M, shaped
+    assert main(["fly", *common, "--out", str(tmp_path / "unshaped")]) == 0
+    assert max(_largest_steps_m(tmp_path / "unshaped" / "setpoints.csv").values()) > 2 * BOUND_M
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="setpoint shaping is off by default (ShapingConfig.enabled)")
 def test_the_demo_dry_run_streams_feasible_setpoints(tmp_path, monkeypatch):

@@ -118,6 +118,32 @@ def emit_result(args: argparse.Namespace, result: Any, text: str | None = None) 
         print(text, file=stream)
 
 
+def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--max-time-s``, ``--no-animation`` and ``--shape-setpoints``, read back by :func:`flight_config`."""
+    parser.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
+    parser.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    parser.add_argument(
+        "--shape-setpoints",
+        action="store_true",
+        help="limit every drone's setpoint steps to what it can fly (speed and acceleration; "
+        "docs/hardware.md: recommended on crazyflow and real drones)",
+    )
+
+
+def flight_config(args: argparse.Namespace):
+    """The :class:`~impedance_diffusion.flight.loop.FlightConfig` of :func:`add_flight_arguments`' options."""
+    from dataclasses import replace
+
+    from impedance_diffusion.flight.loop import FlightConfig
+
+    flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
+    if not getattr(args, "shape_setpoints", False):
+        return flight
+    controller = flight.controller
+    shaped = replace(controller, shaping=replace(controller.shaping, enabled=True))
+    return replace(flight, controller=shaped)
+
+
 def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:
     """``--planner``: the same choices and default on every verb (A* is the baseline you ask for)."""
     parser.add_argument(

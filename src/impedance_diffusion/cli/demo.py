@@ -13,7 +13,12 @@ from __future__ import annotations
 import argparse
 
 from impedance_diffusion.assets import as_path, data_file, paper_scenarios_resource
-from impedance_diffusion.cli.common import add_diffusion_arguments, add_json_flag, add_planner_argument
+from impedance_diffusion.cli.common import (
+    add_diffusion_arguments,
+    add_flight_arguments,
+    add_json_flag,
+    add_planner_argument,
+)
 from impedance_diffusion.errors import ConfigError
 
 DEMO_MISSION = "demo_mission.yaml"
@@ -29,8 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--out", default="out/demo", help="output folder")
     add_planner_argument(demo)
     demo.add_argument("--seed", type=int, default=0, help="flight seed")
-    demo.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
-    demo.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    add_flight_arguments(demo)
     add_json_flag(demo)
     add_diffusion_arguments(demo, seed_option="--sampler-seed")
     demo.set_defaults(handler=cmd_demo, out_record="metrics.json")

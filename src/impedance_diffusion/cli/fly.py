@@ -11,10 +11,12 @@ from impedance_diffusion.atomic_io import prepare_output_dir
 from impedance_diffusion.cli.common import (
     PLANNERS_WITH_FPV,
     add_diffusion_arguments,
+    add_flight_arguments,
     add_json_flag,
     add_planner_argument,
     diffusion_settings,
     emit_result,
+    flight_config,
     make_cli_planner,
     mission_validity_options,
     seeded_rng,
@@ -41,8 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.add_argument("--out", required=True, help="output folder")
     fly.add_argument("--seed", type=int, default=0, help="flight seed (start jitter, sensor noise)")
     fly.add_argument("--followers", type=int, default=None, help="override the scenario's follower count")
-    fly.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
-    fly.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    add_flight_arguments(fly)
     fly.add_argument(
         "--backend",
         choices=("sim", "crazyflow", "crazyflie"),
@@ -136,13 +137,12 @@ def _flight_backend(args: argparse.Namespace, scenario):
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    from impedance_diffusion.flight.loop import FlightConfig
     from impedance_diffusion.pipeline import MissionConfig, run_scenario_mission
     from impedance_diffusion.world.scenario_io import load_scenario
 
     rng = seeded_rng(args.seed)
     prepare_output_dir(args.out, "--out folder")  # before any model is loaded or flight flown
-    flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
+    flight = flight_config(args)
     scenario = _with_followers(load_scenario(args.scenario), args.followers)
     if args.semantics == "table" and args.reader is not None:
         raise ConfigError("--reader reads the image of --semantics perceive, unused by --semantics table")

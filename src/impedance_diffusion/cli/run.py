@@ -20,11 +20,13 @@ from impedance_diffusion.cli.common import (
     add_background_argument,
     add_database_arguments,
     add_diffusion_arguments,
+    add_flight_arguments,
     add_json_flag,
     add_planner_argument,
     add_reader_arguments,
     diffusion_settings,
     emit_result,
+    flight_config,
     image_camera_and_arena,
     make_retriever,
     make_scene_reader,
@@ -108,8 +110,7 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--seed", type=int, default=0, help="flight seed (start jitter, sensor noise)")
-    parser.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
-    parser.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    add_flight_arguments(parser)
 
 
 def _end_m(args: argparse.Namespace, name: str, camera) -> tuple[float, float]:
@@ -182,7 +183,6 @@ def run_image_mission(
     args: argparse.Namespace, image_path: str, camera_spec: str, ground_truth_path: str | None
 ):
     """Parse the mission options, run :func:`~impedance_diffusion.pipeline.run_mission`, report; the exit code."""
-    from impedance_diffusion.flight.loop import FlightConfig
     from impedance_diffusion.pipeline import MissionConfig, check_mission_points, run_mission
     from impedance_diffusion.world.rectify import check_camera_covers
     from impedance_diffusion.world.scenario_io import load_scenario
@@ -205,7 +205,7 @@ def run_image_mission(
     config = MissionConfig(
         planner=args.planner,
         reader=getattr(args, "reader", "default"),
-        flight=FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation),
+        flight=flight_config(args),
         checkpoint=checkpoint,
         sampler=sampler,
         **mission_validity_options(args),
