@@ -2,7 +2,7 @@
 
 Usage (P1 / P2 sets: store their plans first with ``plans --planners diffusion fpv``):
     python scripts/golden_control.py plans --planners astar diffusion fpv --out tests/golden/plans
-    python scripts/golden_control.py record --sets paper_astar walkers followers --out DIR
+    python scripts/golden_control.py record --sets paper_astar walkers followers --out DIR [--shape-setpoints]
     python scripts/golden_control.py compare --golden DIR [--sets ...] [--only SCENE ...]
 
 Every set flies the paper's scenes (``scenarios/paper/index.yaml``) on STORED plans (``tests/golden/plans/
@@ -59,13 +59,17 @@ OUTCOME_KEYS = (
 logger = logging.getLogger("golden_control")
 
 
-def campaign_flight_config():
-    """The campaign's flight settings without plots (what every golden set flies with)."""
+def campaign_flight_config(shape_setpoints: bool = False):
+    """The campaign's flight settings without plots (what every golden set flies with); ``shape_setpoints``:
+    with setpoint shaping (``ShapingConfig.enabled``) whatever its default."""
     campaign = CampaignConfig()
+    flight = campaign.flight
+    controller = replace(flight.controller, shaping=replace(flight.controller.shaping, enabled=True))
     return replace(
-        campaign.flight,
+        flight,
         start_jitter_m=campaign.start_jitter_m,
-        simulator=replace(campaign.flight.simulator, pose_noise_m=campaign.pose_noise_m),
+        simulator=replace(flight.simulator, pose_noise_m=campaign.pose_noise_m),
+        controller=controller if shape_setpoints else flight.controller,
         write_plots=False,
         write_animation=False,
     )
@@ -190,9 +194,12 @@ def runs_of(set_name: str, only: set[str] | None = None):
         raise SystemExit(f"unknown set {set_name!r} (one of {', '.join(SETS)})")
 
 
-def fly_set(set_name: str, only: set[str] | None = None, select=None) -> list[dict]:
-    """Records of the flights of a set (``only``: these scenes; ``select``: runs whose keys it accepts)."""
-    table, cfg = default_parameter_table(), campaign_flight_config()
+def fly_set(
+    set_name: str, only: set[str] | None = None, select=None, shape_setpoints: bool = False
+) -> list[dict]:
+    """Records of the flights of a set (``only``: these scenes; ``select``: runs whose keys it accepts;
+    ``shape_setpoints``: with setpoint shaping)."""
+    table, cfg = default_parameter_table(), campaign_flight_config(shape_setpoints)
     rows = []
     for keys, scenario, path, rng, replanner in runs_of(set_name, only):
         if select is not None and not select(keys):
@@ -281,6 +288,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--sets", nargs="+", default=None, help="default: every set whose plans are stored")
         p.add_argument("--only", nargs="*", default=None, help="only these scenes")
         p.add_argument("--tol", type=float, default=1e-9)
+        p.add_argument("--shape-setpoints", action="store_true", help="fly with setpoint shaping on")
         if name == "record":
             p.add_argument("--out", type=Path, required=True)
         else:
@@ -294,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         args.sets = [s for s in SETS if (PLANS / f"{_planner_of(s)}.npz").exists()]
     failed = False
     for set_name in args.sets:
-        rows = fly_set(set_name, only)
+        rows = fly_set(set_name, only, shape_setpoints=args.shape_setpoints)
         if args.command == "record":
             args.out.mkdir(parents=True, exist_ok=True)
             data = {"set": set_name, "summary": summary(rows), "runs": rows}

@@ -11,8 +11,8 @@ period ``dt`` (per drone, horizontally; the altitude is the controller's constan
    in one step; capped at ``max_speed_m_s``.
    ``u`` is the velocity the target is carried at (``v - u`` is braked): for the leader its velocity
    command, for a follower the leader's shaped velocity (its slot moves with the leader), zero for a
-   follower that yields to a person, takes a goal slot or escapes along a grid path; so no drone trails a
-   smoothly moving target by the braking distance;
+   follower that takes a goal slot or escapes along a grid path; so no drone trails a smoothly moving
+   target by the braking distance;
 3. ``a``: the change to it in one step, capped at ``max_accel_m_s2``; ``v' = v + a dt`` (a convex combination of
    two velocities within the cap, so within it too) and ``p' = p + v dt + a dt^2 / 2``.
 
@@ -36,7 +36,10 @@ times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCo
   with the leader's setpoint exactly, also while the leader speeds up or slows down (a setpoint shaped
   towards the slot itself trailed it by ``lead a_L``: open-flight formation RMS 0.075 m against 0.0001 m
   unshaped); the follower's own corrections are not led, so the drone's lag still smooths a target that
-  jumps. A follower at rest (yielding, on a goal slot, escaping) has no lead.
+  jumps. A follower on a goal slot or escaping has no lead. A yielding follower's setpoint goes straight at
+  the yield's setpoint by the step bound, as the leader's does (shaped like a target, its point trailed the
+  yield's by about ``u^2 / (2 a_max)`` and the drone flew about three quarters of the yield's speed: in the
+  walker sweep, followers met the walkers they yielded to).
 
 Every step is finally capped at ``max_speed_m_s dt + max_accel_m_s2 dt^2 / 2`` (:meth:`ShapingConfig.
 max_step_m`), so two consecutive setpoints of a drone never differ by more.
@@ -44,9 +47,10 @@ max_step_m`), so two consecutive setpoints of a drone never differ by more.
 Shaping lags a target that jumps, and a lagging setpoint may break what the chain's projections kept the
 target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
 least ``min(clearance_m, the target's own distance)`` from every obstacle surface (along the obstacle's
-normal), and a follower's setpoint at least ``FormationConfig.min_separation_m`` beyond the leader's along the
-line from the leader to the follower (the targets' own leader constraint); each with the step capped at the
-same bound, the velocity's component into the constraint dropped. The state is per drone and reset with the
+normal), and the followers' setpoints kept from the leader's and from each other's as far as their targets
+are (:meth:`SetpointShaper.keep_apart`: the targets' own separation constraints, never within
+``min_drone_gap_m``); each with the step capped at the same bound, the velocity's component into the
+constraint dropped. The state is per drone and reset with the
 controller, from the measured positions at rest. Disabled (the default, see :class:`ShapingConfig`), the
 targets are sent as they are.
 
@@ -85,6 +89,8 @@ class ShapingConfig:
         max_accel_m_s2: acceleration bound of a setpoint, m/s^2 (4.5, the leader's command limit).
         clearance_m: surface distance from every obstacle a shaped setpoint is kept at (when its target is at
             least that far), m (0.15, the followers' target clearance; 0 turns the check off).
+        min_drone_gap_m: no two shaped setpoints are closer than this, m (0.15: drones of 0.05 m radius
+            touch at 0.10 m between centres).
     """
 
     enabled: bool = False
@@ -92,11 +98,12 @@ class ShapingConfig:
     max_speed_m_s: float = 2.0
     max_accel_m_s2: float = 4.5
     clearance_m: float = 0.15
+    min_drone_gap_m: float = 0.15
 
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled", "feed_forward"))
         check_fields(self, check_positive, ("max_speed_m_s", "max_accel_m_s2"))
-        check_fields(self, check_non_negative, ("clearance_m",))
+        check_fields(self, check_non_negative, ("clearance_m", "min_drone_gap_m"))
 
     def max_step_m(self, dt_s: float) -> float:
         """Largest distance between two consecutive shaped setpoints at period ``dt_s``: v dt + a dt^2 / 2."""
@@ -240,24 +247,58 @@ class SetpointShaper:
         self._prev_target_m[drones] = target
         return new_sp.copy()
 
-    def keep_from_leader(self, drones: slice, min_separation_m: float, view: StepView) -> np.ndarray:
-        """(S, 2) the shaped setpoints of followers ``drones`` at least ``min_separation_m`` beyond the leader's
-        shaped setpoint along the line from the leader to each follower now (the targets' own leader
-        constraint, :func:`~impedance_diffusion.control.formation.enforce_separation`, which a lagging shaped
-        setpoint may break), the step from the last setpoint still within the bound; the velocity loses its
-        component towards the leader where pushed."""
+    def keep_apart(
+        self,
+        drones: slice,
+        min_separation_m: float,
+        view: StepView,
+        targets_xy_m: np.ndarray,
+        pair_separation_m: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(S, 2) the shaped setpoints of followers ``drones`` kept from the leader's and from each other's.
+
+        The targets' own separation constraints
+        (:func:`~impedance_diffusion.control.formation.enforce_separation`), which lagging shaped setpoints may
+        break, are checked again on the setpoints: along the line from the leader to each follower now, a
+        setpoint reaches at least ``min_separation_m`` beyond the leader's; along the line joining two
+        followers now, their setpoints keep the drones' order at least their (S, S) ``pair_separation_m``
+        (default ``min_separation_m``) apart, a shortfall split evenly. Each only as far as the (S, 2)
+        targets themselves reach where they reach less (where the obstacle clearance overrode a target's
+        separation, pushing its setpoint further would push it into that obstacle). No two setpoints are ever
+        closer than :attr:`ShapingConfig.min_drone_gap_m`. The step from the last setpoint stays within the
+        bound; the velocity loses its component against the push.
+        """
         sp = self.position_m[drones]
         if not self.config.enabled or min_separation_m <= 0.0 or sp.shape[0] == 0:
             return sp.copy()
-        away = view.pos_m[drones, :2] - view.pos_m[0, :2]
-        normal = away / np.maximum(np.linalg.norm(away, axis=1, keepdims=True), 1e-9)
-        short = np.maximum(min_separation_m - ((sp - self.position_m[0]) * normal).sum(axis=1), 0.0)
-        if not short.any():
+        targets = np.asarray(targets_xy_m, float).reshape(-1, 2)
+        floor = self.config.min_drone_gap_m
+        lead, x, x_lead = self.position_m[0], view.pos_m[drones, :2], view.pos_m[0, :2]
+        normal = _unit_rows(x - x_lead)
+        need = np.minimum(float(min_separation_m), ((targets - lead) * normal).sum(axis=1))
+        n_pair = _unit_rows((x[:, None, :] - x[None, :, :]).reshape(-1, 2)).reshape(*x.shape[:1], -1, 2)
+        sep = np.full(n_pair.shape[:2], float(min_separation_m))
+        if pair_separation_m is not None:
+            sep = np.minimum(sep, np.asarray(pair_separation_m, float))
+        own = ((targets[:, None, :] - targets[None, :, :]) * n_pair).sum(axis=2)
+        need_pair = np.where(np.eye(sp.shape[0], dtype=bool), -np.inf, np.minimum(sep, own))
+        wanted = sp.copy()
+        for _ in range(2):
+            wanted += np.maximum(need - ((wanted - lead) * normal).sum(axis=1), 0.0)[:, None] * normal
+            wanted = _outside(wanted, lead[None, :], floor)
+            rel = ((wanted[:, None, :] - wanted[None, :, :]) * n_pair).sum(axis=2)
+            short = np.maximum(need_pair - rel, 0.0)  # (S, S), symmetric: each drone takes half
+            wanted += 0.5 * (short[:, :, None] * n_pair).sum(axis=1)
+            for j in range(1, sp.shape[0]):
+                wanted[j:] = _outside(wanted[j:], wanted[j - 1 : j], floor)
+        moved = np.linalg.norm(wanted - sp, axis=1) > 1e-12
+        if not moved.any():
             return sp.copy()
         prev = self._before_m[drones]
-        pushed = prev + _clip_norm(sp + short[:, None] * normal - prev, self.config.max_step_m(self.dt_s))
+        pushed = prev + _clip_norm(wanted - prev, self.config.max_step_m(self.dt_s))
+        push = _unit_rows(wanted - sp)
         v = self.velocity_m_s[drones]
-        v -= np.minimum((v * normal).sum(axis=1), 0.0)[:, None] * normal * (short > 0)[:, None]
+        v -= np.minimum((v * push).sum(axis=1), 0.0)[:, None] * push * moved[:, None]
         self.position_m[drones] = pushed
         self.point_m[drones] = pushed - self._led_m[drones]
         self.velocity_m_s[drones] = v
@@ -281,6 +322,20 @@ class SetpointShaper:
         for j, o in zip(*np.nonzero(into), strict=True):
             v[j] -= min(0.0, float(v[j] @ normal[j, o])) * normal[j, o]
         return p + step, v
+
+
+def _unit_rows(vectors: np.ndarray) -> np.ndarray:
+    """(S, 2) rows scaled to unit length (zero rows stay zero)."""
+    norm = np.linalg.norm(vectors, axis=1, keepdims=True)
+    return np.where(norm > 1e-9, vectors / np.maximum(norm, 1e-9), 0.0)
+
+
+def _outside(points_m: np.ndarray, centre_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """(S, 2) points moved radially out to ``radius_m`` from the (1, 2) ``centre_m`` where closer (a point on
+    the centre stays)."""
+    rel = points_m - centre_m
+    dist = np.linalg.norm(rel, axis=1, keepdims=True)
+    return np.where((dist < radius_m) & (dist > 1e-9), centre_m + _unit_rows(rel) * radius_m, points_m)
 
 
 def _lead_scale(v: np.ndarray, lead_accel: np.ndarray, limit: float) -> np.ndarray:
@@ -331,23 +386,30 @@ class ShapeFollowerSetpoints:
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         """The targets shaped, carried at the leader's shaped velocity and led by ``lead`` times it as the
-        leader's setpoint is (at rest and without a lead while yielding, on a goal slot or escaping), then
-        kept beyond the leader's setpoint."""
+        leader's setpoint is (at rest and without a lead on a goal slot or escaping; a yield's setpoint at
+        the step bound), then kept from the leader's and each other's setpoints."""
         if command.xy_m is None or command.xy_m.shape[0] == 0:
             return command
-        still = command.yielding if command.off_formation is None else command.yielding | command.off_formation
+        yielding = np.asarray(command.yielding, bool)
+        still = yielding if command.off_formation is None else yielding | command.off_formation
         lead = self.leader.feedforward_lead_s() if self.leader is not None else 0.0
         carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
-        self.shaper.shape(
-            slice(1, None),
-            command.xy_m - lead * carrier,  # where each drone is to be: its slot around the leader's point
-            view,
-            carrier_velocity_m_s=carrier,
-            lead_s=lead,
-            setpoint_target_xy_m=command.xy_m,
-            lead_carrier=True,
+        shaped, yields = np.flatnonzero(~yielding), np.flatnonzero(yielding)
+        if shaped.size:
+            self.shaper.shape(
+                shaped + 1,
+                command.xy_m[shaped] - lead * carrier[shaped],  # where each drone is to be: its slot
+                view,
+                carrier_velocity_m_s=carrier[shaped],
+                lead_s=lead,
+                setpoint_target_xy_m=command.xy_m[shaped],
+                lead_carrier=True,
+            )
+        if yields.size:  # a yield's setpoint is reached as fast as a drone may be sent, as the leader's
+            self.shaper.step_towards(yields + 1, command.xy_m[yields], view)
+        shaped = self.shaper.keep_apart(
+            slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m
         )
-        shaped = self.shaper.keep_from_leader(slice(1, None), self.min_separation_m, view)
         return replace(command, xy_m=shaped)
 
 

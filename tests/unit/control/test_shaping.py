@@ -110,23 +110,50 @@ def test_a_follower_carried_at_the_leaders_velocity_holds_its_slot():
     assert slot[0] - behind[-1, 0] > 0.08  # uncarried: about u^2 / (2 a) + the step's own travel behind
 
 
-def test_a_follower_setpoint_is_kept_beyond_the_leaders_within_the_step_bound():
-    """A follower whose target lies on the leader: its shaped setpoint stays 0.3 m beyond the leader's (along
-    the line from the leader to the follower), each step within the bound."""
-    world = World((), num_drones=2, people=False)
-    shaper = SetpointShaper(2, CONFIG, DT_S)
-    swarm = state([[1.0, 1.0], [1.0, 1.5]])
+def _keep_apart(positions, targets, steps=48):
+    """Setpoints of drones at ``positions`` (leader first) shaped towards ``targets`` (the leader held on its
+    own) and kept apart, one row per step."""
+    n = len(positions)
+    world = World((), num_drones=n, people=False)
+    shaper = SetpointShaper(n, CONFIG, DT_S)
+    swarm = state([list(p) for p in positions])
     shaper.reset(swarm.pos_m)
     view = world.view(swarm)
-    points = [swarm.pos_m[1, :2].copy()]
-    for _ in range(48):
-        shaper.shape(slice(0, 1), np.array([[1.0, 1.0]]), view, follow_target_velocity=True)
-        shaper.shape(slice(1, 2), np.array([[1.0, 1.0]]), view)
-        points.append(shaper.keep_from_leader(slice(1, 2), 0.3, view)[0])
-    points = np.array(points)
-    assert (points[:, 1] - 1.0).min() >= 0.3 - BOUND_M  # at most one step into it, then held beyond
-    assert points[-1, 1] == pytest.approx(1.3, abs=1e-6)
+    targets = np.array(targets, float)
+    rows = [swarm.pos_m[:, :2].copy()]
+    for _ in range(steps):
+        shaper.shape(slice(0, 1), np.array([positions[0]]), view, follow_target_velocity=True)
+        shaper.shape(slice(1, n), targets, view)
+        shaper.keep_apart(slice(1, n), 0.3, view, targets)
+        rows.append(shaper.position_m.copy())
+    return np.array(rows)
+
+
+def test_a_follower_setpoint_is_kept_beyond_the_leaders_as_far_as_its_target_within_the_step_bound():
+    """A follower whose target lies 0.3 m beyond the leader while its shaped setpoint would cut across the
+    leader on the way: held 0.3 m beyond the leader's setpoint, each step within the bound."""
+    points = _keep_apart([(1.0, 1.0), (1.0, 1.5)], [(1.3, 1.0)])[:, 1]
+    assert (points[:, 1] - 1.0).min() >= 0.0  # never on the leader's far side
+    assert np.linalg.norm(points - (1.0, 1.0), axis=1).min() >= CONFIG.min_drone_gap_m - 1e-9
     assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
+
+
+def test_a_follower_setpoint_keeps_only_what_its_target_keeps_but_never_touches_the_leader():
+    """A target on the leader (the obstacle clearance overrode its separation): the setpoint is not pushed
+    the full 0.3 m beyond the leader's, only kept ``min_drone_gap_m`` from it."""
+    points = _keep_apart([(1.0, 1.0), (1.0, 1.5)], [(1.0, 1.0)])[:, 1]
+    assert np.linalg.norm(points - (1.0, 1.0), axis=1).min() >= CONFIG.min_drone_gap_m - 1e-9
+    assert points[-1] == pytest.approx((1.0, 1.0 + CONFIG.min_drone_gap_m), abs=1e-6)
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
+
+
+def test_two_followers_whose_targets_swap_sides_keep_their_order_and_never_meet():
+    """Two followers side by side whose targets lie on the other's side: their shaped setpoints would pass
+    through each other; kept apart, they stay in their order along the line joining them."""
+    rows = _keep_apart([(0.5, 1.0), (1.5, 0.6), (1.5, 1.4)], [(1.5, 1.6), (1.5, 0.4)])
+    f1, f2 = rows[:, 1], rows[:, 2]
+    assert (f2[:, 1] - f1[:, 1]).min() >= CONFIG.min_drone_gap_m - 1e-9
+    assert np.linalg.norm(np.diff(rows, axis=0), axis=2).max() <= BOUND_M + TOL
 
 
 def test_a_yields_setpoint_is_reached_at_the_step_bound():
