@@ -254,19 +254,24 @@ class SetpointShaper:
         view: StepView,
         targets_xy_m: np.ndarray,
         pair_separation_m: np.ndarray | None = None,
+        yielding: np.ndarray | None = None,
     ) -> np.ndarray:
         """(S, 2) the shaped setpoints of followers ``drones`` kept from the leader's and from each other's.
 
         The targets' own separation constraints
         (:func:`~impedance_diffusion.control.formation.enforce_separation`), which lagging shaped setpoints may
         break, are checked again on the setpoints: along the line from the leader to each follower now, a
-        setpoint reaches at least ``min_separation_m`` beyond the leader's; along the line joining two
-        followers now, their setpoints keep the drones' order at least their (S, S) ``pair_separation_m``
-        (default ``min_separation_m``) apart, a shortfall split evenly. Each only as far as the (S, 2)
-        targets themselves reach where they reach less (where the obstacle clearance overrode a target's
-        separation, pushing its setpoint further would push it into that obstacle). No two setpoints are ever
+        setpoint reaches at least ``min_separation_m`` beyond the leader's (a follower ``yielding`` (S,) to a
+        person: only as far as its target does where that is less, as the yield's target may give up the
+        leader's separation to keep the person's); along the line joining two followers now, their setpoints
+        keep the drones' order at least their (S, S) ``pair_separation_m`` (default ``min_separation_m``)
+        apart, or as far as their targets do where less, a shortfall split evenly. No two setpoints are ever
         closer than :attr:`ShapingConfig.min_drone_gap_m`. The step from the last setpoint stays within the
         bound; the velocity loses its component against the push.
+
+        Held strictly for every follower, the leader constraint pushed a yielding follower into the walker
+        its target kept clear of; relaxed for every follower, it let a follower on E1_A pass beside the
+        leader and end 1.24 m off its slot (0.10 m held).
         """
         sp = self.position_m[drones]
         if not self.config.enabled or min_separation_m <= 0.0 or sp.shape[0] == 0:
@@ -275,7 +280,10 @@ class SetpointShaper:
         floor = self.config.min_drone_gap_m
         lead, x, x_lead = self.position_m[0], view.pos_m[drones, :2], view.pos_m[0, :2]
         normal = _unit_rows(x - x_lead)
-        need = np.minimum(float(min_separation_m), ((targets - lead) * normal).sum(axis=1))
+        need = np.full(sp.shape[0], float(min_separation_m))
+        if yielding is not None:
+            own = ((targets - lead) * normal).sum(axis=1)
+            need = np.where(np.asarray(yielding, bool), np.minimum(need, own), need)
         n_pair = _unit_rows((x[:, None, :] - x[None, :, :]).reshape(-1, 2)).reshape(*x.shape[:1], -1, 2)
         sep = np.full(n_pair.shape[:2], float(min_separation_m))
         if pair_separation_m is not None:
@@ -408,7 +416,7 @@ class ShapeFollowerSetpoints:
         if yields.size:  # a yield's setpoint is reached as fast as a drone may be sent, as the leader's
             self.shaper.step_towards(yields + 1, command.xy_m[yields], view)
         shaped = self.shaper.keep_apart(
-            slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m
+            slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m, yielding
         )
         return replace(command, xy_m=shaped)
 
