@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -62,6 +65,34 @@ def test_shaped_followers_hold_their_slots_and_the_leader_cruises_steadily_in_op
     setpoint_speed = np.linalg.norm(np.diff(result.log.setpoints_m[:, 0, :2], axis=0), axis=1) / CONTROL.dt_s
     cruise = setpoint_speed[(x[1:] > 1.2) & (x[1:] < 2.2)]
     assert cruise.size > 10 and cruise.max() - cruise.min() < 0.1, np.round(cruise, 2)
+
+
+def _golden_control():
+    spec = importlib.util.spec_from_file_location(
+        "golden_control", Path(__file__).resolve().parents[2] / "scripts" / "golden_control.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(
+    ("scene", "speed_m_s", "run"),
+    [("E7_B", 1.0, 0), ("E8_A", 0.7, 2), ("E7_A", 1.4, 0)],
+)
+def test_shaped_followers_keep_clear_of_the_walkers_they_yield_to_and_of_each_other(scene, speed_m_s, run):
+    """Walker-sweep runs where shaped followers met a person or each other: a yielding follower's setpoint
+    trailed the yield's (E8_A), the leader's separation pushed a yielding follower into the walker (E7_B),
+    two followers' lagging setpoints crossed (E7_A at 1.4 m/s). Shaped, they arrive without a contact."""
+    golden = _golden_control()
+    keys, scenario, path, rng, _ = next(
+        flight
+        for flight in golden.runs_of("walkers", {scene})
+        if flight[0]["speed_m_s"] == speed_m_s and flight[0]["run"] == run
+    )
+    result = fly(scenario, path, default_parameter_table(), golden.campaign_flight_config(True), rng=rng)
+    assert result.success and result.metrics["collisions"] == 0, result.metrics["collision_events"]
+    assert max_setpoint_step_m(result.log.setpoints_m).max() <= BOUND_M + TOL_M
 
 
 def _largest_steps_m(setpoints_csv) -> dict[int, float]:

@@ -110,6 +110,17 @@ class ShapingConfig:
         return self.max_speed_m_s * dt_s + 0.5 * self.max_accel_m_s2 * dt_s * dt_s
 
 
+#: A follower within :data:`HELD_NEAR_WALKER_M` of a walker whose target the safety projections (separation,
+#: obstacle clearance, a yield's speed limits) moved farther than this is held there, not carried with the
+#: leader: its setpoint is shaped towards the target without the leader's velocity and lead (m). Carried, its
+#: setpoint ran ``lead v_L`` past the held target, towards the person the projection held it from (a
+#: walker-sweep contact, E8_A at 0.7 m/s). Away from walkers the projections' nudges stay carried (held
+#: there too, E1_A's follower ended 0.8 m off its slot outside the deflection radii).
+HELD_TARGET_M = 0.10
+#: Surface distance from a walker within which a held target is not carried (m).
+HELD_NEAR_WALKER_M = 1.0
+
+
 def _clip_norm(vectors: np.ndarray, limit: float) -> np.ndarray:
     """(S, 2) rows scaled down to norm ``limit`` where longer."""
     norm = np.linalg.norm(vectors, axis=1, keepdims=True)
@@ -400,6 +411,10 @@ class ShapeFollowerSetpoints:
             return command
         yielding = np.asarray(command.yielding, bool)
         still = yielding if command.off_formation is None else yielding | command.off_formation
+        if command.wanted_xy_m is not None and view.walking.any():  # held from a walker: not carried
+            held = np.linalg.norm(command.xy_m - command.wanted_xy_m, axis=1) > HELD_TARGET_M
+            near = (view.followers_dist_m[:, view.walking] < HELD_NEAR_WALKER_M).any(axis=1)
+            still = still | (held & near)
         lead = self.leader.feedforward_lead_s() if self.leader is not None else 0.0
         carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
         shaped, yields = np.flatnonzero(~yielding), np.flatnonzero(yielding)
