@@ -265,24 +265,25 @@ class SetpointShaper:
         view: StepView,
         targets_xy_m: np.ndarray,
         pair_separation_m: np.ndarray | None = None,
-        yielding: np.ndarray | None = None,
     ) -> np.ndarray:
         """(S, 2) the shaped setpoints of followers ``drones`` kept from the leader's and from each other's.
 
         The targets' own separation constraints
         (:func:`~impedance_diffusion.control.formation.enforce_separation`), which lagging shaped setpoints may
-        break, are checked again on the setpoints: along the line from the leader to each follower now, a
-        setpoint reaches at least ``min_separation_m`` beyond the leader's (a follower ``yielding`` (S,) to a
-        person: only as far as its target does where that is less, as the yield's target may give up the
-        leader's separation to keep the person's); along the line joining two followers now, their setpoints
-        keep the drones' order at least their (S, S) ``pair_separation_m`` (default ``min_separation_m``)
-        apart, or as far as their targets do where less, a shortfall split evenly. No two setpoints are ever
-        closer than :attr:`ShapingConfig.min_drone_gap_m`. The step from the last setpoint stays within the
-        bound; the velocity loses its component against the push.
+        break, are checked again on the setpoints:
 
-        Held strictly for every follower, the leader constraint pushed a yielding follower into the walker
-        its target kept clear of; relaxed for every follower, it let a follower on E1_A pass beside the
-        leader and end 1.24 m off its slot (0.10 m held).
+        - the leader: along the line from the leader to each follower now, a setpoint short of
+          ``min_separation_m`` beyond the leader's is moved along its way to its (S, 2) target until it is
+          that far, or onto the target where the target itself is not (the projections' obstacle clearance
+          overrode its separation), never further along that line: pushed along it, a lagging setpoint was
+          pushed into the person its target kept clear of (E7_B at 1.0 m/s; P2's E8_A, 0.001 m);
+        - two followers: along the line joining them now, their setpoints keep the drones' order at least
+          their (S, S) ``pair_separation_m`` (default ``min_separation_m``) apart, or as far as their targets
+          do where less, a shortfall split evenly;
+        - no two setpoints closer than :attr:`ShapingConfig.min_drone_gap_m`.
+
+        The step from the last setpoint stays within the bound; the velocity loses its component against the
+        push.
         """
         sp = self.position_m[drones]
         if not self.config.enabled or min_separation_m <= 0.0 or sp.shape[0] == 0:
@@ -291,10 +292,8 @@ class SetpointShaper:
         floor = self.config.min_drone_gap_m
         lead, x, x_lead = self.position_m[0], view.pos_m[drones, :2], view.pos_m[0, :2]
         normal = _unit_rows(x - x_lead)
-        need = np.full(sp.shape[0], float(min_separation_m))
-        if yielding is not None:
-            own = ((targets - lead) * normal).sum(axis=1)
-            need = np.where(np.asarray(yielding, bool), np.minimum(need, own), need)
+        need = float(min_separation_m)
+        own_lead = ((targets - lead) * normal).sum(axis=1)
         n_pair = _unit_rows((x[:, None, :] - x[None, :, :]).reshape(-1, 2)).reshape(*x.shape[:1], -1, 2)
         sep = np.full(n_pair.shape[:2], float(min_separation_m))
         if pair_separation_m is not None:
@@ -303,7 +302,7 @@ class SetpointShaper:
         need_pair = np.where(np.eye(sp.shape[0], dtype=bool), -np.inf, np.minimum(sep, own))
         wanted = sp.copy()
         for _ in range(2):
-            wanted += np.maximum(need - ((wanted - lead) * normal).sum(axis=1), 0.0)[:, None] * normal
+            wanted += _towards(((wanted - lead) * normal).sum(axis=1), own_lead, need)[:, None] * (targets - wanted)
             wanted = _outside(wanted, lead[None, :], floor)
             rel = ((wanted[:, None, :] - wanted[None, :, :]) * n_pair).sum(axis=2)
             short = np.maximum(need_pair - rel, 0.0)  # (S, S), symmetric: each drone takes half
@@ -347,6 +346,16 @@ def _unit_rows(vectors: np.ndarray) -> np.ndarray:
     """(S, 2) rows scaled to unit length (zero rows stay zero)."""
     norm = np.linalg.norm(vectors, axis=1, keepdims=True)
     return np.where(norm > 1e-9, vectors / np.maximum(norm, 1e-9), 0.0)
+
+
+def _towards(now_m: np.ndarray, target_m: np.ndarray, need_m: np.ndarray) -> np.ndarray:
+    """(S,) share of the way to the targets that brings (S,) separations ``now_m`` up to ``need_m``, the
+    targets' own being ``target_m``: 0 where met already or where the target has less, 1 where even the
+    target falls short (it is where the chain's projections put it)."""
+    short = need_m - now_m
+    gain = target_m - now_m
+    share = np.where(gain > 1e-9, short / np.maximum(gain, 1e-9), 0.0)
+    return np.where(short > 0.0, np.clip(share, 0.0, 1.0), 0.0)
 
 
 def _outside(points_m: np.ndarray, centre_m: np.ndarray, radius_m: float) -> np.ndarray:
@@ -431,7 +440,7 @@ class ShapeFollowerSetpoints:
         if yields.size:  # a yield's setpoint is reached as fast as a drone may be sent, as the leader's
             self.shaper.step_towards(yields + 1, command.xy_m[yields], view)
         shaped = self.shaper.keep_apart(
-            slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m, yielding
+            slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m
         )
         return replace(command, xy_m=shaped)
 

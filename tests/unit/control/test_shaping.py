@@ -110,7 +110,7 @@ def test_a_follower_carried_at_the_leaders_velocity_holds_its_slot():
     assert slot[0] - behind[-1, 0] > 0.08  # uncarried: about u^2 / (2 a) + the step's own travel behind
 
 
-def _keep_apart(positions, targets, steps=48, yielding=None):
+def _keep_apart(positions, targets, steps=48):
     """Setpoints of drones at ``positions`` (leader first) shaped towards ``targets`` (the leader held on its
     own) and kept apart, one row per step."""
     n = len(positions)
@@ -124,7 +124,7 @@ def _keep_apart(positions, targets, steps=48, yielding=None):
     for _ in range(steps):
         shaper.shape(slice(0, 1), np.array([positions[0]]), view, follow_target_velocity=True)
         shaper.shape(slice(1, n), targets, view)
-        shaper.keep_apart(slice(1, n), 0.3, view, targets, yielding=yielding)
+        shaper.keep_apart(slice(1, n), 0.3, view, targets)
         rows.append(shaper.position_m.copy())
     return np.array(rows)
 
@@ -138,16 +138,14 @@ def test_a_follower_setpoint_is_kept_beyond_the_leaders_as_far_as_its_target_wit
     assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
 
 
-def test_a_yielding_followers_setpoint_keeps_only_what_its_target_keeps_but_never_touches_the_leader():
-    """A target on the leader: a follower in formation is held 0.3 m beyond the leader's setpoint; one that
-    yields (the obstacle clearance overrode its target's separation) only ``min_drone_gap_m`` from it."""
-    held = _keep_apart([(1.0, 1.0), (1.0, 1.5)], [(1.0, 1.0)])[:, 1]
-    assert held[-1] == pytest.approx((1.0, 1.3), abs=1e-6)
-    points = _keep_apart([(1.0, 1.0), (1.0, 1.5)], [(1.0, 1.0)], yielding=np.array([True]))[:, 1]
+def test_a_follower_setpoint_keeps_only_what_its_target_keeps_but_never_touches_the_leader():
+    """A target on the leader (the obstacle clearance overrode its separation): the setpoint is not pushed
+    0.3 m beyond the leader's along the line between them (towards whatever the target kept clear of), it
+    goes to its target and stops ``min_drone_gap_m`` from the leader's setpoint."""
+    points = _keep_apart([(1.0, 1.0), (1.0, 1.5)], [(1.0, 1.0)])[:, 1]
     assert np.linalg.norm(points - (1.0, 1.0), axis=1).min() >= CONFIG.min_drone_gap_m - 1e-9
     assert points[-1] == pytest.approx((1.0, 1.0 + CONFIG.min_drone_gap_m), abs=1e-6)
-    for p in (held, points):
-        assert np.linalg.norm(np.diff(p, axis=0), axis=1).max() <= BOUND_M + TOL
+    assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
 
 
 def test_two_followers_whose_targets_swap_sides_keep_their_order_and_never_meet():
