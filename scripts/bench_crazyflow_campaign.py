@@ -7,7 +7,8 @@ summary per backend: runs, successes, collisions, failure reasons, mean time to 
 (simulated flight time / wall time of the flights, x real time).
 
 Run with the ``[crazyflow]`` extra: ``SCIPY_ARRAY_API=1 OMP_NUM_THREADS=1 python
-scripts/bench_crazyflow_campaign.py --runs 5 --out runs/bench_crazyflow.json``.
+scripts/bench_crazyflow_campaign.py --runs 5 --out runs/bench_crazyflow.json`` (``--shape-setpoints``: with
+setpoint shaping on).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ def main() -> None:
     parser.add_argument("--index", default=str(REPO / "scenarios" / "paper" / "index.yaml"))
     parser.add_argument("--backends", default="sim,crazyflow")
     parser.add_argument("--out", default=None, help="write the summaries and per-run records here (JSON)")
+    parser.add_argument("--shape-setpoints", action="store_true", help="fly with setpoint shaping on")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     campaign = CampaignConfig()
@@ -65,6 +67,9 @@ def main() -> None:
         write_plots=False,
         write_animation=False,
     )
+    if args.shape_setpoints:
+        shaping = replace(flight.controller.shaping, enabled=True)
+        flight = replace(flight, controller=replace(flight.controller, shaping=shaping))
     parameters = default_parameter_table()
     entries = load_campaign_entries(args.index)
     paths = [plan_on_scenario(ScenarioAStarPlanner(), e.scenario).path_m for e in entries]

@@ -79,10 +79,10 @@ class ShapingConfig:
 
     Attributes:
         enabled: shape the setpoints (False, the default: the chains' targets are sent as they are). Off by
-            default still: shaped, every step is within the bound, but the leader touches a walker at
-            1.0-1.4 m/s in 16 of the walker sweep's 50 runs at those speeds, 11 of 20 paper scenes with 16
-            followers have a drone--drone contact, and two closed-loop tests fail (the paper-literal obstacle
-            impedance pushes 0.050 m against 0.03; a leader yield touches a walker on E7_B by 1.2 mm).
+            default still: shaped, every step is within the bound and the paper sets fly 100 / 100 without
+            contact, but the walker sweep arrives in 84 of 100 runs (97 unshaped) with 4 contact runs at
+            1.4 m/s, and five closed-loop tests fail (``docs/benchmarks.md``, "followers' yields at the step
+            bound").
         feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
             False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
