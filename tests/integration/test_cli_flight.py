@@ -76,6 +76,26 @@ def test_campaign_summary(tmp_path):
     assert "92%" in (out / "report.md").read_text()
 
 
+def test_campaign_shape_setpoints_keeps_every_runs_setpoint_steps_within_the_bound(tmp_path):
+    """`impdiff campaign --shape-setpoints`: each run's largest setpoint step per drone within v_max dt +
+    a_max dt^2 / 2; without the option a follower's setpoint jumps past it."""
+    from impedance_diffusion.control.controller import ControllerConfig
+
+    control = ControllerConfig()
+    bound = control.shaping.max_step_m(control.dt_s)
+    steps = {}
+    for name, extra in (("shaped", ["--shape-setpoints"]), ("unshaped", [])):
+        out = tmp_path / name
+        args = ["campaign", "--scenarios", str(PAPER_SCENARIOS / "e1_a.yaml"), "--runs", "2"]
+        args += ["--planner", "astar", "--out", str(out), "--write-flights", "none", *extra]
+        assert main(args) == 0
+        runs = json.loads((out / "summary.json").read_text())["per_run"]
+        assert len(runs) == 2
+        steps[name] = max(max(r["max_setpoint_step_m"]) for r in runs)
+    assert steps["shaped"] <= bound + 1e-6
+    assert steps["unshaped"] > 2 * bound
+
+
 def test_eval_planner_astar_on_paper_scenarios(tmp_path, capsys):
     out = tmp_path / "eval.json"
     assert (

@@ -122,6 +122,11 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     """``--max-time-s``, ``--no-animation`` and ``--shape-setpoints``, read back by :func:`flight_config`."""
     parser.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
     parser.add_argument("--no-animation", action="store_true", help="skip flight.gif")
+    add_shaping_argument(parser)
+
+
+def add_shaping_argument(parser: argparse.ArgumentParser) -> None:
+    """``--shape-setpoints`` (read back with :func:`shaped`)."""
     parser.add_argument(
         "--shape-setpoints",
         action="store_true",
@@ -130,18 +135,23 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def flight_config(args: argparse.Namespace):
-    """The :class:`~impedance_diffusion.flight.loop.FlightConfig` of :func:`add_flight_arguments`' options."""
+def shaped(flight, shape_setpoints: bool):
+    """``flight`` (a :class:`~impedance_diffusion.flight.loop.FlightConfig`) with setpoint shaping on when
+    ``shape_setpoints``, else unchanged."""
     from dataclasses import replace
 
+    if not shape_setpoints:
+        return flight
+    controller = flight.controller
+    return replace(flight, controller=replace(controller, shaping=replace(controller.shaping, enabled=True)))
+
+
+def flight_config(args: argparse.Namespace):
+    """The :class:`~impedance_diffusion.flight.loop.FlightConfig` of :func:`add_flight_arguments`' options."""
     from impedance_diffusion.flight.loop import FlightConfig
 
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
-    if not getattr(args, "shape_setpoints", False):
-        return flight
-    controller = flight.controller
-    shaped = replace(controller, shaping=replace(controller.shaping, enabled=True))
-    return replace(flight, controller=shaped)
+    return shaped(flight, getattr(args, "shape_setpoints", False))
 
 
 def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:

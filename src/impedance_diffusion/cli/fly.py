@@ -14,12 +14,14 @@ from impedance_diffusion.cli.common import (
     add_flight_arguments,
     add_json_flag,
     add_planner_argument,
+    add_shaping_argument,
     diffusion_settings,
     emit_result,
     flight_config,
     make_cli_planner,
     mission_validity_options,
     seeded_rng,
+    shaped,
 )
 from impedance_diffusion.errors import ConfigError
 
@@ -92,6 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="accept index entries outside the index's folder",
     )
+    add_shaping_argument(campaign)
     add_json_flag(campaign)
     add_diffusion_arguments(campaign, seed_option="--sampler-seed")
     campaign.set_defaults(handler=cmd_campaign, out_record="summary.json")
@@ -203,6 +206,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out,
         seed=args.seed,
         config=CampaignConfig(
+            flight=shaped(CampaignConfig().flight, args.shape_setpoints),
             write_flights=args.write_flights,
             human_speeds_m_s=human_speeds,
             allow_invalid=bool(getattr(args, "allow_invalid", False)),
