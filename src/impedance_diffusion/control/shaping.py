@@ -158,7 +158,7 @@ class SetpointShaper:
 
     def shape(
         self,
-        drones: slice,
+        drones: slice | np.ndarray,
         target_xy_m: np.ndarray,
         view: StepView,
         follow_target_velocity: bool = False,
@@ -168,7 +168,8 @@ class SetpointShaper:
         lead_carrier: bool = False,
         max_lead_m: float | None = None,
     ) -> np.ndarray:
-        """(S, 2) shaped setpoints of ``drones`` for their (S, 2) targets (the targets when disabled).
+        """(S, 2) shaped setpoints of ``drones`` (a slice or indices) for their (S, 2) targets (the targets when
+        disabled).
 
         ``follow_target_velocity``: add the targets' own velocity (finite difference, its change capped at
         ``max_accel_m_s2 dt`` a step) to the wanted velocity and brake relative to it: no lag behind a smooth
@@ -237,7 +238,7 @@ class SetpointShaper:
         self.point_m[drones] = new_p
         return new_sp.copy()
 
-    def step_towards(self, drones: slice, target_xy_m: np.ndarray, view: StepView) -> np.ndarray:
+    def step_towards(self, drones: slice | np.ndarray, target_xy_m: np.ndarray, view: StepView) -> np.ndarray:
         """(S, 2) setpoints moved straight towards the (S, 2) targets by at most the step bound (a yield's
         setpoint: reached as fast as a drone may be sent); the shaped points are the setpoints, at the
         velocity of that step (its speed within ``max_speed_m_s``; the acceleration bound is not kept, the
@@ -348,7 +349,7 @@ def _unit_rows(vectors: np.ndarray) -> np.ndarray:
     return np.where(norm > 1e-9, vectors / np.maximum(norm, 1e-9), 0.0)
 
 
-def _towards(now_m: np.ndarray, target_m: np.ndarray, need_m: np.ndarray) -> np.ndarray:
+def _towards(now_m: np.ndarray, target_m: np.ndarray, need_m: float) -> np.ndarray:
     """(S,) share of the way to the targets that brings (S,) separations ``now_m`` up to ``need_m``, the
     targets' own being ``target_m``: 0 where met already or where the target has less, 1 where even the
     target falls short (it is where the chain's projections put it)."""
@@ -426,23 +427,23 @@ class ShapeFollowerSetpoints:
             still = still | (held & near)
         lead = self.leader.feedforward_lead_s() if self.leader is not None else 0.0
         carrier = np.where(still[:, None], 0.0, self.shaper.velocity_m_s[0][None, :])
-        shaped, yields = np.flatnonzero(~yielding), np.flatnonzero(yielding)
-        if shaped.size:
+        free, yields = np.flatnonzero(~yielding), np.flatnonzero(yielding)
+        if free.size:
             self.shaper.shape(
-                shaped + 1,
-                command.xy_m[shaped] - lead * carrier[shaped],  # where each drone is to be: its slot
+                free + 1,
+                command.xy_m[free] - lead * carrier[free],  # where each drone is to be: its slot
                 view,
-                carrier_velocity_m_s=carrier[shaped],
+                carrier_velocity_m_s=carrier[free],
                 lead_s=lead,
-                setpoint_target_xy_m=command.xy_m[shaped],
+                setpoint_target_xy_m=command.xy_m[free],
                 lead_carrier=True,
             )
         if yields.size:  # a yield's setpoint is reached as fast as a drone may be sent, as the leader's
             self.shaper.step_towards(yields + 1, command.xy_m[yields], view)
-        shaped = self.shaper.keep_apart(
+        setpoints = self.shaper.keep_apart(
             slice(1, None), self.min_separation_m, view, command.xy_m, command.pair_separation_m
         )
-        return replace(command, xy_m=shaped)
+        return replace(command, xy_m=setpoints)
 
 
 def feed_forward_3d(xy: np.ndarray) -> np.ndarray:
