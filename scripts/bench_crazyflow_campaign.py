@@ -68,8 +68,7 @@ def main() -> None:
         write_animation=False,
     )
     if args.shape_setpoints:
-        shaping = replace(flight.controller.shaping, enabled=True)
-        flight = replace(flight, controller=replace(flight.controller, shaping=shaping))
+        flight = flight.with_shaped_setpoints()
     parameters = default_parameter_table()
     entries = load_campaign_entries(args.index)
     paths = [plan_on_scenario(ScenarioAStarPlanner(), e.scenario).path_m for e in entries]

@@ -63,13 +63,11 @@ def campaign_flight_config(shape_setpoints: bool = False):
     """The campaign's flight settings without plots (what every golden set flies with); ``shape_setpoints``:
     with setpoint shaping (``ShapingConfig.enabled``) whatever its default."""
     campaign = CampaignConfig()
-    flight = campaign.flight
-    controller = replace(flight.controller, shaping=replace(flight.controller.shaping, enabled=True))
+    flight = campaign.flight.with_shaped_setpoints() if shape_setpoints else campaign.flight
     return replace(
         flight,
         start_jitter_m=campaign.start_jitter_m,
         simulator=replace(flight.simulator, pose_noise_m=campaign.pose_noise_m),
-        controller=controller if shape_setpoints else flight.controller,
         write_plots=False,
         write_animation=False,
     )

@@ -126,7 +126,7 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_shaping_argument(parser: argparse.ArgumentParser) -> None:
-    """``--shape-setpoints`` (read back with :func:`shaped`)."""
+    """``--shape-setpoints`` (read back with ``FlightConfig.with_shaped_setpoints``)."""
     parser.add_argument(
         "--shape-setpoints",
         action="store_true",
@@ -135,23 +135,12 @@ def add_shaping_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def shaped(flight, shape_setpoints: bool):
-    """``flight`` (a :class:`~impedance_diffusion.flight.loop.FlightConfig`) with setpoint shaping on when
-    ``shape_setpoints``, else unchanged."""
-    from dataclasses import replace
-
-    if not shape_setpoints:
-        return flight
-    controller = flight.controller
-    return replace(flight, controller=replace(controller, shaping=replace(controller.shaping, enabled=True)))
-
-
 def flight_config(args: argparse.Namespace):
     """The :class:`~impedance_diffusion.flight.loop.FlightConfig` of :func:`add_flight_arguments`' options."""
     from impedance_diffusion.flight.loop import FlightConfig
 
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
-    return shaped(flight, getattr(args, "shape_setpoints", False))
+    return flight.with_shaped_setpoints() if getattr(args, "shape_setpoints", False) else flight
 
 
 def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:

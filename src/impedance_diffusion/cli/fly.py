@@ -21,7 +21,6 @@ from impedance_diffusion.cli.common import (
     make_cli_planner,
     mission_validity_options,
     seeded_rng,
-    shaped,
 )
 from impedance_diffusion.errors import ConfigError
 
@@ -199,6 +198,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         source = source / "index.yaml"
     human_speeds = parse_human_speeds(args.human_speed)
     prepare_output_dir(args.out, "--out folder")  # before the planner is loaded
+    flight = CampaignConfig().flight
     summary = run_campaign(
         source,
         args.runs,
@@ -206,7 +206,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out,
         seed=args.seed,
         config=CampaignConfig(
-            flight=shaped(CampaignConfig().flight, args.shape_setpoints),
+            flight=flight.with_shaped_setpoints() if args.shape_setpoints else flight,
             write_flights=args.write_flights,
             human_speeds_m_s=human_speeds,
             allow_invalid=bool(getattr(args, "allow_invalid", False)),

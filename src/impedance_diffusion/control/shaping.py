@@ -295,7 +295,7 @@ class SetpointShaper:
         normal = _unit_rows(x - x_lead)
         need = float(min_separation_m)
         own_lead = ((targets - lead) * normal).sum(axis=1)
-        n_pair = _unit_rows((x[:, None, :] - x[None, :, :]).reshape(-1, 2)).reshape(*x.shape[:1], -1, 2)
+        n_pair = _unit_rows(x[:, None, :] - x[None, :, :])  # (S, S, 2) from drone j towards drone i
         sep = np.full(n_pair.shape[:2], float(min_separation_m))
         if pair_separation_m is not None:
             sep = np.minimum(sep, np.asarray(pair_separation_m, float))
@@ -344,8 +344,8 @@ class SetpointShaper:
 
 
 def _unit_rows(vectors: np.ndarray) -> np.ndarray:
-    """(S, 2) rows scaled to unit length (zero rows stay zero)."""
-    norm = np.linalg.norm(vectors, axis=1, keepdims=True)
+    """(..., 2) vectors scaled to unit length (zero vectors stay zero)."""
+    norm = np.linalg.norm(vectors, axis=-1, keepdims=True)
     return np.where(norm > 1e-9, vectors / np.maximum(norm, 1e-9), 0.0)
 
 

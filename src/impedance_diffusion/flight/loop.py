@@ -162,6 +162,12 @@ class FlightConfig:
         check_int("FlightConfig", "animation_max_frames", self.animation_max_frames, 2, 1000)
         check_int("FlightConfig", "animation_fps", self.animation_fps, 1, 60)
 
+    def with_shaped_setpoints(self) -> FlightConfig:
+        """These settings with setpoint shaping on (``ControllerConfig.shaping.enabled``)."""
+        controller = self.controller
+        shaping = replace(controller.shaping, enabled=True)
+        return replace(self, controller=replace(controller, shaping=shaping))
+
 
 @dataclass(frozen=True)
 class FlightResult:

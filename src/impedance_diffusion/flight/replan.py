@@ -111,8 +111,8 @@ class BlockageMonitor:
     Args:
         obstacles: the obstacles the controller flies (their order is that of the centres given to
             :meth:`update`).
-        people: (O,) bool, which of them are people (``control.obstacles.people_mask``: the parameter table's
-            ``soft`` column).
+        people: (O,) bool, which of them are people (the parameter table's ``soft`` column,
+            :class:`~impedance_diffusion.control.obstacles.ObstacleTable`).
         goal_m: (2,) goal, metres.
         goal_tolerance_m: a leader this close to the goal is never blocked.
         config: settings.
