@@ -9,7 +9,7 @@ are free floor).
 
     impdiff data generate --kind photoreal --split test --n 100 --shard-size 20 --seed 1 --out HELDOUT
     PYTHONPATH=src python scripts/bench_photoreal_perception.py --split HELDOUT/test --frames 100 \
-        --out runs/eval/photoreal_perception.json [--detector CHECKPOINT_DIR]
+        --out runs/eval/photoreal_perception.json [--detector CHECKPOINT_DIR] [--footprints floor-colour|DIR]
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from impedance_diffusion.evaluation.perception_eval import (
     summarise_counts,
 )
 from impedance_diffusion.perception.embedded import EmbeddedReader
+from impedance_diffusion.perception.footprint_model import FootprintSegmenter
 from impedance_diffusion.retrieval.retriever import Retriever
 from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
 from impedance_diffusion.world.cameras import inside_image
@@ -44,6 +45,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--split", type=Path, required=True, help="a photoreal split folder (held out)")
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--detector", default=None, help="detector checkpoint folder (default: the shipped)")
+    parser.add_argument(
+        "--footprints",
+        default="learned",
+        help="'learned' (the shipped footprint segmenter), 'floor-colour', or a footprint checkpoint folder",
+    )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument(
         "--set",
@@ -57,9 +63,17 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     logging.getLogger("impedance_diffusion.pipeline").setLevel(logging.WARNING)
     torch.set_num_threads(args.threads)
-    reader = EmbeddedReader.from_pretrained(args.detector) if args.detector else EmbeddedReader.from_pretrained()
+    reader = (
+        EmbeddedReader.from_pretrained(args.detector) if args.detector else EmbeddedReader.from_pretrained()
+    )
     overrides = {name: float(value) for name, value in (item.split("=", 1) for item in args.set)}
-    retriever, config = Retriever(), PerceptionConfig(**overrides)
+    source = "floor-colour" if args.footprints == "floor-colour" else "learned"
+    segmenter = (
+        None
+        if args.footprints in ("learned", "floor-colour")
+        else FootprintSegmenter.from_pretrained(args.footprints)
+    )
+    retriever, config = Retriever(), PerceptionConfig(footprints=source, **overrides)
     counts, times, frames = [], [], []
     for k, record in enumerate(iter_split(args.split)):
         if k >= args.frames:
@@ -71,7 +85,9 @@ def main(argv: list[str] | None = None) -> int:
         floor = inside_image(cells_px, record.camera.width_px, record.camera.height_px)
         truth = obstacle_objects(scenario.obstacles, grid)
         start = time.perf_counter()
-        world = perceive_world(record.image, record.camera, reader, retriever, arena, config)
+        world = perceive_world(
+            record.image, record.camera, reader, retriever, arena, config, segmenter=segmenter
+        )
         times.append(time.perf_counter() - start)
         counts.append(score_image(truth, obstacle_objects(world.obstacles, grid), floor, grid))
         frames.append(
@@ -87,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         "split": str(args.split),
         "frames": len(counts),
         "detector": args.detector or "shipped",
+        "footprints": args.footprints,
         "perception_overrides": overrides,
         "seconds_per_frame": round(sum(times) / max(len(times), 1), 3),
         **summarise_counts(counts),

@@ -108,3 +108,5 @@ def data_file(name: str) -> Path:
 TOPVIEW_CHECKPOINT = checkpoint_dir("topview")
 #: The shipped embedded obstacle detector.
 DETECTOR_CHECKPOINT = checkpoint_dir("detector")
+#: The shipped footprint segmenter.
+FOOTPRINT_CHECKPOINT = checkpoint_dir("footprints")

@@ -115,6 +115,9 @@ class MissionConfig:
             drawn in the look the planner was trained on: the camera's appearance never reaches it) or
             ``"image"`` (the rectified camera image itself). The A* policy plans on the perceived geometry
             either way.
+        footprints: where perception takes obstacle footprints from without a background: ``"learned"``
+            (the footprint segmenter) or ``"floor-colour"`` (a floor colour model fitted to the image);
+            see :mod:`impedance_diffusion.semantics.world`.
     """
 
     planner: str = "diffusion"
@@ -128,9 +131,11 @@ class MissionConfig:
     allow_invalid: bool = False
     pose_stream_period_s: float = 0.25
     plan_on: str = "perceived"
+    footprints: str = "learned"
 
     def __post_init__(self) -> None:
         src = "mission"
+        check_choice(src, "footprints", self.footprints, ("learned", "floor-colour"))
         check_choice(src, "plan_on", self.plan_on, PLAN_INPUTS)
         check_choice(src, "planner", self.planner, PLANNER_NAMES)
         check_choice(src, "semantics", self.semantics, ("perceive", "table"))
@@ -273,7 +278,8 @@ def _perception_parts(
         from impedance_diffusion.perception.readers import make_reader
 
         reader = make_reader(config.reader)
-    return reader, retriever or Retriever(), PerceptionConfig(reader_image_px=config.perception_image_px)
+    perception = PerceptionConfig(reader_image_px=config.perception_image_px, footprints=config.footprints)
+    return reader, retriever or Retriever(), perception
 
 
 def _perceive_world(
@@ -345,7 +351,9 @@ def simulated_ceiling_video(
         ``(frames, camera)``: ``frames(t_s)`` is the (H, W, 3) uint8 image at ``t_s`` seconds, taken by ``camera``.
     """
     width_m, height_m = scenario.arena.width_m, scenario.arena.height_m
-    px_per_m = min(px_per_m, SIMULATED_VIDEO_MAX_SIDE_PX / max(width_m, height_m))  # bounded before allocation
+    px_per_m = min(
+        px_per_m, SIMULATED_VIDEO_MAX_SIDE_PX / max(width_m, height_m)
+    )  # bounded before allocation
     camera = OrthoTopCamera(
         width_m, height_m, max(16, round(width_m * px_per_m)), max(16, round(height_m * px_per_m))
     )
@@ -617,7 +625,9 @@ def scenario_image_px(scenario: Scenario) -> int:
     most :data:`SCENARIO_IMAGE_MAX_PX` (a larger arena is then refused by :func:`run_mission` as seen blind).
     """
     longest_m = max(scenario.arena.width_m, scenario.arena.height_m)
-    return int(min(max(SCENARIO_IMAGE_PX, math.ceil(1.2 * MIN_GROUND_PX_PER_M * longest_m)), SCENARIO_IMAGE_MAX_PX))
+    return int(
+        min(max(SCENARIO_IMAGE_PX, math.ceil(1.2 * MIN_GROUND_PX_PER_M * longest_m)), SCENARIO_IMAGE_MAX_PX)
+    )
 
 
 def run_scenario_mission(

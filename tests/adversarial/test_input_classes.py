@@ -89,7 +89,19 @@ def _run(tmp: Path, *extra: str, image: str | None = None, camera: str = "ortho:
 
 def _plan(tmp: Path, camera: str, image: str | None = None) -> list[str]:
     image = image or _image(tmp)
-    return ["plan", "--image", image, "--camera", camera, "--start", "5,5", "--goal", "50,50", "--out", str(tmp / "o")]
+    return [
+        "plan",
+        "--image",
+        image,
+        "--camera",
+        camera,
+        "--start",
+        "5,5",
+        "--goal",
+        "50,50",
+        "--out",
+        str(tmp / "o"),
+    ]
 
 
 def _perceive(tmp: Path, camera: str, *extra: str, image: str | None = None) -> list[str]:
@@ -135,7 +147,16 @@ def _movingai(tmp: Path, map_text: str, scen_text: str | None = None) -> list[st
     (folder / "m.map").write_text(map_text)
     if scen_text is not None:
         (folder / "m.map.scen").write_text(scen_text)
-    return ["eval", "planner", "--movingai", str(tmp / "bench"), "--planner", "astar", "--out", str(tmp / "r.json")]
+    return [
+        "eval",
+        "planner",
+        "--movingai",
+        str(tmp / "bench"),
+        "--planner",
+        "astar",
+        "--out",
+        str(tmp / "r.json"),
+    ]
 
 
 def _octile(side: int) -> str:
@@ -147,7 +168,13 @@ Case = Callable[[Path], tuple[list[str], list[str]]]
 CASES: dict[str, Case] = {
     # --- flying blind: the ground-resolution floor, every verb and backend --------------------------------
     "run-pinhole-179-deg-on-the-e6-image": lambda t: (
-        _run(t, "--arena", "3.5,3.5", image=str(data_file("e6_ceiling_1920x1080.png")), camera="pinhole:4.4,179"),
+        _run(
+            t,
+            "--arena",
+            "3.5,3.5",
+            image=str(data_file("e6_ceiling_1920x1080.png")),
+            camera="pinhole:4.4,179",
+        ),
         ["pinhole:4.4,179", "px/m", "1920 x 1080", "minimum of 10 px/m"],
     ),
     "run-pinhole-179-deg-footprint-arena": lambda t: (
@@ -156,7 +183,10 @@ CASES: dict[str, Case] = {
     ),
     "run-one-pixel-image": lambda t: (_run(t, image=_image(t, 1)), ["top.png", "1 x 1 px"]),
     "run-eight-pixel-image": lambda t: (_run(t, image=_image(t, 8)), ["ortho:3.5,3.5", "2.29 px/m", "8 x 8"]),
-    "run-ortho-1-cm-arena": lambda t: (_run(t, camera="ortho:0.01,0.01"), ["ortho:0.01,0.01", "arena", "0.5"]),
+    "run-ortho-1-cm-arena": lambda t: (
+        _run(t, camera="ortho:0.01,0.01"),
+        ["ortho:0.01,0.01", "arena", "0.5"],
+    ),
     "run-ortho-1-cm-view-of-the-arena": lambda t: (
         _run(t, "--arena", "3.5,3.5", camera="ortho:0.01,0.01"),
         ["ortho:0.01,0.01", "sees no part"],
@@ -239,8 +269,14 @@ CASES: dict[str, Case] = {
         _run(t, "--backend", "crazyflie", "--dry-run", "--swarm", _fifo(t, "swarm.yaml")),
         ["swarm.yaml", "FIFO"],
     ),
-    "fifo-as-path-csv": lambda t: (["export", _fifo(t, "path.csv"), "--out", str(t / "x.csv")], ["path.csv", "FIFO"]),
-    "dev-zero-as-path-csv": lambda t: (["export", "/dev/zero", "--out", str(t / "x.csv")], ["/dev/zero", "device"]),
+    "fifo-as-path-csv": lambda t: (
+        ["export", _fifo(t, "path.csv"), "--out", str(t / "x.csv")],
+        ["path.csv", "FIFO"],
+    ),
+    "dev-zero-as-path-csv": lambda t: (
+        ["export", "/dev/zero", "--out", str(t / "x.csv")],
+        ["/dev/zero", "device"],
+    ),
     "path-csv-over-16-mib": lambda t: (
         ["export", _write(t, "big.csv", "x_m,y_m\n" + "1.0,2.0\n" * (2_200_000)), "--out", str(t / "x.csv")],
         ["big.csv", "larger than"],
@@ -281,7 +317,14 @@ CASES: dict[str, Case] = {
         ["bad.yaml", "arena.width_m", str(MAX_ARENA_SIDE_M)],
     ),
     "fly-scenario-arena-1e6-m": lambda t: (
-        ["fly", _scenario(t, "height_m: 3.5", "height_m: 1.0e6"), "--planner", "astar", "--out", str(t / "o")],
+        [
+            "fly",
+            _scenario(t, "height_m: 3.5", "height_m: 1.0e6"),
+            "--planner",
+            "astar",
+            "--out",
+            str(t / "o"),
+        ],
         ["bad.yaml", "arena.height_m"],
     ),
     "fly-scenario-arena-1000-m": lambda t: (
@@ -342,16 +385,38 @@ CASES: dict[str, Case] = {
         ["--sampler-seed", "unused by --planner astar"],
     ),
     "eval-planner-astar-candidates": lambda t: (
-        ["eval", "planner", "--scenarios", str(paper_scenarios_dir()), "--planner", "astar", "--candidates", "4"],
+        [
+            "eval",
+            "planner",
+            "--scenarios",
+            str(paper_scenarios_dir()),
+            "--planner",
+            "astar",
+            "--candidates",
+            "4",
+        ],
         ["--candidates", "unused by --planner astar"],
     ),
-    "run-astar-scheduler": lambda t: (_run(t, "--scheduler", "ddim"), ["--scheduler", "unused by --planner astar"]),
+    "run-astar-scheduler": lambda t: (
+        _run(t, "--scheduler", "ddim"),
+        ["--scheduler", "unused by --planner astar"],
+    ),
     "perceive-default-reader-openai-options": lambda t: (
         ["perceive", "--image", _image(t), "--base-url", "http://127.0.0.1:9", "--model", "m"],
         ["--base-url, --model", "--reader openai", "unused by --reader default"],
     ),
     "perceive-openai-reader-molmo-options": lambda t: (
-        ["perceive", "--image", _image(t), "--reader", "openai", "--base-url", "http://127.0.0.1:9", "--device", "cpu"],
+        [
+            "perceive",
+            "--image",
+            _image(t),
+            "--reader",
+            "openai",
+            "--base-url",
+            "http://127.0.0.1:9",
+            "--device",
+            "cpu",
+        ],
         ["--device", "--reader molmo", "unused by --reader openai"],
     ),
     "perceive-start-without-scenario-out": lambda t: (
@@ -391,14 +456,18 @@ CASES: dict[str, Case] = {
 
 
 def _big_arena(tmp: Path) -> str:
-    text = SCENARIO.replace("width_m: 3.5", "width_m: 1000.0", 1).replace("height_m: 3.5", "height_m: 1000.0", 1)
+    text = SCENARIO.replace("width_m: 3.5", "width_m: 1000.0", 1).replace(
+        "height_m: 3.5", "height_m: 1000.0", 1
+    )
     return _write(tmp, "big.yaml", text)
 
 
 def _homography_text(floor_side_m: float) -> str:
     s = floor_side_m
     pairs = [((0, 63), (0, 0)), ((63, 63), (s, 0)), ((63, 0), (s, s)), ((0, 0), (0, s))]
-    return "pairs:\n" + "".join(f"  - {{pixel: [{u}, {v}], floor_m: [{x}, {y}]}}\n" for (u, v), (x, y) in pairs)
+    return "pairs:\n" + "".join(
+        f"  - {{pixel: [{u}, {v}], floor_m: [{x}, {y}]}}\n" for (u, v), (x, y) in pairs
+    )
 
 
 def _link(tmp: Path, target: str, name: str) -> Path:
@@ -517,10 +586,21 @@ def test_perceive_reads_arena_for_the_camera(tmp_path, capsys):
     Image.fromarray(render_topview(scenario, scenario_camera(scenario, 256))).save(path)
 
     def xs(arena: str) -> list[float]:
-        argv = ["-q", "perceive", "--image", str(path), "--camera", "pinhole:4.4,78", "--arena", arena, "--json"]
+        argv = [
+            "-q",
+            "perceive",
+            "--image",
+            str(path),
+            "--camera",
+            "pinhole:4.4,78",
+            "--arena",
+            arena,
+            "--json",
+        ]
         assert main(argv) == 0
         return sorted(o["x_m"] for o in json.loads(capsys.readouterr().out)["obstacles"])
 
     small, large = xs("3.5,3.5"), xs("5.5,3.5")
     assert small and len(small) == len(large)
-    assert np.allclose(np.array(large) - np.array(small), 1.0, atol=1e-6)  # the centre moved 1 m along x
+    # the centre moved 1 m along x (within a pixel of the learned footprints' 128 px top view of 5.5 m)
+    assert np.allclose(np.array(large) - np.array(small), 1.0, atol=0.045)

@@ -163,7 +163,9 @@ def cmd_eval_planner(args: argparse.Namespace) -> int:
         cases = cases_from_scenarios(args.scenarios, args.allow_outside_index)
     else:
         seed = 0 if args.sampler_seed is None else args.sampler_seed  # --seed also draws the pairs
-        if args.planner == "astar":  # A*'s only use of --seed: it is not left for the diffusion check to refuse
+        if (
+            args.planner == "astar"
+        ):  # A*'s only use of --seed: it is not left for the diffusion check to refuse
             args.sampler_seed = None
         cases = cases_from_movingai(
             require_benchmarks_dir(args.movingai), args.pairs_per_map, seed, args.cell_m, crop_px=args.crop_px
@@ -299,7 +301,7 @@ def _reader_perception(args: argparse.Namespace):
     from impedance_diffusion.pipeline import MissionConfig, perceive_image_world
 
     config, reader, retriever = (
-        MissionConfig(reader=args.reader),
+        MissionConfig(reader=args.reader, footprints=args.footprints),
         make_scene_reader(args),
         make_retriever(args),
     )

@@ -134,7 +134,7 @@ def cmd_perceive_world(args: argparse.Namespace) -> int:
         image,
         camera,
         arena,
-        MissionConfig(reader=args.reader),
+        MissionConfig(reader=args.reader, footprints=args.footprints),
         make_scene_reader(args),
         make_retriever(args),
         background=background,

@@ -205,6 +205,7 @@ def run_image_mission(
     config = MissionConfig(
         planner=args.planner,
         reader=getattr(args, "reader", "default"),
+        footprints=getattr(args, "footprints", "learned"),
         flight=flight_config(args),
         checkpoint=checkpoint,
         sampler=sampler,

@@ -56,6 +56,8 @@ class SegmentationConfig:
             outside the arena seen by a slightly misplaced camera, and is dropped, m.
         opening_px: side of the square structuring element that removes speckles, pixels (1: none).
         max_fit_pixels: the floor plane is fitted on at most this many pixels (evenly subsampled).
+        footprint_threshold: a pixel of a learned footprint map is not floor from this probability on
+            (:func:`segment_footprint_map`).
         change: the comparison with an empty-arena background, when one is given.
     """
 
@@ -67,6 +69,7 @@ class SegmentationConfig:
     edge_band_m: float = 0.15
     opening_px: int = 3
     max_fit_pixels: int = 200_000
+    footprint_threshold: float = 0.5
     change: ChangeMaskConfig = field(default_factory=ChangeMaskConfig)
 
     def __post_init__(self) -> None:
@@ -83,6 +86,7 @@ class SegmentationConfig:
             "edge_band_m": 0.0 <= self.edge_band_m < 10.0,
             "opening_px": isinstance(self.opening_px, int) and 1 <= self.opening_px <= 15,
             "max_fit_pixels": isinstance(self.max_fit_pixels, int) and self.max_fit_pixels >= 100,
+            "footprint_threshold": 0.0 < self.footprint_threshold < 1.0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -241,6 +245,19 @@ def segment_obstacles(
         if config.opening_px > 1:
             mask2d = ndimage.binary_opening(mask2d, structure=np.ones((config.opening_px, config.opening_px)))
         mask2d = ndimage.binary_fill_holes(mask2d) & inside.reshape(h, w)
+    labels, components = _components(mask2d, uv, floor_m, camera, arena, config)
+    return Segmentation(mask2d, labels, components, floor_rgb.reshape(h, w, 3), inside.reshape(h, w))
+
+
+def _components(
+    mask2d: np.ndarray, uv: np.ndarray, floor_m: np.ndarray, camera, arena: Arena, config: SegmentationConfig
+) -> tuple[np.ndarray, tuple[Component, ...]]:
+    """The 8-connected components of ``mask2d`` (H, W) large enough and not in the edge band, and their labels.
+
+    Args:
+        uv, floor_m: (H W, 2) every pixel centre and its floor point (metres), row-major.
+    """
+    h, w = mask2d.shape
     labels, count = ndimage.label(mask2d, structure=np.ones((3, 3), dtype=int))
     components = []
     if count:
@@ -257,7 +274,32 @@ def segment_obstacles(
                 continue
             components.append(Component(k, uv[idx], floor_m[idx], areas))
         labels = flat.reshape(h, w)
-    return Segmentation(mask2d, labels, tuple(components), floor_rgb.reshape(h, w, 3), inside.reshape(h, w))
+    return labels, tuple(components)
+
+
+def segment_footprint_map(
+    occupied: np.ndarray, view_camera, arena: Arena, config: SegmentationConfig | None = None
+) -> Segmentation:
+    """Components of a learned footprint map (:class:`~impedance_diffusion.perception.footprint_model.FootprintMap`).
+
+    Args:
+        occupied: (S, S) probability that something stands on each pixel of the arena's top view.
+        view_camera: the top view's camera (an orthographic view: its components show no lean).
+        arena: the floor; pixels outside it (less the border margin) are ignored.
+        config: ``footprint_threshold``, the area floor and the edge band (the colour thresholds are unused).
+
+    Returns:
+        The segmentation in the top view's pixels (``floor_rgb`` is zero: there is no colour model).
+    """
+    config = config or SegmentationConfig()
+    h, w = occupied.shape
+    v, u = np.mgrid[0:h, 0:w]
+    uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(float)
+    floor_m = view_camera.pixels_to_metres(uv)
+    inside = arena.contains(floor_m, margin_m=config.border_margin_m).reshape(h, w)
+    mask2d = ndimage.binary_fill_holes(occupied >= config.footprint_threshold) & inside
+    labels, components = _components(mask2d, uv, floor_m, view_camera, arena, config)
+    return Segmentation(mask2d, labels, components, np.zeros((h, w, 3)), inside)
 
 
 @dataclass(frozen=True)

@@ -6,20 +6,28 @@
    camera's image, so any camera works with a reader trained on top views; its objects carry a class (or a
    phrase) and a centre;
 2. retrieval turns each object's class or phrase into impedance parameters (ignored phrases are dropped);
-3. :func:`~impedance_diffusion.semantics.footprints.segment_obstacles` cuts the camera's own image into
-   not-floor components, in metres through the camera; given the same camera's view of the empty arena
-   (``background``), the not-floor pixels are those that differ from it (the change mask of
-   :mod:`~impedance_diffusion.semantics.change_mask`), so floor texture is never an obstacle and every
-   footprint is supported by change;
+3. the footprints: by default (``footprints="learned"``) the footprint segmenter
+   (:mod:`~impedance_diffusion.perception.footprint_model`) marks the floor cells of the arena's top view
+   that an object's *base* stands on, cut into components by
+   :func:`~impedance_diffusion.semantics.footprints.segment_footprint_map` (floor texture, glare and the
+   lean of tall objects are floor); given the same camera's view of the empty arena (``background``), the
+   not-floor pixels are those of the camera's own image that differ from it (the change mask of
+   :mod:`~impedance_diffusion.semantics.change_mask`: every footprint is supported by change); with
+   ``footprints="floor-colour"`` and no background,
+   :func:`~impedance_diffusion.semantics.footprints.segment_obstacles` compares the camera's image with a
+   floor colour model fitted to it;
 4. each detection is matched to the component under (or within ``match_distance_m`` of) its centre; a
    component with several detections is split among them; the footprint is fitted by class (a disc for
    cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
-5. every component no detection explains becomes an ``unknown`` obstacle with its box footprint and the
-   conservative parameter set, and so does a detection whose fitted footprint does not fit its class's
-   physical size range (:mod:`~impedance_diffusion.semantics.class_size`: a 1.0 x 0.7 m dark crate the
-   detector calls a trolley is wider than any trolley), allowing for the fit's error and for how far the
-   camera sees the class's top lean outward; a detection with no component under it is dropped (nothing is
-   on the floor there) and listed in :attr:`PerceivedWorld.dropped`.
+5. a detected gate's posts (two blobs: its bar is above the floor) are joined into one component; a
+   component no detection explains takes the class the footprint segmenter gives it when that class is
+   named and clear (``segmenter_class_share``), else it becomes an ``unknown`` obstacle with its box
+   footprint and the conservative parameter set, and so does a detection whose fitted footprint does not
+   fit its class's physical size range (:mod:`~impedance_diffusion.semantics.class_size`: a 1.0 x 0.7 m
+   dark crate the detector calls a trolley is wider than any trolley), allowing for the fit's error and
+   for how far the camera sees the class's top lean outward (none in the learned footprints' top view); a
+   detection with no component under it is dropped (nothing is on the floor there) and listed in
+   :attr:`PerceivedWorld.dropped`.
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -27,6 +35,7 @@ takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -37,6 +46,7 @@ from scipy import ndimage
 
 from impedance_diffusion.errors import ConfigError, InputError, short_repr
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription, SceneReader, check_image
+from impedance_diffusion.perception.footprint_model import FootprintMap, FootprintSegmenter
 from impedance_diffusion.retrieval.parameters import UNKNOWN_CLASS, ImpedanceParameters, ParameterTable
 from impedance_diffusion.retrieval.retriever import PhraseResolution
 from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters
@@ -44,15 +54,18 @@ from impedance_diffusion.semantics.change_mask import check_background
 from impedance_diffusion.semantics.class_size import DISC_KINDS, fits_class_size
 from impedance_diffusion.semantics.footprints import (
     Component,
+    Segmentation,
     SegmentationConfig,
     fit_box,
     fit_disc,
     fit_gate,
+    segment_footprint_map,
     segment_obstacles,
     split_component,
 )
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.geometry import union_signed_distance_m
+from impedance_diffusion.world.rectify import rectify_to_topview
 from impedance_diffusion.world.scenario import (
     DEFAULT_SIZES_M,
     OBSTACLE_KINDS,
@@ -62,6 +75,8 @@ from impedance_diffusion.world.scenario import (
     SwarmSettings,
 )
 
+#: Where :func:`perceive_world` takes footprints from when it has no background (``PerceptionConfig.footprints``).
+FOOTPRINT_SOURCES = ("learned", "floor-colour")
 #: Classes whose footprint is an oriented box (``length_m`` along ``yaw_rad``, ``width_m`` across).
 BOX_KINDS = frozenset({"chair", "trolley", "wall", UNKNOWN_CLASS})
 
@@ -119,6 +134,12 @@ class PerceptionConfig:
         class_size_margin_m: how much longer or wider than its class's largest footprint (and its lean) a
             detection's footprint may be before it is called ``unknown`` (the fit's error), metres
             (:func:`~impedance_diffusion.semantics.class_size.fits_class_size`).
+        footprints: where footprints come from without a background: ``"learned"`` (the footprint
+            segmenter on the arena's top view) or ``"floor-colour"`` (the floor colour model on the
+            camera's image).
+        segmenter_class_share: a learned footprint no detection explains takes the segmenter's class when
+            that class is named and holds at least this share of the footprint's obstacle probability
+            (above 1: never; it is then ``unknown``).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -128,8 +149,15 @@ class PerceptionConfig:
     duplicate_distance_m: float = 0.20
     min_size_fraction: float = 0.6
     class_size_margin_m: float = 0.05
+    footprints: str = "learned"
+    segmenter_class_share: float = 0.6
 
     def __post_init__(self) -> None:
+        if self.footprints not in FOOTPRINT_SOURCES:
+            raise ConfigError(
+                f"PerceptionConfig: field 'footprints' = {short_repr(self.footprints)}: "
+                f"must be one of {list(FOOTPRINT_SOURCES)}"
+            )
         if not isinstance(self.segmentation, SegmentationConfig):
             raise ConfigError(
                 f"PerceptionConfig: field 'segmentation' = {short_repr(self.segmentation)}: "
@@ -141,7 +169,13 @@ class PerceptionConfig:
                 raise ConfigError(
                     f"PerceptionConfig: field '{name}' = {short_repr(value)}: must be an integer in [{low}, {high}]"
                 )
-        for name in ("match_distance_m", "duplicate_distance_m", "min_size_fraction", "class_size_margin_m"):
+        for name in (
+            "match_distance_m",
+            "duplicate_distance_m",
+            "min_size_fraction",
+            "class_size_margin_m",
+            "segmenter_class_share",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
                 raise ConfigError(
@@ -375,6 +409,7 @@ def perceive_world(
     arena: Arena,
     config: PerceptionConfig | None = None,
     background: np.ndarray | None = None,
+    segmenter: FootprintSegmenter | None = None,
 ) -> PerceivedWorld:
     """Perceive every obstacle of ``image``: class, centre, footprint, height, confidence and parameters.
 
@@ -388,6 +423,7 @@ def perceive_world(
         background: (H, W, 3) uint8, the same camera's view of the empty arena (same size as ``image``), or
             None: the footprints are then what differs from it (a detection with no change under it is
             dropped; a changed blob no detection explains is an ``unknown`` obstacle).
+        segmenter: the footprint segmenter of ``footprints="learned"``; None = the shipped one.
 
     Returns:
         The perceived world (see the module docstring for how each obstacle is found).
@@ -414,8 +450,12 @@ def perceive_world(
             [o.class_text for o in scene.objects], [o.class_name for o in scene.objects]
         )
     )
-    segmentation = segment_obstacles(image, camera, arena, config.segmentation, background)
-    components = segmentation.components
+    segmentation, footprint_camera, footprint_map = _segment(
+        image, camera, arena, config, background, segmenter
+    )
+    components = _join_gate_posts(
+        segmentation.components, scene.objects, resolutions, config.match_distance_m
+    )
     owners: dict[int, list[int]] = {}
     dropped = []
     for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
@@ -438,9 +478,10 @@ def perceive_world(
         comp: Component,
         obj: DetectedObject | None,
         index: int | None,
+        confidence: float = 0.0,
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
-        if not fits_class_size(kind, comp, camera, config.class_size_margin_m):
+        if not fits_class_size(kind, comp, footprint_camera, config.class_size_margin_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj = retriever.table.conservative, None
         counters[kind_class] = counters.get(kind_class, 0) + 1
@@ -452,7 +493,7 @@ def perceive_world(
             PerceivedObstacle(
                 obstacle,
                 kind_class,
-                0.0 if obj is None else obj.confidence,
+                confidence if obj is None else obj.confidence,
                 kind != UNKNOWN_CLASS,
                 params,
                 comp.area_m2,
@@ -463,7 +504,12 @@ def perceive_world(
     for k, comp in enumerate(components):
         members = _dedupe(owners.get(k, []), scene.objects, resolutions, config.duplicate_distance_m, dropped)
         if not members:
-            add(UNKNOWN_CLASS, retriever.table.conservative, comp, None, None)
+            vote = _segmenter_class(footprint_map, comp, config.segmenter_class_share)
+            if vote is None:
+                add(UNKNOWN_CLASS, retriever.table.conservative, comp, None, None)
+            else:
+                resolution = retriever.resolve_labelled([vote[0]], [vote[0]])[0]
+                add(resolution.class_name, resolution.params, comp, None, None, vote[1])
             continue
         parts = (
             [comp]
@@ -488,6 +534,85 @@ def perceive_world(
         PerceivedParameters(assignments, retriever.table),
         tuple(sorted(dropped)),
     )
+
+
+def _join_gate_posts(
+    components: Sequence[Component],
+    objects: Sequence[DetectedObject],
+    resolutions: Sequence[PhraseResolution],
+    margin_m: float,
+) -> list[Component]:
+    """``components`` with the parts of each detected gate joined into one component.
+
+    A gate stands on two posts: its footprint is two blobs (the bar between them is above the floor), and the
+    detection sits between them. Every component lying wholly within the gate's default bounding radius plus
+    ``margin_m`` of a gate detection is joined into one.
+    """
+    out = list(components)
+    radius_m = _class_radius_m("gate") + margin_m
+    for obj, res in zip(objects, resolutions, strict=True):
+        if res.ignored or res.class_name != "gate":
+            continue
+        point = np.array([obj.x_m, obj.y_m])
+        near = [
+            k
+            for k, c in enumerate(out)
+            if float(np.max(np.linalg.norm(c.points_m - point, axis=1))) <= radius_m
+        ]
+        if len(near) < 2:
+            continue
+        parts = [out[k] for k in near]
+        joined = Component(
+            parts[0].label,
+            np.concatenate([c.pixels_uv for c in parts]),
+            np.concatenate([c.points_m for c in parts]),
+            np.concatenate([c.pixel_area_m2 for c in parts]),
+        )
+        out = [c for k, c in enumerate(out) if k not in near[1:]]
+        out[near[0]] = joined
+    return out
+
+
+def _segment(
+    image: np.ndarray,
+    camera,
+    arena: Arena,
+    config: PerceptionConfig,
+    background: np.ndarray | None,
+    segmenter: FootprintSegmenter | None,
+) -> tuple[Segmentation, Any, FootprintMap | None]:
+    """The footprint components of ``image``, the camera their pixels belong to and the learned footprint map
+    (None without one); see the module docstring."""
+    if background is not None or config.footprints == "floor-colour":
+        return segment_obstacles(image, camera, arena, config.segmentation, background), camera, None
+    segmenter = segmenter or shipped_segmenter()
+    size = segmenter.image_size_px
+    view = rectify_to_topview(image, camera, (arena.width_m, arena.height_m), size, max_missing_fraction=1.0)
+    footprint_map = segmenter.segment([view.image])[0]
+    segmentation = segment_footprint_map(footprint_map.occupied, view.camera, arena, config.segmentation)
+    return segmentation, view.camera, footprint_map
+
+
+def _segmenter_class(
+    footprint_map: FootprintMap | None, component: Component, min_share: float
+) -> tuple[str, float] | None:
+    """The obstacle class the footprint map gives ``component`` and its share of the component's obstacle
+    probability, when that class is named (not ``unknown``) and its share is at least ``min_share``."""
+    if footprint_map is None or min_share > 1.0:
+        return None
+    u, v = np.rint(component.pixels_uv).astype(int).T
+    mass = footprint_map.probabilities[1:, v, u].mean(axis=1)
+    best = int(np.argmax(mass))
+    name, share = footprint_map.class_names[1 + best], float(mass[best] / max(mass.sum(), 1e-12))
+    if name == UNKNOWN_CLASS or name not in OBSTACLE_KINDS or share < min_share:
+        return None
+    return name, share
+
+
+@functools.cache
+def shipped_segmenter() -> FootprintSegmenter:
+    """The shipped footprint segmenter, loaded once per process."""
+    return FootprintSegmenter.from_pretrained()
 
 
 def changed_obstacles(

@@ -1,0 +1,88 @@
+"""Train the embedded footprint segmenter, evaluate it and (optionally) install it as the shipped checkpoint.
+
+The shipped checkpoint (src/impedance_diffusion/checkpoints/footprints) was trained on the 6,000 photoreal
+frames of ``impdiff data generate --kind photoreal --split train --n 6000 --shard-size 50 --seed 0`` and
+flat-look renders, scored on ``--split test --n 100 --shard-size 20 --seed 1`` (never trained on):
+
+    OMP_NUM_THREADS=1 python scripts/train_footprints.py --out RUN --threads 1 --steps 5000 \
+        --photoreal-dir TRAIN --eval-dir HELDOUT --max-wall-s 3300 --install
+
+A run stopped by ``--max-wall-s`` (or killed) resumes from ``RUN/last`` when the same command is run again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import shutil
+import sys
+from pathlib import Path
+
+import torch
+
+from impedance_diffusion.perception.footprint_train import FootprintTrainConfig, train_footprints
+
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = REPO / "src" / "impedance_diffusion" / "checkpoints" / "footprints"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True, help="run folder (resumed when it holds last/)")
+    parser.add_argument("--steps", type=int, default=FootprintTrainConfig.steps)
+    parser.add_argument("--batch-size", type=int, default=FootprintTrainConfig.batch_size)
+    parser.add_argument("--learning-rate", type=float, default=FootprintTrainConfig.learning_rate)
+    parser.add_argument("--seed", type=int, default=FootprintTrainConfig.seed)
+    parser.add_argument("--photoreal-dir", default=None, help="photoreal split whose frames join the renders")
+    parser.add_argument("--photoreal-fraction", type=float, default=FootprintTrainConfig.photoreal_fraction)
+    parser.add_argument("--init-from", default=None, help="footprint checkpoint to start from")
+    parser.add_argument("--eval-dir", default=None, help="held-out photoreal split")
+    parser.add_argument("--eval-frames", type=int, default=FootprintTrainConfig.eval_frames)
+    parser.add_argument("--eval-every-steps", type=int, default=FootprintTrainConfig.eval_every_steps)
+    parser.add_argument("--max-wall-s", type=float, default=None)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--install", action="store_true", help=f"copy the result to {SHIPPED}")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    config = FootprintTrainConfig(
+        steps=args.steps,
+        batch_size=args.batch_size,
+        learning_rate=args.learning_rate,
+        seed=args.seed,
+        photoreal_dir=args.photoreal_dir,
+        photoreal_fraction=args.photoreal_fraction,
+        init_from=args.init_from,
+        eval_dir=args.eval_dir,
+        eval_frames=args.eval_frames,
+        eval_every_steps=args.eval_every_steps,
+        max_wall_s=args.max_wall_s,
+    )
+    final = train_footprints(args.out, config, extra={"command": " ".join(sys.argv)})
+    meta = json.loads((final / "config.json").read_text())
+    print(
+        json.dumps(
+            {
+                "final": str(final),
+                "step": meta["extra"]["global_step"],
+                "eval": meta["extra"]["held_out_eval"],
+            }
+        )
+    )
+    if args.install:
+        if meta["extra"]["global_step"] < args.steps:
+            print(
+                "not installed: the run has not finished (run the command again to resume)", file=sys.stderr
+            )
+            return 1
+        if SHIPPED.exists():
+            shutil.rmtree(SHIPPED)
+        shutil.copytree(final, SHIPPED)
+        print(f"installed {SHIPPED}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
