@@ -33,6 +33,7 @@ from impedance_diffusion.evaluation.perception_eval import (
 from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.perception.footprint_model import FootprintSegmenter
 from impedance_diffusion.retrieval.retriever import Retriever
+from impedance_diffusion.semantics.footprints import SegmentationConfig
 from impedance_diffusion.semantics.world import PerceptionConfig, perceive_world
 from impedance_diffusion.world.cameras import inside_image
 from impedance_diffusion.world.scenario import Arena
@@ -56,7 +57,8 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="a PerceptionConfig field (number) for this run, e.g. base_height_fraction=0",
+        help="a PerceptionConfig field (number) for this run, e.g. class_size_margin_m=0.08 or "
+        "segmentation.footprint_threshold=0.4",
     )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
@@ -73,7 +75,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.footprints in ("learned", "floor-colour")
         else FootprintSegmenter.from_pretrained(args.footprints)
     )
-    retriever, config = Retriever(), PerceptionConfig(footprints=source, **overrides)
+    nested = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("segmentation.")}
+    flat = {k: v for k, v in overrides.items() if not k.startswith("segmentation.")}
+    retriever = Retriever()
+    config = PerceptionConfig(footprints=source, segmentation=SegmentationConfig(**nested), **flat)
     counts, times, frames = [], [], []
     for k, record in enumerate(iter_split(args.split)):
         if k >= args.frames:

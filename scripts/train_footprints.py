@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batch-size", type=int, default=FootprintTrainConfig.batch_size)
     parser.add_argument("--learning-rate", type=float, default=FootprintTrainConfig.learning_rate)
     parser.add_argument("--seed", type=int, default=FootprintTrainConfig.seed)
+    parser.add_argument("--floor-weight", type=float, default=FootprintTrainConfig.floor_weight)
     parser.add_argument("--photoreal-dir", default=None, help="photoreal split whose frames join the renders")
     parser.add_argument("--photoreal-fraction", type=float, default=FootprintTrainConfig.photoreal_fraction)
     parser.add_argument("--init-from", default=None, help="footprint checkpoint to start from")
@@ -52,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         batch_size=args.batch_size,
         learning_rate=args.learning_rate,
         seed=args.seed,
+        floor_weight=args.floor_weight,
         photoreal_dir=args.photoreal_dir,
         photoreal_fraction=args.photoreal_fraction,
         init_from=args.init_from,

@@ -228,9 +228,14 @@ def test_a_gates_two_posts_become_one_component_and_other_blobs_stay_apart():
     pole = disc(3, 3.0, 1.0)
     gate = DetectedObject("gate", 50.0, 50.0, x_m=1.45, y_m=1.0, confidence=0.9, class_name="gate")
     res = PhraseResolution("gate", "gate", 1.0, "", default_parameter_table()["gate"])
-    joined = _join_gate_posts([*posts, pole], [gate], [res], 0.15)
-    assert len(joined) == 2
+    joined, owned = _join_gate_posts([*posts, pole], [gate], [res], 0.15)
+    assert len(joined) == 2 and owned == {0: 0}
     assert joined[0].points_m.shape == (6, 2) and joined[1] is pole
-    # without a gate detection nothing is joined
+    # a pole within the gate's span but nearer its own detection stays apart
+    near_pole = disc(4, 1.45, 1.3)
+    pole_det = DetectedObject("pole", 50.0, 50.0, x_m=1.45, y_m=1.3, confidence=0.9, class_name="cylinder")
     pole_res = PhraseResolution("pole", "cylinder", 1.0, "", default_parameter_table()["cylinder"])
-    assert len(_join_gate_posts([*posts, pole], [gate], [pole_res], 0.15)) == 3
+    kept, _ = _join_gate_posts([*posts, near_pole], [gate, pole_det], [res, pole_res], 0.15)
+    assert len(kept) == 2 and any(c is near_pole for c in kept)
+    # without a gate detection nothing is joined
+    assert len(_join_gate_posts([*posts, pole], [gate], [pole_res], 0.15)[0]) == 3

@@ -86,20 +86,39 @@ def test_large_dark_box_of_no_known_class_is_an_unknown_obstacle_covering_it(rea
     assert len(poles) == 1 and math.hypot(poles[0].obstacle.x_m - 1.2, poles[0].obstacle.y_m - 1.2) < 0.02
 
 
-def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_floor_is_dropped():
+@pytest.mark.parametrize("footprints", ["learned", "floor-colour"])
+def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_floor_is_dropped(footprints):
     pole = Obstacle("pole", "cylinder", 1.0, 1.0, radius_m=0.1)
     seat = Obstacle("seat", "chair", 2.5, 2.5, yaw_rad=0.3, length_m=0.45, width_m=0.45)
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
     image = render_topview(_scene(pole, seat), camera)
-    world = perceive_world(
-        image, camera, FixedReader([("cylinder", 1.0, 1.0), ("human", 2.0, 0.5)]), RESOLVER, ARENA
-    )
+    reader = FixedReader([("cylinder", 1.0, 1.0), ("human", 2.0, 0.5)])
+    never = PerceptionConfig(footprints=footprints, segmenter_class_share=1.5)  # no class from the segmenter
+    world = perceive_world(image, camera, reader, RESOLVER, ARENA, never)
     kinds = sorted(i.obstacle.kind for i in world.items)
     assert kinds == ["cylinder", "unknown"]
     assert world.dropped == (1,)
     chair = next(i.obstacle for i in world.items if i.obstacle.kind == "unknown")
     assert _iou(chair, seat) > 0.8
     assert world.parameters.for_obstacle("cylinder_1", "unknown") == TABLE.for_class("cylinder")
+
+
+def test_a_footprint_no_detection_explains_takes_the_segmenters_class_when_it_is_clear():
+    """The learned footprints' class: the seat the reader missed is a chair, not ``unknown``."""
+    pole = Obstacle("pole", "cylinder", 1.0, 1.0, radius_m=0.1)
+    seat = Obstacle("seat", "chair", 2.5, 2.5, yaw_rad=0.3, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    world = perceive_world(
+        render_topview(_scene(pole, seat), camera),
+        camera,
+        FixedReader([("cylinder", 1.0, 1.0)]),
+        RESOLVER,
+        ARENA,
+    )
+    (chair,) = [i for i in world.items if i.detection_index is None]
+    assert chair.obstacle.kind == "chair" and chair.class_name == "chair" and chair.confidence >= 0.6
+    assert _iou(chair.obstacle, seat) > 0.7
+    assert world.parameters.for_obstacle(chair.obstacle.name, "unknown") == TABLE.for_class("chair")
 
 
 @pytest.mark.parametrize("path", PAPER, ids=lambda p: p.stem)

@@ -64,6 +64,7 @@ from impedance_diffusion.semantics.footprints import (
     split_component,
 )
 from impedance_diffusion.world.camera import OrthoTopCamera
+from impedance_diffusion.world.class_sizes import largest_footprint_m
 from impedance_diffusion.world.geometry import union_signed_distance_m
 from impedance_diffusion.world.rectify import rectify_to_topview
 from impedance_diffusion.world.scenario import (
@@ -453,7 +454,7 @@ def perceive_world(
     segmentation, footprint_camera, footprint_map = _segment(
         image, camera, arena, config, background, segmenter
     )
-    components = _join_gate_posts(
+    components, gates = _join_gate_posts(
         segmentation.components, scene.objects, resolutions, config.match_distance_m
     )
     owners: dict[int, list[int]] = {}
@@ -461,6 +462,9 @@ def perceive_world(
     for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
         if res.ignored or not components:
             dropped.append(i)
+            continue
+        if i in gates:
+            owners.setdefault(gates[i], []).append(i)
             continue
         point = np.array([obj.x_m, obj.y_m])
         dist = [_component_distance_m(c, point) for c in components]
@@ -541,24 +545,30 @@ def _join_gate_posts(
     objects: Sequence[DetectedObject],
     resolutions: Sequence[PhraseResolution],
     margin_m: float,
-) -> list[Component]:
-    """``components`` with the parts of each detected gate joined into one component.
+) -> tuple[list[Component], dict[int, int]]:
+    """``components`` with the parts of each detected gate joined into one component, and which component
+    each such gate detection (by index) owns.
 
     A gate stands on two posts: its footprint is two blobs (the bar between them is above the floor), and the
-    detection sits between them. Every component lying wholly within the gate's default bounding radius plus
-    ``margin_m`` of a gate detection is joined into one.
+    detection sits between them. Every component lying wholly within half the largest gate's span plus
+    ``margin_m`` of a gate detection, and nearer to it than to any other detection, is joined into one.
     """
     out = list(components)
-    radius_m = _class_radius_m("gate") + margin_m
-    for obj, res in zip(objects, resolutions, strict=True):
+    owned: dict[int, Component] = {}
+    radius_m = largest_footprint_m("gate")[0] / 2 + margin_m
+    points = [np.array([o.x_m, o.y_m]) for o, r in zip(objects, resolutions, strict=True) if not r.ignored]
+    for i, (obj, res) in enumerate(zip(objects, resolutions, strict=True)):
         if res.ignored or res.class_name != "gate":
             continue
         point = np.array([obj.x_m, obj.y_m])
-        near = [
-            k
-            for k, c in enumerate(out)
-            if float(np.max(np.linalg.norm(c.points_m - point, axis=1))) <= radius_m
-        ]
+
+        def belongs(c: Component, point: np.ndarray = point) -> bool:
+            if float(np.max(np.linalg.norm(c.points_m - point, axis=1))) > radius_m:
+                return False
+            own = _component_distance_m(c, point)
+            return all(_component_distance_m(c, p) >= own for p in points)
+
+        near = [k for k, c in enumerate(out) if belongs(c)]
         if len(near) < 2:
             continue
         parts = [out[k] for k in near]
@@ -568,9 +578,12 @@ def _join_gate_posts(
             np.concatenate([c.points_m for c in parts]),
             np.concatenate([c.pixel_area_m2 for c in parts]),
         )
-        out = [c for k, c in enumerate(out) if k not in near[1:]]
+        owned = {g: joined if any(c is p for p in parts) else c for g, c in owned.items()}
+        owned[i] = joined
         out[near[0]] = joined
-    return out
+        out = [c for k, c in enumerate(out) if k not in near[1:]]
+    index = {id(c): k for k, c in enumerate(out)}
+    return out, {g: index[id(c)] for g, c in owned.items()}
 
 
 def _segment(
