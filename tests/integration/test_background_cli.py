@@ -53,7 +53,8 @@ def test_cli_perceive_and_run_with_a_background_perceive_what_the_api_does(tmp_p
         centre = drawn.centre_m(scene.camera)
         assert min(np.hypot(o["x_m"] - centre[0], o["y_m"] - centre[1]) for o in cli) < 0.15, drawn.kind
 
-    assert main(["perceive", "--image", image, *CAMERA, "--json"]) == 0  # without: the wood grain is obstacles
+    # without it the floor colour model takes the wood grain for obstacles
+    assert main(["perceive", "--image", image, *CAMERA, "--footprints", "floor-colour", "--json"]) == 0
     assert len(json.loads(capsys.readouterr().out)["obstacles"]) > 10
 
     out = tmp_path / "run"

@@ -9,7 +9,7 @@ from scipy import ndimage
 from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription
 from impedance_diffusion.perception.embedded import EmbeddedReader
-from impedance_diffusion.pipeline import perceive_image_world
+from impedance_diffusion.pipeline import MissionConfig, perceive_image_world
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.semantics.change_mask import ChangeMaskConfig, change_mask
 from impedance_diffusion.semantics.footprints import SegmentationConfig, segment_obstacles
@@ -53,12 +53,13 @@ def test_the_same_shot_twice_has_no_change():
 @pytest.mark.parametrize(("seed", "floor"), [(0, "wood"), (1, "tile")])
 def test_background_removes_false_obstacles_and_keeps_every_footprint(seed, floor, reader, resolver):
     scene = textured_scene(seed, floor)
-    plain = perceive_image_world(scene.image, scene.camera, ARENA, reader=reader, retriever=resolver)
+    colour = MissionConfig(footprints="floor-colour")
+    plain = perceive_image_world(scene.image, scene.camera, ARENA, colour, reader=reader, retriever=resolver)
     with_bg = perceive_image_world(
         scene.image, scene.camera, ARENA, reader=reader, retriever=resolver, background=scene.background
     )
     before, after = score_world(plain, scene), score_world(with_bg, scene)
-    # the floor texture alone makes obstacles without the background ...
+    # the floor texture alone makes obstacles of the floor colour model without the background ...
     assert before["false_share"] > 0.05 and before["perceived"] > 10, before
     # ... and none with it: every drawn obstacle has a footprint, the bare floor stays free
     assert after["false_share"] < 0.005 and after["false_share"] < before["false_share"] / 20, after
