@@ -75,7 +75,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.footprints in ("learned", "floor-colour")
         else FootprintSegmenter.from_pretrained(args.footprints)
     )
-    nested = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("segmentation.")}
+    nested = {
+        k.split(".", 1)[1]: int(v) if k.endswith("_px") else v
+        for k, v in overrides.items()
+        if k.startswith("segmentation.")
+    }
     flat = {k: v for k, v in overrides.items() if not k.startswith("segmentation.")}
     retriever = Retriever()
     config = PerceptionConfig(footprints=source, segmentation=SegmentationConfig(**nested), **flat)

@@ -513,9 +513,12 @@ def run_mission(
         parts = _perception_parts(config, reader, retriever)
         tracker = PerceivedWorldTracker(arena)
         perceived = _perceive_world(image, camera, arena, parts, tracker, background)
+        stream_parts = parts
         if video is None and truth_world is not None:
+            # the simulator's own video is drawn in the flat look, whose floor colour model is exact
             video = simulated_ceiling_video(truth_world)
-        positions = _pose_stream(perceived, video, arena, parts, tracker, config.pose_stream_period_s)
+            stream_parts = (*parts[:2], replace(parts[2], footprints="floor-colour"))
+        positions = _pose_stream(perceived, video, arena, stream_parts, tracker, config.pose_stream_period_s)
         plan_world = perceived.to_scenario(arena, start, goal, swarm)
         parameters = perceived.parameters
         perception_dict = perceived.to_dict()

@@ -81,3 +81,40 @@ def test_with_its_empty_arena_every_obstacle_of_a_photoreal_shot_gets_a_footprin
     for obstacle in scenario.obstacles:  # its centre inside a perceived footprint
         centre = np.array([[obstacle.x_m, obstacle.y_m]])
         assert min(o.signed_distance_m(centre)[0] for o in world.obstacles) <= 0.0, obstacle.name
+
+
+@pytest.mark.parametrize("seed", [5, 11, 23])
+def test_without_a_background_learned_footprints_find_the_obstacles_and_keep_the_floor_free(seed):
+    """A photoreal shot alone (another floor, light and sensor per seed): the floor colour model takes texture
+    and glare for obstacles, the learned footprints keep the bare floor free and find the obstacles (a thin
+    pole on a strongly patterned floor may still be missed: docs/benchmarks.md, *Learned footprints*)."""
+    scenario = load_scenario(demo_scenario_path())
+    shots = render_ceiling_shots(scenario, straight_down_pinhole(CEILING), seed=seed)
+    camera, _ = parse_camera_spec("pinhole:4.4,78", CEILING.width_px, CEILING.height_px, (3.5, 3.5))
+    grid = np.stack(np.meshgrid(np.arange(0.1, 3.45, 0.05), np.arange(0.1, 3.45, 0.05)), axis=-1).reshape(
+        -1, 2
+    )
+    bare = np.min([o.signed_distance_m(grid) for o in scenario.obstacles], axis=0) > 0.3
+    false_share = {}
+    for source in ("learned", "floor-colour"):
+        world = perceive_image_world(
+            shots.scene,
+            camera,
+            Arena(3.5, 3.5),
+            MissionConfig(footprints=source),
+            reader=EmbeddedReader.from_pretrained(),
+            retriever=Retriever(),
+        )
+        covered = np.min([o.signed_distance_m(grid) for o in world.obstacles], axis=0) <= 0.0
+        false_share[source] = float(np.mean(covered[bare]))
+        if source == "learned":  # a perceived footprint within 0.1 m of its centre: 4 of the 5 at least
+            gaps = {
+                obstacle.name: min(
+                    o.signed_distance_m(np.array([[obstacle.x_m, obstacle.y_m]]))[0] for o in world.obstacles
+                )
+                for obstacle in scenario.obstacles
+            }
+            assert sum(gap <= 0.1 for gap in gaps.values()) >= len(gaps) - 1, gaps
+    # seeds 5 and 23: none of the bare floor; seed 11, a blue and tan checkerboard: 11 % against the colour
+    # model's 100 %
+    assert false_share["learned"] <= min(0.15, false_share["floor-colour"] / 5), false_share

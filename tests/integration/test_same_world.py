@@ -94,7 +94,9 @@ def test_scenario_out_validates_for_an_arena_smaller_than_the_camera_view(tmp_pa
     path = tmp_path / "desk.png"
     Image.fromarray(render_topview(world, camera)).save(path)  # the desk runs off both sides of the arena
     scene = tmp_path / "s.yaml"
-    code = main(["perceive", "--image", str(path), *FLAGS, "--scenario-out", str(scene), "--json"])
+    # the floor colour model: the learned footprints miss most of a 4.6 m uniform desk (docs/benchmarks.md)
+    argv = ["perceive", "--image", str(path), *FLAGS, "--footprints", "floor-colour"]
+    code = main([*argv, "--scenario-out", str(scene), "--json"])
     assert code == 0, capsys.readouterr().err
     assert main(["scenario", "validate", str(scene)]) == 0
     loaded = load_scenario(scene)

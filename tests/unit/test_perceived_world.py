@@ -99,7 +99,7 @@ def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_fl
     assert kinds == ["cylinder", "unknown"]
     assert world.dropped == (1,)
     chair = next(i.obstacle for i in world.items if i.obstacle.kind == "unknown")
-    assert _iou(chair, seat) > 0.8
+    assert _iou(chair, seat) > (0.8 if footprints == "floor-colour" else 0.7)  # learned: grown by its margin
     assert world.parameters.for_obstacle("cylinder_1", "unknown") == TABLE.for_class("cylinder")
 
 
@@ -235,11 +235,13 @@ def test_misplaced_detection_is_not_the_truth_but_the_image_component():
     """The centre comes from the image component, not from where the reader points (within the match gate)."""
     pole = Obstacle("pole", "cylinder", 1.5, 1.5, radius_m=0.15)
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
-    world = perceive_world(
-        render_topview(_scene(pole), camera), camera, FixedReader([("cylinder", 1.58, 1.5)]), RESOLVER, ARENA
-    )
-    (o,) = world.obstacles
-    assert math.hypot(o.x_m - 1.5, o.y_m - 1.5) < 0.01 and o.radius_m == pytest.approx(0.15, rel=0.05)
+    image = render_topview(_scene(pole), camera)
+    for footprints, margin_m in (("floor-colour", 0.0), ("learned", PerceptionConfig().learned_margin_m)):
+        config = PerceptionConfig(footprints=footprints)
+        world = perceive_world(image, camera, FixedReader([("cylinder", 1.58, 1.5)]), RESOLVER, ARENA, config)
+        (o,) = world.obstacles
+        assert math.hypot(o.x_m - 1.5, o.y_m - 1.5) < 0.01, footprints
+        assert o.radius_m == pytest.approx(0.15 + margin_m, rel=0.05), footprints
     assert replace(o, name="x").kind == "cylinder"
 
 

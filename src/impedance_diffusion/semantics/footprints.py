@@ -58,6 +58,8 @@ class SegmentationConfig:
         max_fit_pixels: the floor plane is fitted on at most this many pixels (evenly subsampled).
         footprint_threshold: a pixel of a learned footprint map is not floor from this probability on
             (:func:`segment_footprint_map`).
+        footprint_closing_px: the learned mask is closed over this many pixels (a fragment the segmenter
+            leaves beside a footprint joins it; :func:`segment_footprint_map`).
         change: the comparison with an empty-arena background, when one is given.
     """
 
@@ -70,6 +72,7 @@ class SegmentationConfig:
     opening_px: int = 3
     max_fit_pixels: int = 200_000
     footprint_threshold: float = 0.5
+    footprint_closing_px: int = 2
     change: ChangeMaskConfig = field(default_factory=ChangeMaskConfig)
 
     def __post_init__(self) -> None:
@@ -87,6 +90,8 @@ class SegmentationConfig:
             "opening_px": isinstance(self.opening_px, int) and 1 <= self.opening_px <= 15,
             "max_fit_pixels": isinstance(self.max_fit_pixels, int) and self.max_fit_pixels >= 100,
             "footprint_threshold": 0.0 < self.footprint_threshold < 1.0,
+            "footprint_closing_px": isinstance(self.footprint_closing_px, int)
+            and 0 <= self.footprint_closing_px <= 8,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -297,7 +302,16 @@ def segment_footprint_map(
     uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(float)
     floor_m = view_camera.pixels_to_metres(uv)
     inside = arena.contains(floor_m, margin_m=config.border_margin_m).reshape(h, w)
-    mask2d = ndimage.binary_fill_holes(occupied >= config.footprint_threshold) & inside
+    mask2d = occupied >= config.footprint_threshold
+    if config.footprint_closing_px:
+        square = np.ones((3, 3), dtype=bool)
+        mask2d = ndimage.binary_closing(
+            np.pad(mask2d, config.footprint_closing_px), square, iterations=config.footprint_closing_px
+        )[
+            config.footprint_closing_px : -config.footprint_closing_px,
+            config.footprint_closing_px : -config.footprint_closing_px,
+        ]
+    mask2d = ndimage.binary_fill_holes(mask2d) & inside
     labels, components = _components(mask2d, uv, floor_m, view_camera, arena, config)
     return Segmentation(mask2d, labels, components, np.zeros((h, w, 3)), inside)
 

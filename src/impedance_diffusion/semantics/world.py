@@ -141,6 +141,9 @@ class PerceptionConfig:
         segmenter_class_share: a learned footprint no detection explains takes the segmenter's class when
             that class is named and holds at least this share of the footprint's obstacle probability
             (above 1: never; it is then ``unknown``).
+        learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller keeps
+            a clearance from) is grown by this much on every side after the class-size check, metres (the segmenter's boundary falls about a top-view pixel inside the
+            base: 0.027 m at 3.5 m / 128 px).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -152,6 +155,7 @@ class PerceptionConfig:
     class_size_margin_m: float = 0.05
     footprints: str = "learned"
     segmenter_class_share: float = 0.6
+    learned_margin_m: float = 0.02
 
     def __post_init__(self) -> None:
         if self.footprints not in FOOTPRINT_SOURCES:
@@ -176,6 +180,7 @@ class PerceptionConfig:
             "min_size_fraction",
             "class_size_margin_m",
             "segmenter_class_share",
+            "learned_margin_m",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
@@ -383,6 +388,23 @@ def _make_obstacle(name: str, kind: str, component: Component) -> Obstacle:
     )
 
 
+def _grown(obstacle: Obstacle, margin_m: float) -> Obstacle:
+    """``obstacle`` with its footprint grown by ``margin_m`` on every side (a gate's posts stay where they are)."""
+    if margin_m <= 0:
+        return obstacle
+    if obstacle.kind == "gate":
+        return replace(
+            obstacle,
+            post_radius_m=obstacle.post_radius_m + margin_m,
+            opening_m=max(obstacle.opening_m - 2 * margin_m, 0.01),
+        )
+    if obstacle.kind in DISC_KINDS:
+        return replace(obstacle, radius_m=obstacle.radius_m + margin_m)
+    return replace(
+        obstacle, length_m=obstacle.length_m + 2 * margin_m, width_m=obstacle.width_m + 2 * margin_m
+    )
+
+
 def _class_radius_m(class_name: str) -> float:
     """Bounding radius of a class's default size (0 for classes that are no scenario kind)."""
     if class_name not in DEFAULT_SIZES_M:
@@ -493,6 +515,8 @@ def perceive_world(
         obstacle = _make_obstacle(name, kind, comp)
         if obj is not None and kind in OBSTACLE_KINDS and kind != UNKNOWN_CLASS:
             obstacle = _at_least_class_size(obstacle, obj, config.min_size_fraction)
+        if footprint_map is not None and kind != "human":  # a person's margin is the people layer's clearance
+            obstacle = _grown(obstacle, config.learned_margin_m)
         items.append(
             PerceivedObstacle(
                 obstacle,
