@@ -1,11 +1,16 @@
 """Train the embedded footprint segmenter, evaluate it and (optionally) install it as the shipped checkpoint.
 
-The shipped checkpoint (src/impedance_diffusion/checkpoints/footprints) was trained on the 6,000 photoreal
-frames of ``impdiff data generate --kind photoreal --split train --n 6000 --shard-size 50 --seed 0`` and
-flat-look renders, scored on ``--split test --n 100 --shard-size 20 --seed 1`` (never trained on):
+The shipped checkpoint (src/impedance_diffusion/checkpoints/footprints) came from three resumed stages, each
+started from the one before (``--init-from``), on photoreal frames of ``impdiff data generate --kind photoreal
+--split train --n 6000 --shard-size 50 --seed 0`` (TRAIN) and flat-look renders, scored on ``--split test --n
+100 --shard-size 20 --seed 1`` (HELDOUT, never trained on):
 
-    OMP_NUM_THREADS=1 python scripts/train_footprints.py --out RUN --threads 1 --steps 5000 \
-        --photoreal-dir TRAIN --eval-dir HELDOUT --max-wall-s 3300 --install
+    python scripts/train_footprints.py --out RUN1 --threads 1 --steps 800 --eval-every-steps 400 \
+        --photoreal-dir FIRST_11_SHARDS --eval-dir HELDOUT
+    python scripts/train_footprints.py --out RUN2 --threads 1 --steps 3000 --eval-every-steps 500 \
+        --photoreal-dir FIRST_55_SHARDS --eval-dir HELDOUT --init-from RUN1/final    # stopped at step 2100
+    python scripts/train_footprints.py --out RUN3 --threads 1 --steps 3000 --eval-every-steps 500 \
+        --floor-weight 0.3 --photoreal-dir TRAIN --eval-dir HELDOUT --init-from RUN2/last/model --install
 
 A run stopped by ``--max-wall-s`` (or killed) resumes from ``RUN/last`` when the same command is run again.
 """
