@@ -141,9 +141,9 @@ class PerceptionConfig:
         segmenter_class_share: a learned footprint no detection explains takes the segmenter's class when
             that class is named and holds at least this share of the footprint's obstacle probability
             (above 1: never; it is then ``unknown``).
-        learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller keeps
-            a clearance from) is grown by this much on every side after the class-size check, metres (the segmenter's boundary falls about a top-view pixel inside the
-            base: 0.027 m at 3.5 m / 128 px).
+        learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller
+            keeps a clearance from) is grown by this much on every side after the class-size check, metres
+            (the segmenter's boundary falls up to a top-view pixel inside the base: 0.027 m at 3.5 m / 128 px).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
