@@ -170,6 +170,15 @@ def load_matching_state(
     model.load_state_dict(state)
 
 
+def copy_matching_tensors(model: torch.nn.Module, source: dict[str, torch.Tensor]) -> list[str]:
+    """Copy into ``model`` every tensor of ``source`` whose name and shape match one of its own (a warm start
+    from a checkpoint of another configuration); returns the names copied."""
+    state = model.state_dict()
+    copied = [k for k, v in source.items() if k in state and state[k].shape == v.shape]
+    model.load_state_dict({**state, **{k: source[k] for k in copied}})
+    return copied
+
+
 def write_safetensors(
     path: str | os.PathLike, tensors: dict[str, torch.Tensor], metadata: dict[str, str] | None = None
 ) -> Path:

@@ -144,7 +144,8 @@ class DecodeConfig(DictConfigMixin):
             raise field_error(src, "peak_kernel_cells", self.peak_kernel_cells, "must be odd")
 
 
-def _conv(in_ch: int, out_ch: int, stride: int = 1) -> nn.Sequential:
+def conv_bn_relu(in_ch: int, out_ch: int, stride: int = 1) -> nn.Sequential:
+    """A 3x3 convolution (no bias), batch norm and ReLU: the block both embedded networks are built of."""
     return nn.Sequential(
         nn.Conv2d(in_ch, out_ch, 3, stride=stride, padding=1, bias=False),
         nn.BatchNorm2d(out_ch),
@@ -166,21 +167,21 @@ class ObstacleDetector(nn.Module):
         levels = []
         for k, out_ch in enumerate(chans):
             in_ch = 3 if k == 0 else chans[k - 1]
-            blocks = [_conv(in_ch, out_ch, stride=2)] + [
-                _conv(out_ch, out_ch) for _ in range(config.convs_per_level)
+            blocks = [conv_bn_relu(in_ch, out_ch, stride=2)] + [
+                conv_bn_relu(out_ch, out_ch) for _ in range(config.convs_per_level)
             ]
             levels.append(nn.Sequential(*blocks))
         self.encoder = nn.ModuleList(levels)
         top = config.output_level
         # lateral[k] projects the coarser decoder feature (width chans[k + 1]) to chans[k] before the sum
         self.lateral = nn.ModuleList(nn.Conv2d(chans[k + 1], chans[k], 1) for k in range(top, len(chans) - 1))
-        self.merge = nn.ModuleList(_conv(chans[k], chans[k]) for k in range(top, len(chans) - 1))
+        self.merge = nn.ModuleList(conv_bn_relu(chans[k], chans[k]) for k in range(top, len(chans) - 1))
         width = chans[top]
         self.heat_head = nn.Sequential(
-            _conv(width, config.head_channels), nn.Conv2d(config.head_channels, config.num_classes, 1)
+            conv_bn_relu(width, config.head_channels), nn.Conv2d(config.head_channels, config.num_classes, 1)
         )
         self.offset_head = nn.Sequential(
-            _conv(width, config.head_channels), nn.Conv2d(config.head_channels, 2, 1)
+            conv_bn_relu(width, config.head_channels), nn.Conv2d(config.head_channels, 2, 1)
         )
         nn.init.constant_(self.heat_head[-1].bias, -math.log((1 - _HEAT_PRIOR) / _HEAT_PRIOR))
 

@@ -30,6 +30,7 @@ import torch.nn.functional as nnf
 from tqdm.auto import tqdm
 
 from impedance_diffusion.atomic_io import recover_dir, replace_dir_atomic
+from impedance_diffusion.checkpoint_io import copy_matching_tensors
 from impedance_diffusion.errors import ConfigError, field_error
 from impedance_diffusion.perception.detector_data import (
     DetectorDataConfig,
@@ -322,11 +323,10 @@ def photoreal_samples(split_dir: str | None, image_size_px: int, limit: int | No
 def _initial_model(config: DetectorTrainConfig, model_config: DetectorConfig) -> ObstacleDetector:
     model = ObstacleDetector.from_config(model_config, seed=config.seed)
     if config.init_from:
-        source = ObstacleDetector.from_pretrained(config.init_from).state_dict()
-        state = model.state_dict()
-        copied = [k for k, v in source.items() if k in state and state[k].shape == v.shape]
-        model.load_state_dict({**state, **{k: source[k] for k in copied}})
-        logger.info("initialised %d of %d tensors from %s", len(copied), len(state), config.init_from)
+        copied = copy_matching_tensors(model, ObstacleDetector.from_pretrained(config.init_from).state_dict())
+        logger.info(
+            "initialised %d of %d tensors from %s", len(copied), len(model.state_dict()), config.init_from
+        )
     return model
 
 

@@ -34,6 +34,7 @@ from impedance_diffusion.checkpoint_io import (
     write_checkpoint,
 )
 from impedance_diffusion.errors import CheckpointError, ConfigError, InputError, field_error
+from impedance_diffusion.perception.detector_model import conv_bn_relu
 from impedance_diffusion.validation import DictConfigMixin, check_int, check_str, check_tuple, set_checked
 
 logger = logging.getLogger(__name__)
@@ -84,14 +85,6 @@ class FootprintConfig(DictConfigMixin):
         return len(self.class_names)
 
 
-def _conv(in_ch: int, out_ch: int, stride: int = 1) -> nn.Sequential:
-    return nn.Sequential(
-        nn.Conv2d(in_ch, out_ch, 3, stride=stride, padding=1, bias=False),
-        nn.BatchNorm2d(out_ch),
-        nn.ReLU(inplace=True),
-    )
-
-
 class FootprintNet(nn.Module):
     """Per-pixel floor / class logits of an RGB top view.
 
@@ -103,13 +96,17 @@ class FootprintNet(nn.Module):
         super().__init__()
         self.config = config
         chans = config.channels
-        levels = [nn.Sequential(_conv(3, chans[0]), _conv(chans[0], chans[0]))]
+        levels = [nn.Sequential(conv_bn_relu(3, chans[0]), conv_bn_relu(chans[0], chans[0]))]
         for k in range(1, len(chans)):
-            levels.append(nn.Sequential(_conv(chans[k - 1], chans[k], stride=2), _conv(chans[k], chans[k])))
+            levels.append(
+                nn.Sequential(
+                    conv_bn_relu(chans[k - 1], chans[k], stride=2), conv_bn_relu(chans[k], chans[k])
+                )
+            )
         self.encoder = nn.ModuleList(levels)
         # lateral[k] projects the coarser decoder feature (width chans[k + 1]) to chans[k] before the sum
         self.lateral = nn.ModuleList(nn.Conv2d(chans[k + 1], chans[k], 1) for k in range(len(chans) - 1))
-        self.merge = nn.ModuleList(_conv(chans[k], chans[k]) for k in range(len(chans) - 1))
+        self.merge = nn.ModuleList(conv_bn_relu(chans[k], chans[k]) for k in range(len(chans) - 1))
         self.head = nn.Conv2d(chans[0], config.num_classes, 1)
 
     @classmethod

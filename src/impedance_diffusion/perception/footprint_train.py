@@ -27,6 +27,7 @@ import torch.nn.functional as nnf
 from scipy import ndimage
 
 from impedance_diffusion.atomic_io import recover_dir, replace_dir_atomic
+from impedance_diffusion.checkpoint_io import copy_matching_tensors
 from impedance_diffusion.errors import ConfigError
 from impedance_diffusion.perception.detector_data import DetectorDataConfig, batch_rng
 from impedance_diffusion.perception.footprint_data import footprint_batch, load_photoreal_footprints
@@ -199,11 +200,10 @@ def _check_resumable(state: dict, run: FootprintTrainConfig, model_config: Footp
 def _initial_model(config: FootprintTrainConfig, model_config: FootprintConfig) -> FootprintNet:
     model = FootprintNet.from_config(model_config, seed=config.seed)
     if config.init_from:
-        source = FootprintNet.from_pretrained(config.init_from).state_dict()
-        state = model.state_dict()
-        copied = [k for k, v in source.items() if k in state and state[k].shape == v.shape]
-        model.load_state_dict({**state, **{k: source[k] for k in copied}})
-        logger.info("initialised %d of %d tensors from %s", len(copied), len(state), config.init_from)
+        copied = copy_matching_tensors(model, FootprintNet.from_pretrained(config.init_from).state_dict())
+        logger.info(
+            "initialised %d of %d tensors from %s", len(copied), len(model.state_dict()), config.init_from
+        )
     return model
 
 
