@@ -57,6 +57,7 @@ from impedance_diffusion.planning.validity import (
 )
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.semantics.change_mask import check_background
+from impedance_diffusion.semantics.footprints import FOOTPRINT_SOURCES
 from impedance_diffusion.sim.simulator import SimulatedBackend
 from impedance_diffusion.validation import check_bool, check_choice, check_int, check_range
 from impedance_diffusion.world.camera import Camera, OrthoTopCamera
@@ -135,7 +136,7 @@ class MissionConfig:
 
     def __post_init__(self) -> None:
         src = "mission"
-        check_choice(src, "footprints", self.footprints, ("learned", "floor-colour"))
+        check_choice(src, "footprints", self.footprints, FOOTPRINT_SOURCES)
         check_choice(src, "plan_on", self.plan_on, PLAN_INPUTS)
         check_choice(src, "planner", self.planner, PLANNER_NAMES)
         check_choice(src, "semantics", self.semantics, ("perceive", "table"))
@@ -351,9 +352,7 @@ def simulated_ceiling_video(
         ``(frames, camera)``: ``frames(t_s)`` is the (H, W, 3) uint8 image at ``t_s`` seconds, taken by ``camera``.
     """
     width_m, height_m = scenario.arena.width_m, scenario.arena.height_m
-    px_per_m = min(
-        px_per_m, SIMULATED_VIDEO_MAX_SIDE_PX / max(width_m, height_m)
-    )  # bounded before allocation
+    px_per_m = min(px_per_m, SIMULATED_VIDEO_MAX_SIDE_PX / max(width_m, height_m))  # bounded before allocation
     camera = OrthoTopCamera(
         width_m, height_m, max(16, round(width_m * px_per_m)), max(16, round(height_m * px_per_m))
     )
@@ -628,9 +627,7 @@ def scenario_image_px(scenario: Scenario) -> int:
     most :data:`SCENARIO_IMAGE_MAX_PX` (a larger arena is then refused by :func:`run_mission` as seen blind).
     """
     longest_m = max(scenario.arena.width_m, scenario.arena.height_m)
-    return int(
-        min(max(SCENARIO_IMAGE_PX, math.ceil(1.2 * MIN_GROUND_PX_PER_M * longest_m)), SCENARIO_IMAGE_MAX_PX)
-    )
+    return int(min(max(SCENARIO_IMAGE_PX, math.ceil(1.2 * MIN_GROUND_PX_PER_M * longest_m)), SCENARIO_IMAGE_MAX_PX))
 
 
 def run_scenario_mission(

@@ -321,9 +321,7 @@ def refuse_diffusion_options(args: argparse.Namespace) -> None:
     """
     from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
 
-    given = [
-        option for dest, option in _DIFFUSION_ONLY_OPTIONS.items() if getattr(args, dest, None) is not None
-    ]
+    given = [option for dest, option in _DIFFUSION_ONLY_OPTIONS.items() if getattr(args, dest, None) is not None]
     if getattr(args, "checkpoint", None) not in (None, str(TOPVIEW_CHECKPOINT)):
         given.insert(0, "--checkpoint")
     if given:
@@ -518,10 +516,7 @@ def add_reader_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--footprints",
-        choices=(
-            "learned",
-            "floor-colour",
-        ),  # semantics.world.FOOTPRINT_SOURCES (the CLI stays light to import)
+        choices=("learned", "floor-colour"),  # semantics.footprints.FOOTPRINT_SOURCES (the CLI stays light)
         default="learned",
         help="where obstacle footprints come from without --background: 'learned' (default: the footprint "
         "segmenter on the arena's top view) or 'floor-colour' (a floor colour model fitted to the image)",
@@ -585,6 +580,4 @@ def _refuse_other_readers_options(args: argparse.Namespace) -> None:
             continue
         given = [option for dest, option in options.items() if getattr(args, dest, None) not in (None, False)]
         if given:
-            raise ConfigError(
-                f"{', '.join(given)}: option(s) of --reader {reader}, unused by --reader {args.reader}"
-            )
+            raise ConfigError(f"{', '.join(given)}: option(s) of --reader {reader}, unused by --reader {args.reader}")

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from impedance_diffusion.data.photoreal_data import iter_split
+from impedance_diffusion.errors import InputError
 from impedance_diffusion.perception.detector_data import DetectorDataConfig, render_sample
 from impedance_diffusion.perception.footprint_model import FOOTPRINT_CLASSES
 from impedance_diffusion.world.rectify import rectify_to_topview
@@ -62,8 +63,6 @@ def load_photoreal_footprints(
     Raises:
         InputError: a damaged split; a frame whose footprint map is not ``image_size_px`` square.
     """
-    from impedance_diffusion.errors import InputError
-
     views, labels = [], []
     for record in iter_split(split_dir):
         if record.instance_map.shape != (image_size_px, image_size_px):

@@ -40,6 +40,10 @@ from impedance_diffusion.errors import ConfigError, short_repr
 from impedance_diffusion.semantics.change_mask import ChangeMaskConfig, change_mask
 from impedance_diffusion.world.scenario import Arena
 
+#: Where perception takes footprints from without a background (``PerceptionConfig.footprints``): the footprint
+#: segmenter's map (:func:`segment_footprint_map`) or the floor colour model (:func:`segment_obstacles`).
+FOOTPRINT_SOURCES = ("learned", "floor-colour")
+
 
 @dataclass(frozen=True)
 class SegmentationConfig:
@@ -303,14 +307,10 @@ def segment_footprint_map(
     floor_m = view_camera.pixels_to_metres(uv)
     inside = arena.contains(floor_m, margin_m=config.border_margin_m).reshape(h, w)
     mask2d = occupied >= config.footprint_threshold
-    if config.footprint_closing_px:
-        square = np.ones((3, 3), dtype=bool)
-        mask2d = ndimage.binary_closing(
-            np.pad(mask2d, config.footprint_closing_px), square, iterations=config.footprint_closing_px
-        )[
-            config.footprint_closing_px : -config.footprint_closing_px,
-            config.footprint_closing_px : -config.footprint_closing_px,
-        ]
+    pad = config.footprint_closing_px
+    if pad:  # padded first: a closing erodes what touches the image border
+        closed = ndimage.binary_closing(np.pad(mask2d, pad), np.ones((3, 3), dtype=bool), iterations=pad)
+        mask2d = closed[pad:-pad, pad:-pad]
     mask2d = ndimage.binary_fill_holes(mask2d) & inside
     labels, components = _components(mask2d, uv, floor_m, view_camera, arena, config)
     return Segmentation(mask2d, labels, components, np.zeros((h, w, 3)), inside)

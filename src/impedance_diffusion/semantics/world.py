@@ -39,20 +39,20 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from scipy import ndimage
 
 from impedance_diffusion.errors import ConfigError, InputError, short_repr
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription, SceneReader, check_image
-from impedance_diffusion.perception.footprint_model import FootprintMap, FootprintSegmenter
 from impedance_diffusion.retrieval.parameters import UNKNOWN_CLASS, ImpedanceParameters, ParameterTable
 from impedance_diffusion.retrieval.retriever import PhraseResolution
 from impedance_diffusion.semantics.association import ObstacleAssignment, PerceivedParameters
 from impedance_diffusion.semantics.change_mask import check_background
 from impedance_diffusion.semantics.class_size import DISC_KINDS, fits_class_size
 from impedance_diffusion.semantics.footprints import (
+    FOOTPRINT_SOURCES,
     Component,
     Segmentation,
     SegmentationConfig,
@@ -76,8 +76,9 @@ from impedance_diffusion.world.scenario import (
     SwarmSettings,
 )
 
-#: Where :func:`perceive_world` takes footprints from when it has no background (``PerceptionConfig.footprints``).
-FOOTPRINT_SOURCES = ("learned", "floor-colour")
+if TYPE_CHECKING:  # the segmenter's module imports torch: loaded only when footprints are learned
+    from impedance_diffusion.perception.footprint_model import FootprintMap, FootprintSegmenter
+
 #: Classes whose footprint is an oriented box (``length_m`` along ``yaw_rad``, ``width_m`` across).
 BOX_KINDS = frozenset({"chair", "trolley", "wall", UNKNOWN_CLASS})
 
@@ -649,6 +650,8 @@ def _segmenter_class(
 @functools.cache
 def shipped_segmenter() -> FootprintSegmenter:
     """The shipped footprint segmenter, loaded once per process."""
+    from impedance_diffusion.perception.footprint_model import FootprintSegmenter
+
     return FootprintSegmenter.from_pretrained()
 
 
