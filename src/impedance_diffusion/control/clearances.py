@@ -26,12 +26,19 @@ class Clearances:
         wall_m: a goal slot keeps this far from the arena walls; default 0.15.
         lane_m: a goal slot (and the formation's orientation at the goal) keeps this far from every known
             walker's lane (surface distance of the footprint swept along it); default 0.45.
+        person_extra_m: follower targets keep a person's protective separation (the parameter table's
+            ``min_clearance_m``, Table I's 0.30 m, plus the drone's radius) plus this from every person, standing
+            or walking (at its look-ahead position too): the drone trails its target, and a target exactly on the
+            separation let the drone in by 0.01-0.02 m; goal slots and escape paths count people as larger by
+            the same amount over ``obstacle_m``; where the projection leaves a target no room (a follower between
+            a person and a pole), ``obstacle_m`` is kept instead; with ``obstacle_m`` 0 it is off; default 0.03.
     """
 
     obstacle_m: float = 0.15
     slot_m: float = 0.20
     wall_m: float = 0.15
     lane_m: float = 0.45
+    person_extra_m: float = 0.03
 
     def __post_init__(self) -> None:
-        check_fields(self, check_non_negative, ("obstacle_m", "slot_m", "wall_m", "lane_m"))
+        check_fields(self, check_non_negative, ("obstacle_m", "slot_m", "wall_m", "lane_m", "person_extra_m"))

@@ -223,11 +223,26 @@ class SwarmController:
             table.default.separation_distance_m, cfg.formation.separation_rate_m_s
         )
         self.lane_slots = LaneSlots(self.angles_rad, pcfg.lane_slots)
-        self.escape = FollowerEscape(f, field_, arena, cfg.escape, dt) if arena is not None else None
-        self.slot_assignment = (
-            SlotAssignment(field_, arena, cfg.slot_assignment, dt, cfg.clearances) if arena is not None else None
+        person_keep = np.where(
+            table.min_clearance_m > 0.0,
+            table.min_clearance_m + drone.radius_m + cfg.clearances.person_extra_m,
+            0.0,
         )
-        project = follow.TargetProjection(cfg.formation, imp, cfg.clearances.obstacle_m, field_.num_obstacles)
+        project = follow.TargetProjection(
+            cfg.formation,
+            imp,
+            cfg.clearances.obstacle_m,
+            field_.num_obstacles,
+            keep_m=person_keep,
+            num_walls=4 if arena is not None else 0,
+        )
+        extra = project.obstacle_clearance_m - cfg.clearances.obstacle_m  # how much farther people are kept
+        self.escape = FollowerEscape(f, field_, arena, cfg.escape, dt, extra) if arena is not None else None
+        self.slot_assignment = (
+            SlotAssignment(field_, arena, cfg.slot_assignment, dt, cfg.clearances, extra)
+            if arena is not None
+            else None
+        )
         self.follower_stages = tuple(
             stage
             for stage, wanted in (

@@ -222,22 +222,25 @@ def keep_clear(
     followers_m: np.ndarray,
     dist_m: np.ndarray,
     normal: np.ndarray,
-    clearance_m: float,
+    clearance_m: float | np.ndarray,
     iterations: int = 4,
     slide: np.ndarray | None = None,
     slide_cap_m: float = 0.0,
+    fallback_clearance_m: float | np.ndarray | None = None,
 ) -> np.ndarray:
     """Project (F, 2) targets onto the followers' safe half-planes (see the module docstring).
 
     When the half-planes of several obstacles leave no room for a target (a follower in a pocket narrower than
-    twice the clearance), the follower holds: its target becomes its own position, projected the same way if
-    that is feasible, as it is otherwise.
+    twice the clearance), the target is projected again with ``fallback_clearance_m`` when given; where that
+    leaves no room either (or none is given), the follower holds: its target becomes its own position,
+    projected the same way if that is feasible, as it is otherwise.
 
     Args:
         targets_m: (F, 2) final targets.
         followers_m: (F, 2) measured follower positions.
         dist_m, normal: (F, O) distances and (F, O, 2) outward normals of the obstacles at ``followers_m``.
-        clearance_m: required distance of each target from each tangent line; 0 disables the projection.
+        clearance_m: required distance of each target from each tangent line: one for all, or (O,) one per
+            constraint; 0 everywhere disables the projection.
         iterations: sweeps over the violated obstacles, each projected in turn (several can be close at once).
         slide: optional (F, O) bool, constraint ``o`` may be gone around by follower ``j`` (the target itself
             is clear of that obstacle, so the obstacle only blocks the way). Of the constraints that cut the
@@ -245,12 +248,15 @@ def keep_clear(
             ``min(depth, slide_cap_m)`` towards the target's side (counter-clockwise when it lies straight
             behind), and the projection runs again.
         slide_cap_m: largest slide per call in metres (0 = no sliding).
+        fallback_clearance_m: the smaller clearance (like ``clearance_m``) a target with no room is projected
+            with before its follower holds.
 
     Returns:
         (F, 2) projected targets (a new array).
     """
     out = np.asarray(targets_m, float)[:, :2].copy()
-    if clearance_m <= 0.0 or dist_m.shape[1] == 0:
+    clearance_m = np.broadcast_to(np.asarray(clearance_m, float), dist_m.shape[1:])
+    if dist_m.shape[1] == 0 or not (clearance_m > 0.0).any():
         return out
     x = np.asarray(followers_m, float)[:, :2]
     wanted = out.copy()
@@ -267,7 +273,18 @@ def keep_clear(
             out += np.maximum(amount, 0.0)[:, None] * side[:, None] * tangent
             out = _project_half_planes(out, x, dist_m, normal, clearance_m, iterations)
     stuck = (tangent_distance_m(out, x, dist_m, normal) < clearance_m - 1e-6).any(axis=1)
-    if stuck.any():
+    if stuck.any() and fallback_clearance_m is not None:
+        out[stuck] = keep_clear(
+            wanted[stuck],
+            x[stuck],
+            dist_m[stuck],
+            normal[stuck],
+            fallback_clearance_m,
+            iterations,
+            None if slide is None else slide[stuck],
+            slide_cap_m,
+        )
+    elif stuck.any():
         xs, ds, ns = x[stuck], dist_m[stuck], normal[stuck]
         hold = _project_half_planes(xs, xs, ds, ns, clearance_m, iterations)
         still = (tangent_distance_m(hold, xs, ds, ns) < clearance_m - 1e-6).any(axis=1)
@@ -281,7 +298,7 @@ def _project_half_planes(
     followers: np.ndarray,
     dist_m: np.ndarray,
     normal: np.ndarray,
-    clearance_m: float,
+    clearance_m: np.ndarray,
     iterations: int,
 ) -> np.ndarray:
     out = points.copy()
@@ -292,5 +309,5 @@ def _project_half_planes(
             break
         for o in violated:  # one obstacle at a time: opposing half-planes converge instead of overshooting
             d_o = dist_m[:, o] + ((out - followers) * normal[:, o]).sum(axis=1)
-            out += np.maximum(clearance_m - d_o, 0.0)[:, None] * normal[:, o]
+            out += np.maximum(clearance_m[o] - d_o, 0.0)[:, None] * normal[:, o]
     return out

@@ -96,12 +96,25 @@ class FollowerEscape:
         arena: the floor the grid covers.
         config: settings.
         dt_s: control period.
+        extra_margin_m: (O,) optional distance each obstacle's margins grow by, m (a person's protective
+            separation over the targets' clearance, which the projections keep from it).
     """
 
     def __init__(
-        self, num_followers: int, field_: ObstacleField, arena: Arena, config: EscapeConfig, dt_s: float
+        self,
+        num_followers: int,
+        field_: ObstacleField,
+        arena: Arena,
+        config: EscapeConfig,
+        dt_s: float,
+        extra_margin_m: np.ndarray | None = None,
     ) -> None:
         self.config = config
+        self.extra_margin_m = (
+            np.zeros(field_.num_obstacles)
+            if extra_margin_m is None
+            else np.asarray(extra_margin_m, float).reshape(field_.num_obstacles)
+        )
         self.field = field_
         self.dt_s = float(dt_s)
         c = CELL_M
@@ -129,7 +142,8 @@ class FollowerEscape:
         elif not self.field.is_dynamic and self._static_costs is not None:
             costs = self._static_costs.copy()
         else:
-            dist = self.field.query(self._cells_xy, centres)[0].min(axis=1).reshape(self.shape)
+            dist = self.field.query(self._cells_xy, centres)[0] - self.extra_margin_m[None, :]
+            dist = dist.min(axis=1).reshape(self.shape)
             costs = np.where(dist < INFLATE_M, BAND_COST, 1.0)
             costs[dist < HARD_MARGIN_M] = np.inf
             self._narrow = dist < GAP_MARGIN_M

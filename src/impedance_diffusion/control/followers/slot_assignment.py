@@ -126,6 +126,8 @@ class SlotGrid:
         cell_m: cell size.
         lane_distance_m: maps (S, 2) points to their (S,) distance from the nearest known walker's lane
             (None: no lane is known).
+        extra_margin_m: (O,) optional distance by which each obstacle counts as larger, m (a person's
+            protective separation over the targets' clearance).
     """
 
     def __init__(
@@ -135,6 +137,7 @@ class SlotGrid:
         arena: Arena,
         cell_m: float,
         lane_distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
+        extra_margin_m: np.ndarray | None = None,
     ) -> None:
         self.cell_m = cell_m
         self.shape = (
@@ -144,7 +147,10 @@ class SlotGrid:
         rows, cols = np.indices(self.shape)
         self.xy = np.stack([(cols.ravel() + 0.5) * cell_m, (rows.ravel() + 0.5) * cell_m], axis=1)  # (H*W, 2)
         if field_.num_obstacles:
-            self.obstacle_m = field_.query(self.xy, np.asarray(centres, float))[0].min(axis=1)
+            dist = field_.query(self.xy, np.asarray(centres, float))[0]
+            if extra_margin_m is not None:
+                dist = dist - np.asarray(extra_margin_m, float).reshape(1, -1)
+            self.obstacle_m = dist.min(axis=1)
         else:
             self.obstacle_m = np.full(self.xy.shape[0], np.inf)
         x, y = self.xy.T
@@ -260,6 +266,8 @@ class SlotAssignment:
         config: settings.
         clearances: the slots' clearances (defaults: ``Clearances()``).
         dt_s: control period.
+        extra_margin_m: (O,) optional distance by which each obstacle counts as larger, m (see
+            :class:`SlotGrid`).
     """
 
     def __init__(
@@ -269,8 +277,10 @@ class SlotAssignment:
         config: SlotAssignmentConfig,
         dt_s: float = 1.0 / 24.0,
         clearances: Clearances | None = None,
+        extra_margin_m: np.ndarray | None = None,
     ) -> None:
         self.field = field_
+        self.extra_margin_m = extra_margin_m
         self.arena = arena
         self.config = config
         self.clearances = clearances or Clearances()
@@ -326,7 +336,7 @@ class SlotAssignment:
 
         ``lane_distance_m`` maps (S, 2) points to their (S,) distance from the nearest known walker's lane.
         """
-        grid = SlotGrid(self.field, centres, self.arena, CELL_M, lane_distance_m)
+        grid = SlotGrid(self.field, centres, self.arena, CELL_M, lane_distance_m, self.extra_margin_m)
         self.layout_xy_m = free_slots(wanted_xy_m, goal_xy_m, grid, self.clearances)
         self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid)
         self._grid, self._steps = grid, 0

@@ -218,8 +218,18 @@ class GoalSlots:
 
 class TargetProjection:
     """The safety projections of the targets, alternated ``rounds`` times: the drones' separation, then the
-    clearance ``clearance_m`` (``Clearances.obstacle_m``) from the obstacles, their look-ahead positions and
-    the walls (which has the last word)."""
+    clearance from the obstacles, their look-ahead positions and the walls (which has the last word).
+
+    Args:
+        formation, impedance: the settings of the separation projection and of the slide around obstacles.
+        clearance_m: the targets' clearance from every obstacle surface and wall, m (``Clearances.obstacle_m``;
+            0 turns the clearance projection off).
+        num_obstacles: O.
+        keep_m: (O,) optional larger clearance per obstacle, m (drone centre to surface; a person's protective
+            separation), kept at its look-ahead position too; where smaller, ``clearance_m`` is kept.
+        num_walls: constraints after the obstacles' (and their look-ahead positions') that are walls.
+        rounds: alternations of the two projections.
+    """
 
     def __init__(
         self,
@@ -227,13 +237,29 @@ class TargetProjection:
         impedance: ObstacleImpedanceConfig,
         clearance_m: float,
         num_obstacles: int,
+        keep_m: np.ndarray | None = None,
+        num_walls: int = 0,
         rounds: int = SAFETY_ROUNDS,
     ) -> None:
         self.formation, self.impedance, self.clearance_m = formation, impedance, clearance_m
-        self.num_obstacles, self.rounds = num_obstacles, rounds
+        self.num_obstacles, self.num_walls, self.rounds = num_obstacles, num_walls, rounds
+        per = np.full(num_obstacles, float(clearance_m))
+        if keep_m is not None and clearance_m > 0.0:
+            per = np.maximum(per, np.asarray(keep_m, float).reshape(num_obstacles))
+        self.obstacle_clearance_m = per
+        self._raised = bool((per > clearance_m).any())
+
+    def clearances_m(self, num_constraints: int) -> np.ndarray:
+        """(K,) clearance of each of the followers' K constraints: the obstacles, their look-ahead positions
+        (when K holds them) and the walls."""
+        o, walls = self.num_obstacles, self.num_walls
+        lookahead = num_constraints - o - walls
+        per = [self.obstacle_clearance_m, self.obstacle_clearance_m[:lookahead] if lookahead else []]
+        return np.concatenate([*per, np.full(walls, float(self.clearance_m))])
 
     def __call__(self, xy: np.ndarray, view: StepView, command: FollowerStep) -> np.ndarray:
         f, imp = self.formation, self.impedance
+        clearance = self.clearances_m(view.follower_dist_m.shape[1])
         for _ in range(self.rounds):
             xy = enforce_separation(
                 xy,
@@ -250,10 +276,11 @@ class TargetProjection:
                 view.followers_xy_m,
                 view.follower_dist_m,
                 view.follower_normal,
-                self.clearance_m,
+                clearance,
                 iterations=16,
                 slide=self._slidable(xy, view),
                 slide_cap_m=imp.escape_slide_m,
+                fallback_clearance_m=self.clearance_m if self._raised else None,
             )
         return xy
 
@@ -266,7 +293,7 @@ class TargetProjection:
         out = np.zeros((targets_xy_m.shape[0], view.follower_dist_m.shape[1]), bool)
         if self.num_obstacles and self.impedance.escape_slide_m > 0.0:
             dist, _ = view.query(targets_xy_m)
-            out[:, : self.num_obstacles] = dist >= self.clearance_m
+            out[:, : self.num_obstacles] = dist >= self.obstacle_clearance_m
         return out
 
 
