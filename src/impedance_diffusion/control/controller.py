@@ -234,7 +234,6 @@ class SwarmController:
             cfg.clearances.obstacle_m,
             field_.num_obstacles,
             keep_m=person_keep,
-            num_walls=4 if arena is not None else 0,
         )
         extra = project.obstacle_clearance_m - cfg.clearances.obstacle_m  # how much farther people are kept
         self.escape = FollowerEscape(f, field_, arena, cfg.escape, dt, extra) if arena is not None else None

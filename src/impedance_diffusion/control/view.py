@@ -69,6 +69,7 @@ class StepView:
             measured leader], one batched query.
         follower_dist_m, follower_normal: (F, K) and (F, K, 2) the followers' constraints: the obstacles now,
             at their look-ahead positions (when any moves) and the arena walls (inward normals).
+        follower_obstacle_index: (K,) the obstacle of each of those constraints (-1: a wall).
         active: the active obstacle.
         walking: (O,) bool, the people model's walkers now.
         walking_before: (O,) bool, its walkers of the previous step.
@@ -91,6 +92,7 @@ class StepView:
     normal: np.ndarray
     follower_dist_m: np.ndarray
     follower_normal: np.ndarray
+    follower_obstacle_index: np.ndarray
     active: ActiveObstacle
     walking: np.ndarray
     walking_before: np.ndarray
@@ -222,10 +224,12 @@ class ViewBuilder:
         self.tracks.update(centres_m, state.t_s, obstacle_velocity_m_s)
         moving = self.tracks.raw_velocity_m_s if self.lookahead_s is not None else None
         f = pos.shape[0] - 1
+        index = np.arange(self.field.num_obstacles)
         if moving is None or not np.any(moving):
             dist, normal = self.field.query(points, centres_m)
             f_dist, f_normal = dist[2 : 2 + f], normal[2 : 2 + f]
         else:
+            index = np.concatenate([index, index])
             ahead = centres_m + moving * self.lookahead_s
             both_d, both_n = self.field.query_batched(
                 np.stack([points, points]), np.stack([centres_m, ahead])
@@ -235,6 +239,7 @@ class ViewBuilder:
             f_normal = np.concatenate([normal[2 : 2 + f], both_n[1, 2 : 2 + f]], axis=1)
         if self.arena is not None:
             f_dist, f_normal = _with_walls(self.arena, pos[1:, :2], f_dist, f_normal)
+            index = np.concatenate([index, np.full(4, -1)])
         walking_before = self.walking.copy()
         walkers, velocity = None, np.zeros((self.field.num_obstacles, 2))
         if self.people and self.field.num_obstacles:
@@ -256,6 +261,7 @@ class ViewBuilder:
             normal=normal,
             follower_dist_m=f_dist,
             follower_normal=f_normal,
+            follower_obstacle_index=index,
             active=self._active(dist[0]),
             walking=self.walking.copy(),
             walking_before=walking_before,

@@ -227,7 +227,6 @@ class TargetProjection:
         num_obstacles: O.
         keep_m: (O,) optional larger clearance per obstacle, m (drone centre to surface; a person's protective
             separation), kept at its look-ahead position too; where smaller, ``clearance_m`` is kept.
-        num_walls: constraints after the obstacles' (and their look-ahead positions') that are walls.
         rounds: alternations of the two projections.
     """
 
@@ -238,28 +237,26 @@ class TargetProjection:
         clearance_m: float,
         num_obstacles: int,
         keep_m: np.ndarray | None = None,
-        num_walls: int = 0,
         rounds: int = SAFETY_ROUNDS,
     ) -> None:
         self.formation, self.impedance, self.clearance_m = formation, impedance, clearance_m
-        self.num_obstacles, self.num_walls, self.rounds = num_obstacles, num_walls, rounds
+        self.num_obstacles, self.rounds = num_obstacles, rounds
         per = np.full(num_obstacles, float(clearance_m))
         if keep_m is not None and clearance_m > 0.0:
             per = np.maximum(per, np.asarray(keep_m, float).reshape(num_obstacles))
         self.obstacle_clearance_m = per
         self._raised = bool((per > clearance_m).any())
 
-    def clearances_m(self, num_constraints: int) -> np.ndarray:
-        """(K,) clearance of each of the followers' K constraints: the obstacles, their look-ahead positions
-        (when K holds them) and the walls."""
-        o, walls = self.num_obstacles, self.num_walls
-        lookahead = num_constraints - o - walls
-        per = [self.obstacle_clearance_m, self.obstacle_clearance_m[:lookahead] if lookahead else []]
-        return np.concatenate([*per, np.full(walls, float(self.clearance_m))])
+    def clearances_m(self, view: StepView) -> np.ndarray:
+        """(K,) clearance of each of the followers' K constraints (``view.follower_obstacle_index``): its
+        obstacle's, or ``clearance_m`` for a wall."""
+        index = view.follower_obstacle_index
+        per = self.obstacle_clearance_m[np.maximum(index, 0)] if self.num_obstacles else np.zeros(index.shape)
+        return np.where(index >= 0, per, float(self.clearance_m))
 
     def __call__(self, xy: np.ndarray, view: StepView, command: FollowerStep) -> np.ndarray:
         f, imp = self.formation, self.impedance
-        clearance = self.clearances_m(view.follower_dist_m.shape[1])
+        clearance = self.clearances_m(view)
         for _ in range(self.rounds):
             xy = enforce_separation(
                 xy,

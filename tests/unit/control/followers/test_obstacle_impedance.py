@@ -102,6 +102,38 @@ def test_keep_clear_holds_a_follower_in_a_pocket_too_narrow():
     np.testing.assert_allclose(out, [[0.0, 0.0]], atol=1e-9)  # holds where it is
 
 
+def test_keep_clear_keeps_each_constraint_its_own_clearance():
+    obstacles = (
+        Obstacle("pole", "cylinder", 0.0, 0.0, radius_m=0.1),
+        Obstacle("person", "human", 3.0, 0.0, radius_m=0.25),
+    )
+    field = ObstacleField(obstacles)
+    followers = np.array([[-0.5, 0.0], [2.0, 0.0]])
+    dist, normal = field.query(followers)
+    targets = np.array([[0.3, 0.0], [3.0, 0.0]])  # each straight through its obstacle
+    out = keep_clear(targets, followers, dist, normal, np.array([0.15, 0.38]))
+    # the pole's tangent line at x = -0.1, the person's at x = 2.75: each target stops its own clearance short
+    np.testing.assert_allclose(out, [[-0.25, 0.0], [2.75 - 0.38, 0.0]], atol=1e-9)
+
+
+def test_keep_clear_falls_back_to_the_smaller_clearance_where_the_larger_leaves_no_room():
+    obstacles = (
+        Obstacle("pole", "cylinder", -0.35, 0.0, radius_m=0.1),
+        Obstacle("person", "human", 0.5, 0.0, radius_m=0.25),
+    )
+    field = ObstacleField(obstacles)
+    follower = np.array([[0.0, 0.0]])  # 0.25 m from both surfaces: room for 0.15 + 0.15, not for 0.15 + 0.38
+    dist, normal = field.query(follower)
+    target = np.array([[0.0, 1.0]])
+    wide = np.array([0.15, 0.38])
+    held = keep_clear(target, follower, dist, normal, wide)
+    np.testing.assert_allclose(held, follower, atol=1e-9)  # no fallback: the follower holds
+    out = keep_clear(target, follower, dist, normal, wide, fallback_clearance_m=0.15)
+    np.testing.assert_allclose(out, target, atol=1e-9)  # the smaller clearance lets it move along the gap
+    gaps = tangent_distance_m(out, follower, dist, normal)[0]
+    assert gaps.min() >= 0.15 - 1e-9
+
+
 def test_obstacle_field_matches_world_geometry_and_normals_point_away():
     obstacles = (
         Obstacle("c", "cylinder", 1.0, 1.0, radius_m=0.1),
