@@ -96,8 +96,8 @@ class FollowerEscape:
         arena: the floor the grid covers.
         config: settings.
         dt_s: control period.
-        extra_margin_m: (O,) optional distance each obstacle's margins grow by, m (a person's protective
-            separation over the targets' clearance, which the projections keep from it).
+        extra_margin_m: (O,) optional distance each obstacle's margins grow by while it stands still, m (a
+            person's protective separation over the targets' clearance, which the projections keep from it).
     """
 
     def __init__(
@@ -135,14 +135,17 @@ class FollowerEscape:
         self._since[:] = 0
         self.escapes_started = 0
 
-    def _occupancy(self, centres: np.ndarray, leader_xy: np.ndarray) -> np.ndarray:
+    def _occupancy(
+        self, centres: np.ndarray, leader_xy: np.ndarray, walking: np.ndarray | None = None
+    ) -> np.ndarray:
         """(H, W) cell costs: 1 free, ``band_cost`` near obstacles, inf inside them and at the leader."""
         if self.field.num_obstacles == 0:
             costs = np.ones(self.shape)
         elif not self.field.is_dynamic and self._static_costs is not None:
             costs = self._static_costs.copy()
         else:
-            dist = self.field.query(self._cells_xy, centres)[0] - self.extra_margin_m[None, :]
+            extra = self.extra_margin_m if walking is None else np.where(walking, 0.0, self.extra_margin_m)
+            dist = self.field.query(self._cells_xy, centres)[0] - extra[None, :]
             dist = dist.min(axis=1).reshape(self.shape)
             costs = np.where(dist < INFLATE_M, BAND_COST, 1.0)
             costs[dist < HARD_MARGIN_M] = np.inf
@@ -201,6 +204,7 @@ class FollowerEscape:
         followers_xy_m: np.ndarray,
         centres: np.ndarray,
         leader_xy_m: np.ndarray,
+        walking: np.ndarray | None = None,
     ) -> np.ndarray | None:
         """Record one step; return (F, 2) replacement wanted targets, or None when nobody escapes.
 
@@ -210,6 +214,7 @@ class FollowerEscape:
             followers_xy_m: (F, 2) measured follower positions.
             centres: (O, 2) obstacle centres now.
             leader_xy_m: (2,) measured leader position.
+            walking: (O,) bool, the obstacles walking now (their ``extra_margin_m`` is not added).
         """
         cfg = self.config
         if not cfg.enabled:
@@ -232,7 +237,7 @@ class FollowerEscape:
             return None
         replan = self.escaping & ((self._since % REPLAN_STEPS == 0) | start)
         if replan.any():
-            grid = self._occupancy(np.asarray(centres, float), np.asarray(leader_xy_m, float))
+            grid = self._occupancy(np.asarray(centres, float), np.asarray(leader_xy_m, float), walking)
             near = self._near_followers(x)
             for j in np.flatnonzero(replan):
                 point = None

@@ -266,7 +266,7 @@ class SlotAssignment:
         config: settings.
         clearances: the slots' clearances (defaults: ``Clearances()``).
         dt_s: control period.
-        extra_margin_m: (O,) optional distance by which each obstacle counts as larger, m (see
+        extra_margin_m: (O,) optional distance by which each obstacle standing still counts as larger, m (see
             :class:`SlotGrid`).
     """
 
@@ -331,12 +331,18 @@ class SlotAssignment:
         followers_xy_m: np.ndarray,
         centres: np.ndarray,
         lane_distance_m: Callable[[np.ndarray], np.ndarray] | None = None,
+        walking: np.ndarray | None = None,
     ) -> np.ndarray:
         """Fix the layout from the (F, 2) wanted slots at the goal; return each follower's (F, 2) slot.
 
-        ``lane_distance_m`` maps (S, 2) points to their (S,) distance from the nearest known walker's lane.
+        ``lane_distance_m`` maps (S, 2) points to their (S,) distance from the nearest known walker's lane;
+        ``walking`` (O,) marks the obstacles walking now (not counted larger by ``extra_margin_m``: their lanes
+        are kept by ``Clearances.lane_m``).
         """
-        grid = SlotGrid(self.field, centres, self.arena, CELL_M, lane_distance_m, self.extra_margin_m)
+        extra = self.extra_margin_m
+        if extra is not None and walking is not None:
+            extra = np.where(walking, 0.0, extra)
+        grid = SlotGrid(self.field, centres, self.arena, CELL_M, lane_distance_m, extra)
         self.layout_xy_m = free_slots(wanted_xy_m, goal_xy_m, grid, self.clearances)
         self.assignment = assign_slots(followers_xy_m, self.layout_xy_m, grid)
         self._grid, self._steps = grid, 0

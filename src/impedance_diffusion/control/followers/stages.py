@@ -203,7 +203,9 @@ class GoalSlots:
                     imp.config.horizon_s or self.dt_s,
                     imp.config.cap_at_penetration,
                 )
-            slots = a.latch(goal, wanted, pos[1:, :2], view.centres_m, self.lane_distance(view.t_s))
+            slots = a.latch(
+                goal, wanted, pos[1:, :2], view.centres_m, self.lane_distance(view.t_s), view.walking
+            )
         else:
             slots = a.update(pos[1:, :2])
         gap = np.linalg.norm(slots[:, None, :] - slots[None, :, :], axis=2)
@@ -226,7 +228,8 @@ class TargetProjection:
             0 turns the clearance projection off).
         num_obstacles: O.
         keep_m: (O,) optional larger clearance per obstacle, m (drone centre to surface; a person's protective
-            separation), kept at its look-ahead position too; where smaller, ``clearance_m`` is kept.
+            separation), kept while the obstacle stands still; where smaller, and from walkers (whom the
+            people layer's yields keep their separation from, by prediction), ``clearance_m`` is kept.
         rounds: alternations of the two projections.
     """
 
@@ -249,10 +252,12 @@ class TargetProjection:
 
     def clearances_m(self, view: StepView) -> np.ndarray:
         """(K,) clearance of each of the followers' K constraints (``view.follower_obstacle_index``): its
-        obstacle's, or ``clearance_m`` for a wall."""
+        obstacle's while that obstacle stands still, else (a walker, a wall) ``clearance_m``."""
         index = view.follower_obstacle_index
-        per = self.obstacle_clearance_m[np.maximum(index, 0)] if self.num_obstacles else np.zeros(index.shape)
-        return np.where(index >= 0, per, float(self.clearance_m))
+        if not self.num_obstacles:
+            return np.full(index.shape, float(self.clearance_m))
+        keep = np.where(view.walking, float(self.clearance_m), self.obstacle_clearance_m)
+        return np.where(index >= 0, keep[np.maximum(index, 0)], float(self.clearance_m))
 
     def __call__(self, xy: np.ndarray, view: StepView, command: FollowerStep) -> np.ndarray:
         f, imp = self.formation, self.impedance
@@ -314,7 +319,12 @@ class Escape:
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
         detour = self.escape.update(
-            command.wanted_xy_m, command.xy_m, view.followers_xy_m, view.centres_m, view.leader_xy_m
+            command.wanted_xy_m,
+            command.xy_m,
+            view.followers_xy_m,
+            view.centres_m,
+            view.leader_xy_m,
+            view.walking,
         )
         if detour is None:
             return command
