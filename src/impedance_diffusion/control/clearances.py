@@ -27,11 +27,14 @@ class Clearances:
         lane_m: a goal slot (and the formation's orientation at the goal) keeps this far from every known
             walker's lane (surface distance of the footprint swept along it); default 0.45.
         person_extra_m: follower targets keep a person's protective separation (the parameter table's
-            ``min_clearance_m``, Table I's 0.30 m, plus the drone's radius) plus this from every person, standing
-            or walking (at its look-ahead position too): the drone trails its target, and a target exactly on the
-            separation let the drone in by 0.01-0.02 m; goal slots and escape paths count people as larger by
-            the same amount over ``obstacle_m``; where the projection leaves a target no room (a follower between
-            a person and a pole), ``obstacle_m`` is kept instead; with ``obstacle_m`` 0 it is off; default 0.03.
+            ``min_clearance_m``, Table I's 0.30 m, plus the drone's radius) plus this from every person standing
+            still: the drone trails its target, and a target exactly on the
+            separation let the drone in by 0.01-0.02 m. Goal slots and escape paths count those people larger by
+            the same amount over ``obstacle_m``; where the projection leaves a target no room (a follower
+            between a person and a pole), ``obstacle_m`` is kept instead. A walker is kept ``obstacle_m`` here
+            and its separation by the people layer's yields (by prediction): keeping it here too held followers
+            at the edges of walkers' lanes (``docs/benchmarks.md``). With ``obstacle_m`` 0 it is off; default
+            0.03.
     """
 
     obstacle_m: float = 0.15
