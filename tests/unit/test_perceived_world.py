@@ -281,15 +281,40 @@ def test_a_camera_that_sees_past_the_arena_edge_adds_no_edge_obstacle():
     ],
 )
 def test_a_detection_whose_footprint_does_not_fit_its_class_size_is_unknown(called, length_m, width_m, kind):
+    """The reader's class against the footprint's size (the segmenter's own class vote is turned off: it would
+    call the 0.45 m box a chair, see the next test)."""
     box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=length_m, width_m=width_m)
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
     world = perceive_world(
-        render_topview(_scene(box), camera), camera, FixedReader([(called, 2.0, 1.6)]), RESOLVER, ARENA
+        render_topview(_scene(box), camera),
+        camera,
+        FixedReader([(called, 2.0, 1.6)]),
+        RESOLVER,
+        ARENA,
+        PerceptionConfig(segmenter_override_share=2.0),
     )
     (item,) = world.items
     assert item.obstacle.kind == kind
     assert item.params == (TABLE.conservative if kind == "unknown" else TABLE.for_class(called))
     assert _iou(item.obstacle, box) > 0.6
+
+
+def test_the_segmenters_clear_class_replaces_the_readers_for_a_detections_footprint():
+    """A flat 0.45 m box the reader calls a person: the segmenter gives its footprint to ``chair`` with more than
+    ``segmenter_override_share`` of its obstacle probability, so it is a chair with the chair's parameters;
+    with the override off the reader's class stands."""
+    box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(box), camera)
+    reader = FixedReader([("human", 2.0, 1.6)])
+    (item,) = perceive_world(image, camera, reader, RESOLVER, ARENA).items
+    assert (item.class_name, item.obstacle.kind, item.params) == ("chair", "chair", TABLE.for_class("chair"))
+    assert item.detection_index == 0 and _iou(item.obstacle, box) > 0.6
+    off = PerceptionConfig(segmenter_override_share=2.0)
+    (kept,) = perceive_world(image, camera, reader, RESOLVER, ARENA, off).items
+    assert (kept.class_name, kept.params) == ("human", TABLE.for_class("human"))
+    with pytest.raises(ConfigError, match="segmenter_override_share"):
+        PerceptionConfig(segmenter_override_share=-0.1)
 
 
 def test_the_size_a_class_may_show_grows_with_its_lean_away_from_the_camera():

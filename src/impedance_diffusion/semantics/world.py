@@ -27,7 +27,10 @@
    dark crate the detector calls a trolley is wider than any trolley), allowing for the fit's error and
    for how far the camera sees the class's top lean outward (none in the learned footprints' top view); a
    detection with no component under it is dropped (nothing is on the floor there) and listed in
-   :attr:`PerceivedWorld.dropped`.
+   :attr:`PerceivedWorld.dropped`;
+6. with learned footprints the segmenter's class of a detection's footprint also counts: it replaces the
+   detector's class, before the size check, when it is another named class and clear
+   (``segmenter_override_share``).
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -142,6 +145,9 @@ class PerceptionConfig:
         segmenter_class_share: a learned footprint no detection explains takes the segmenter's class when
             that class is named and holds at least this share of the footprint's obstacle probability
             (above 1: never; it is then ``unknown``).
+        segmenter_override_share: a detection's class gives way to the segmenter's for its learned footprint
+            when the segmenter's class is another named one holding at least this share of the footprint's
+            obstacle probability (above 1: never; ``docs/benchmarks.md`` has what each share gave).
         learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller
             keeps a clearance from) is grown by this much on every side after the class-size check, metres
             (the segmenter's boundary falls up to a top-view pixel inside the base: 0.027 m at 3.5 m / 128 px).
@@ -156,6 +162,7 @@ class PerceptionConfig:
     class_size_margin_m: float = 0.05
     footprints: str = "learned"
     segmenter_class_share: float = 0.6
+    segmenter_override_share: float = 0.8
     learned_margin_m: float = 0.02
 
     def __post_init__(self) -> None:
@@ -181,6 +188,7 @@ class PerceptionConfig:
             "min_size_fraction",
             "class_size_margin_m",
             "segmenter_class_share",
+            "segmenter_override_share",
             "learned_margin_m",
         ):
             value = getattr(self, name)
@@ -508,6 +516,12 @@ def perceive_world(
         confidence: float = 0.0,
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+        if obj is not None:
+            vote = _segmenter_class(footprint_map, comp, config.segmenter_override_share)
+            if vote is not None and vote[0] != kind:
+                resolution = retriever.resolve_labelled([vote[0]], [vote[0]])[0]
+                kind_class, params = resolution.class_name, resolution.params
+                kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
         if not fits_class_size(kind, comp, footprint_camera, config.class_size_margin_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj = retriever.table.conservative, None
