@@ -26,9 +26,9 @@ PERSON_CLEARANCE_M = 0.30  # Table I's human min_clearance_m, body surface to bo
 
 @pytest.mark.parametrize(("scene", "run"), [("E6_A", 0), ("E6_A", 3)])
 def test_no_drone_comes_within_the_person_clearance_of_a_standing_person(scene, run):
-    for keys, scenario, path, rng, replanner in golden.runs_of("paper_astar", {scene}):
-        if keys["run"] == run:
-            break
+    _, scenario, path, rng, replanner = next(
+        flight for flight in golden.runs_of("paper_astar", {scene}) if flight[0]["run"] == run
+    )
     assert not any(o.motion for o in scenario.obstacles if o.kind == "human")  # standing people only
     result = fly(
         scenario,
