@@ -7,17 +7,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from tests.golden_script import golden_control as golden
+
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = REPO / "tests" / "golden"
-_SPEC = importlib.util.spec_from_file_location("golden_control", REPO / "scripts" / "golden_control.py")
-golden = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(golden)
 
 SUBSET = {
     "paper_astar": [

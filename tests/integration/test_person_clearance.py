@@ -8,18 +8,11 @@ was a hard bound on a follower's target; the soft link's push kept it farther mo
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from impedance_diffusion.flight.loop import fly
 from impedance_diffusion.retrieval.database import default_parameter_table
-
-REPO = Path(__file__).resolve().parents[2]
-_SPEC = importlib.util.spec_from_file_location("golden_control", REPO / "scripts" / "golden_control.py")
-golden = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(golden)
+from tests.golden_script import golden_control as golden
 
 PERSON_CLEARANCE_M = 0.30  # Table I's human min_clearance_m, body surface to body surface
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -18,6 +15,7 @@ from impedance_diffusion.flight.metrics import max_setpoint_step_m
 from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.world.scenario import Arena, Obstacle, Scenario, SwarmSettings
+from tests.golden_script import golden_control as golden
 
 CONTROL = ControllerConfig(shaping=ShapingConfig(enabled=True))
 BOUND_M = CONTROL.shaping.max_step_m(CONTROL.dt_s)  # v_max dt + a_max dt^2 / 2
@@ -67,15 +65,6 @@ def test_shaped_followers_hold_their_slots_and_the_leader_cruises_steadily_in_op
     assert cruise.size > 10 and cruise.max() - cruise.min() < 0.1, np.round(cruise, 2)
 
 
-def _golden_control():
-    spec = importlib.util.spec_from_file_location(
-        "golden_control", Path(__file__).resolve().parents[2] / "scripts" / "golden_control.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.mark.parametrize(
     ("scene", "speed_m_s", "run"),
     [("E7_B", 1.0, 0), ("E8_A", 0.7, 2), ("E7_A", 1.4, 0)],
@@ -84,7 +73,6 @@ def test_shaped_followers_keep_clear_of_the_walkers_they_yield_to_and_of_each_ot
     """Walker-sweep runs where shaped followers met a person or each other: a yielding follower's setpoint
     trailed the yield's (E8_A), the leader's separation pushed a yielding follower into the walker (E7_B),
     two followers' lagging setpoints crossed (E7_A at 1.4 m/s). Shaped, they arrive without a contact."""
-    golden = _golden_control()
     keys, scenario, path, rng, _ = next(
         flight
         for flight in golden.runs_of("walkers", {scene})

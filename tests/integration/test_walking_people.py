@@ -252,12 +252,7 @@ def test_without_gap_acceptance_the_swarm_does_not_get_across_e7_bs_lane_at_1_4_
     """The walker sweep's E7_B at 1.4 m/s (its stored A* plan, seed 0): with gap acceptance the swarm waits and
     crosses in a gap; the yields alone never get it across before the time limit (all five seeds of the sweep
     time out without it)."""
-    import importlib.util
-
-    repo = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location("golden_control", repo / "scripts" / "golden_control.py")
-    golden = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(golden)
+    from tests.golden_script import golden_control as golden
 
     def e7_b_run_0():
         """(scenario, plan, rng) of the sweep's E7_B at 1.4 m/s, seed 0, afresh."""
