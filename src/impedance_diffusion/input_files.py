@@ -59,6 +59,8 @@ def open_regular_file(path: str | os.PathLike, what: str = "file", *, error: Err
         fd = os.open(source, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
         raise error(f"{source}: cannot read {what}: file not found") from None
+    except ValueError:  # os.stat refuses a path with a NUL byte in it
+        raise error(f"{source!r}: cannot read {what}: a path cannot hold a NUL byte") from None
     except OSError as exc:
         raise error(f"{source}: cannot read {what}: {exc.strerror or type(exc).__name__}") from None
     try:

@@ -216,6 +216,8 @@ def test_camera_files_and_specs(tmp_path):
         ("ortho:-1,2", "arena_width_m"),
         ("homography:/nonexistent/h.yaml", "file not found"),
         ("calib:/nonexistent/c.yaml", "file not found"),
+        ("fisheye:\x00", "NUL byte"),  # os.stat raises ValueError on it
+        ("homography:a\x00b.yaml", "NUL byte"),
     ],
 )
 def test_bad_specs_are_one_line(spec, match):
