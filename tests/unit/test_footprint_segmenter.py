@@ -33,7 +33,12 @@ from impedance_diffusion.perception.footprint_train import (
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.retrieval.retriever import PhraseResolution
 from impedance_diffusion.semantics.footprints import Component, SegmentationConfig, segment_footprint_map
-from impedance_diffusion.semantics.world import _join_gate_posts, _segmenter_class
+from impedance_diffusion.semantics.world import (
+    _claimants,
+    _gates_read_twice,
+    _join_gate_posts,
+    _segmenter_class,
+)
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.scenario import Arena, Obstacle, Scenario
 
@@ -228,14 +233,55 @@ def test_a_gates_two_posts_become_one_component_and_other_blobs_stay_apart():
     pole = disc(3, 3.0, 1.0)
     gate = DetectedObject("gate", 50.0, 50.0, x_m=1.45, y_m=1.0, confidence=0.9, class_name="gate")
     res = PhraseResolution("gate", "gate", 1.0, "", default_parameter_table()["gate"])
-    joined, owned = _join_gate_posts([*posts, pole], [gate], [res], 0.15)
+    joined, owned = _join_gate_posts([*posts, pole], [gate], [res], set(), 0.15)
     assert len(joined) == 2 and owned == {0: 0}
     assert joined[0].points_m.shape == (6, 2) and joined[1] is pole
     # a pole within the gate's span but nearer its own detection stays apart
     near_pole = disc(4, 1.45, 1.3)
     pole_det = DetectedObject("pole", 50.0, 50.0, x_m=1.45, y_m=1.3, confidence=0.9, class_name="cylinder")
     pole_res = PhraseResolution("pole", "cylinder", 1.0, "", default_parameter_table()["cylinder"])
-    kept, _ = _join_gate_posts([*posts, near_pole], [gate, pole_det], [res, pole_res], 0.15)
+    kept, _ = _join_gate_posts([*posts, near_pole], [gate, pole_det], [res, pole_res], set(), 0.15)
     assert len(kept) == 2 and any(c is near_pole for c in kept)
     # without a gate detection nothing is joined
-    assert len(_join_gate_posts([*posts, pole], [gate], [pole_res], 0.15)[0]) == 3
+    assert len(_join_gate_posts([*posts, pole], [gate], [pole_res], set(), 0.15)[0]) == 3
+
+
+def _disc(label: int, x: float, y: float) -> Component:
+    pts = np.array([[x, y], [x + 0.02, y], [x, y + 0.02]])
+    return Component(label, pts * 100, pts, np.full(3, 1e-4))
+
+
+def _detection(kind: str, x: float, y: float, confidence: float) -> tuple[DetectedObject, PhraseResolution]:
+    obj = DetectedObject(kind, 50.0, 50.0, x_m=x, y_m=y, confidence=confidence, class_name=kind)
+    return obj, PhraseResolution(kind, kind, 1.0, "", default_parameter_table()[kind])
+
+
+def test_a_gate_read_twice_between_its_posts_is_one_gate_whose_posts_are_joined():
+    posts = [_disc(1, 1.0, 1.0), _disc(2, 1.9, 1.0)]
+    (strong, r1), (weak, r2), (other, r3) = (
+        _detection("gate", 1.35, 1.0, 0.5),
+        _detection("gate", 1.6, 1.0, 0.3),  # 0.25 m away: between the same posts
+        _detection("gate", 2.5, 1.0, 0.3),  # 1.15 m away: another gate
+    )
+    twice = _gates_read_twice([strong, weak, other], [r1, r2, r3])
+    assert twice == {1}
+    joined, owned = _join_gate_posts(posts, [strong, weak], [r1, r2], twice, 0.15)
+    assert len(joined) == 1 and owned == {0: 0}
+    # counted, the second reading takes the nearer post and nothing is joined
+    assert len(_join_gate_posts(posts, [strong, weak], [r1, r2], set(), 0.15)[0]) == 2
+
+
+def test_detections_that_only_reach_a_blob_through_their_class_radius_do_not_cut_it_into_slivers():
+    blob = Component(
+        1, np.zeros((4, 2)), np.array([[1.0, 1.0], [1.2, 1.0], [1.0, 1.2], [1.2, 1.2]]), np.full(4, 0.01)
+    )
+    on, near, far = (
+        _detection("chair", 1.1, 1.1, 0.4)[0],
+        _detection("gate", 1.0, 0.7, 0.6)[0],  # 0.30 m off the blob
+        _detection("gate", 0.6, 1.1, 0.6)[0],  # 0.40 m off
+    )
+    dropped: list[int] = []
+    assert _claimants([0, 1, 2], blob, [on, near, far], 0.15, dropped) == [0] and sorted(dropped) == [1, 2]
+    dropped = []
+    assert _claimants([1, 2], blob, [on, near, far], 0.15, dropped) == [1] and dropped == [2]
+    assert _claimants([2], blob, [on, near, far], 0.15, []) == [2]

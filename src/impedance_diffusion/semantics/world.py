@@ -67,7 +67,7 @@ from impedance_diffusion.semantics.footprints import (
     split_component,
 )
 from impedance_diffusion.world.camera import OrthoTopCamera
-from impedance_diffusion.world.class_sizes import largest_footprint_m
+from impedance_diffusion.world.class_sizes import GATE_OPENING_M, largest_footprint_m
 from impedance_diffusion.world.geometry import union_signed_distance_m
 from impedance_diffusion.world.rectify import rectify_to_topview
 from impedance_diffusion.world.scenario import (
@@ -485,13 +485,16 @@ def perceive_world(
     segmentation, footprint_camera, footprint_map = _segment(
         image, camera, arena, config, background, segmenter
     )
+    skipped = _gates_read_twice(scene.objects, resolutions) | {
+        i for i, r in enumerate(resolutions) if r.ignored
+    }
     components, gates = _join_gate_posts(
-        segmentation.components, scene.objects, resolutions, config.match_distance_m
+        segmentation.components, scene.objects, resolutions, skipped, config.match_distance_m
     )
     owners: dict[int, list[int]] = {}
     dropped = []
     for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
-        if res.ignored or not components:
+        if i in skipped or not components:
             dropped.append(i)
             continue
         if i in gates:
@@ -524,7 +527,7 @@ def perceive_world(
                 kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
         if not fits_class_size(kind, comp, footprint_camera, config.class_size_margin_m):
             kind = kind_class = UNKNOWN_CLASS
-            params, obj = retriever.table.conservative, None
+            params, obj, confidence = retriever.table.conservative, None, 0.0
         counters[kind_class] = counters.get(kind_class, 0) + 1
         name = f"{kind_class}_{counters[kind_class]}"
         obstacle = _make_obstacle(name, kind, comp)
@@ -545,7 +548,10 @@ def perceive_world(
         )
 
     for k, comp in enumerate(components):
-        members = _dedupe(owners.get(k, []), scene.objects, resolutions, config.duplicate_distance_m, dropped)
+        members = owners.get(k, [])
+        if k not in gates.values():
+            members = _claimants(members, comp, scene.objects, config.match_distance_m, dropped)
+        members = _dedupe(members, scene.objects, resolutions, config.duplicate_distance_m, dropped)
         if not members:
             vote = _segmenter_class(footprint_map, comp, config.segmenter_class_share)
             if vote is None:
@@ -579,14 +585,36 @@ def perceive_world(
     )
 
 
+def _gates_read_twice(objects: Sequence[DetectedObject], resolutions: Sequence[PhraseResolution]) -> set[int]:
+    """Indices of the gate detections within half the narrowest gate opening of a more confident one.
+
+    Both lie between the same two posts, so they are one gate read twice (a peak on each side of its bar).
+    Kept apart, each would claim one post and grow it to a whole gate of its own.
+    """
+    gates = sorted(
+        (i for i, r in enumerate(resolutions) if not r.ignored and r.class_name == "gate"),
+        key=lambda i: -objects[i].confidence,
+    )
+    kept: list[int] = []
+    twice: set[int] = set()
+    for i in gates:
+        near = (math.hypot(objects[i].x_m - objects[j].x_m, objects[i].y_m - objects[j].y_m) for j in kept)
+        if any(d < GATE_OPENING_M[0] / 2 for d in near):
+            twice.add(i)
+        else:
+            kept.append(i)
+    return twice
+
+
 def _join_gate_posts(
     components: Sequence[Component],
     objects: Sequence[DetectedObject],
     resolutions: Sequence[PhraseResolution],
+    skipped: set[int],
     margin_m: float,
 ) -> tuple[list[Component], dict[int, int]]:
     """``components`` with the parts of each detected gate joined into one component, and which component
-    each such gate detection (by index) owns.
+    each such gate detection (by index) owns; the detections in ``skipped`` do not count.
 
     A gate stands on two posts: its footprint is two blobs (the bar between them is above the floor), and the
     detection sits between them. Every component lying wholly within half the largest gate's span plus
@@ -595,9 +623,9 @@ def _join_gate_posts(
     out = list(components)
     owned: dict[int, Component] = {}
     radius_m = largest_footprint_m("gate")[0] / 2 + margin_m
-    points = [np.array([o.x_m, o.y_m]) for o, r in zip(objects, resolutions, strict=True) if not r.ignored]
+    points = [np.array([o.x_m, o.y_m]) for i, o in enumerate(objects) if i not in skipped]
     for i, (obj, res) in enumerate(zip(objects, resolutions, strict=True)):
-        if res.ignored or res.class_name != "gate":
+        if i in skipped or res.class_name != "gate":
             continue
         point = np.array([obj.x_m, obj.y_m])
 
@@ -691,6 +719,27 @@ def changed_obstacles(
         _make_obstacle(f"{UNKNOWN_CLASS}_{k}", UNKNOWN_CLASS, comp)
         for k, comp in enumerate(segmentation.components, start=1)
     )
+
+
+def _claimants(
+    members: list[int],
+    component: Component,
+    objects: Sequence[DetectedObject],
+    reach_m: float,
+    dropped: list[int],
+) -> list[int]:
+    """The detections among ``members`` that share ``component``: those within ``reach_m`` of it, or, when none
+    is, the nearest alone; the others are added to ``dropped``.
+
+    A detection reaches a component farther away only through its class's radius (a lean, a centre off a
+    partial footprint); several such detections around one blob would cut it into slivers, one obstacle each.
+    """
+    if len(members) < 2:
+        return members
+    dist = {i: _component_distance_m(component, np.array([objects[i].x_m, objects[i].y_m])) for i in members}
+    kept = [i for i in members if dist[i] <= reach_m] or [min(members, key=dist.__getitem__)]
+    dropped.extend(i for i in members if i not in kept)
+    return kept
 
 
 def _dedupe(
