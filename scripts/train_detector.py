@@ -18,8 +18,20 @@ photoreal --split train --n 6000 --shard-size 50 --seed 0``; held out: ``--split
         --photoreal-eval-images 100 --init-from RUN2/final --eval-every-steps 500 --checkpoint-every-steps 50 \
         --eval-images 300 --class-loss-weight human=2
 
-``RUN3/final`` was copied into the package with its score threshold (0.3) and the evaluation of
-``scripts/bench_detector_flat.py`` and ``scripts/bench_photoreal_perception.py`` (docs/benchmarks.md).
+and then four more times on all 6,000 frames of that split (TRAIN6K), each from the stage before:
+
+    python scripts/train_detector.py --out RUN4 --threads 1 --steps 2500 --learning-rate 0.001 --no-early-stop \
+        --no-progress --photoreal-dir TRAIN6K --photoreal-fraction 0.6 --photoreal-eval-dir HELDOUT \
+        --photoreal-eval-images 100 --init-from RUN3/final --eval-every-steps 500 --checkpoint-every-steps 50 \
+        --eval-images 300 --class-loss-weight human=2
+    # RUN5: --steps 3000 --learning-rate 0.0005 --photoreal-fraction 0.6 --init-from RUN4/final
+    # RUN6: --steps 3000 --learning-rate 0.0003 --photoreal-fraction 0.7 --init-from RUN5/final
+    # RUN7: --steps 3000 --learning-rate 0.0002 --photoreal-fraction 0.8 --init-from RUN6/final
+    #       (RUN5-7 also --eval-every-steps 1000 --checkpoint-every-steps 100)
+
+``RUN7/final`` was copied into the package with the score threshold 0.35 (validation's best is 0.40; the
+choice and the evaluation are in its ``config.json`` and docs/benchmarks.md, measured with
+``scripts/bench_detector_flat.py`` and ``scripts/bench_photoreal_perception.py``).
 
 Training on photoreal frames as well (``impdiff data generate --kind photoreal``) adds ``--photoreal-dir`` (a
 six-class detector: the five and ``unknown``), ``--photoreal-eval-dir`` for held-out frames and ``--init-from``
