@@ -17,9 +17,12 @@
    :func:`~impedance_diffusion.semantics.footprints.segment_obstacles` compares the camera's image with a
    floor colour model fitted to it;
 4. each detection is matched to the component under (or within ``match_distance_m`` of) its centre; a
-   component with several detections is split among them; the footprint is fitted by class (a disc for
-   cylinders and humans, a gate's posts for gates, an oriented box otherwise) and the centre is the fit's;
-5. a detected gate's posts (two blobs: its bar is above the floor) are joined into one component; a
+   component with several detections is split among those within ``match_distance_m`` of it (when none is,
+   the nearest takes it whole: detections that reach it only through their class's radius would cut it into
+   slivers); the footprint is fitted by class (a disc for cylinders and humans, a gate's posts for gates, an
+   oriented box otherwise) and the centre is the fit's;
+5. a detected gate's posts (two blobs: its bar is above the floor) are joined into one component (two gate
+   detections within half the narrowest opening of each other are one gate read twice); a
    component no detection explains takes the class the footprint segmenter gives it when that class is
    named and clear (``segmenter_class_share``), else it becomes an ``unknown`` obstacle with its box
    footprint and the conservative parameter set, and so does a detection whose fitted footprint does not
