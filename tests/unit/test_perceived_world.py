@@ -26,7 +26,7 @@ from impedance_diffusion.world.augment import AugmentConfig
 from impedance_diffusion.world.camera import OrthoTopCamera, PinholeCeilingCamera
 from impedance_diffusion.world.geometry import union_signed_distance_m
 from impedance_diffusion.world.render import render_topview
-from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario
+from impedance_diffusion.world.scenario import DEFAULT_SIZES_M, Arena, Motion, Obstacle, Scenario
 from impedance_diffusion.world.scenario_io import parse_scenario, scenario_to_dict
 
 PAPER = sorted((Path(__file__).resolve().parents[2] / "scenarios" / "paper").glob("e*.yaml"))
@@ -101,6 +101,28 @@ def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_fl
     chair = next(i.obstacle for i in world.items if i.obstacle.kind == "unknown")
     assert _iou(chair, seat) > (0.8 if footprints == "floor-colour" else 0.7)  # learned: grown by its margin
     assert world.parameters.for_obstacle("cylinder_1", "unknown") == TABLE.for_class("cylinder")
+
+
+@pytest.mark.parametrize("footprints", ["learned", "floor-colour"])
+def test_a_confident_pole_the_footprints_miss_keeps_its_class_size_with_learned_footprints(footprints):
+    """The segmenter misses thin bases: a cylinder detection with nothing under it is kept at its default size
+    (learned footprints, confidence >= ``unseen_pole_min_confidence``), a person detection is not."""
+    seat = Obstacle("seat", "chair", 2.5, 2.5, yaw_rad=0.3, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(seat), camera)
+    reader = FixedReader([("chair", 2.5, 2.5), ("cylinder", 1.0, 1.0), ("human", 2.0, 0.5)])
+    world = perceive_world(image, camera, reader, RESOLVER, ARENA, PerceptionConfig(footprints=footprints))
+    poles = [i for i in world.items if i.obstacle.kind == "cylinder"]
+    if footprints == "learned":
+        (pole,) = poles
+        assert (pole.obstacle.x_m, pole.obstacle.y_m) == pytest.approx((1.0, 1.0), abs=0.03)
+        assert pole.obstacle.radius_m == DEFAULT_SIZES_M["cylinder"]["radius_m"] and pole.detection_index == 1
+        assert world.dropped == (2,)
+    else:
+        assert not poles and world.dropped == (1, 2)
+    doubtful = PerceptionConfig(footprints=footprints, unseen_pole_min_confidence=0.9)  # the reader says 0.8
+    world = perceive_world(image, camera, reader, RESOLVER, ARENA, doubtful)
+    assert not [i for i in world.items if i.obstacle.kind == "cylinder"] and world.dropped == (1, 2)
 
 
 def test_a_footprint_no_detection_explains_takes_the_segmenters_class_when_it_is_clear():

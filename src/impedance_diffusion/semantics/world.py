@@ -30,7 +30,8 @@
    dark crate the detector calls a trolley is wider than any trolley), allowing for the fit's error and
    for how far the camera sees the class's top lean outward (none in the learned footprints' top view); a
    detection with no component under it is dropped (nothing is on the floor there) and listed in
-   :attr:`PerceivedWorld.dropped`;
+   :attr:`PerceivedWorld.dropped`, but for a confident pole with learned footprints, which keeps the class's
+   default size (``unseen_pole_min_confidence``: the segmenter misses thin bases);
 6. with learned footprints the segmenter's class of a detection's footprint also counts: it replaces the
    detector's class, before the size check, when it is another named class and clear
    (``segmenter_override_share``).
@@ -154,6 +155,12 @@ class PerceptionConfig:
         learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller
             keeps a clearance from) is grown by this much on every side after the class-size check, metres
             (the segmenter's boundary falls up to a top-view pixel inside the base: 0.027 m at 3.5 m / 128 px).
+        unseen_pole_min_confidence: with learned footprints, a cylinder detection with no footprint within its
+            reach is still an obstacle, of the class's default size at the detection's centre, when its
+            confidence is at least this (above 1: never; it is dropped like other unsupported detections). The
+            segmenter misses thin bases (a pole is 1-2 px of the 128 px view); a missed pole is flown into.
+            Other classes are not kept so: a gate's posts need its yaw, and the segmenter does not miss a
+            person's or a chair's base for its size.
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -167,6 +174,7 @@ class PerceptionConfig:
     segmenter_class_share: float = 0.6
     segmenter_override_share: float = 0.8
     learned_margin_m: float = 0.02
+    unseen_pole_min_confidence: float = 0.5
 
     def __post_init__(self) -> None:
         if self.footprints not in FOOTPRINT_SOURCES:
@@ -193,6 +201,7 @@ class PerceptionConfig:
             "segmenter_class_share",
             "segmenter_override_share",
             "learned_margin_m",
+            "unseen_pole_min_confidence",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
@@ -495,7 +504,8 @@ def perceive_world(
         segmentation.components, scene.objects, resolutions, skipped, config.match_distance_m
     )
     owners: dict[int, list[int]] = {}
-    dropped = []
+    dropped: list[int] = []
+    unsupported: list[int] = []
     for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
         if i in skipped or not components:
             dropped.append(i)
@@ -507,7 +517,7 @@ def perceive_world(
         dist = [_component_distance_m(c, point) for c in components]
         k = int(np.argmin(dist))
         if dist[k] > max(config.match_distance_m, _class_radius_m(res.class_name)):
-            dropped.append(i)
+            unsupported.append(i)
             continue
         owners.setdefault(k, []).append(i)
     items: list[PerceivedObstacle] = []
@@ -575,6 +585,18 @@ def perceive_world(
                 dropped.append(i)
                 continue
             add(resolutions[i].class_name, resolutions[i].params, part, scene.objects[i], i)
+    for i in unsupported:
+        obj, res = scene.objects[i], resolutions[i]
+        pole = res.class_name == "cylinder" and obj.confidence >= config.unseen_pole_min_confidence
+        if footprint_map is None or not pole:
+            dropped.append(i)
+        else:
+            counters[res.class_name] = counters.get(res.class_name, 0) + 1
+            name = f"{res.class_name}_{counters[res.class_name]}"
+            obstacle = Obstacle(name, res.class_name, obj.x_m, obj.y_m, **DEFAULT_SIZES_M[res.class_name])
+            items.append(
+                PerceivedObstacle(obstacle, res.class_name, obj.confidence, True, res.params, 0.0, i)
+            )
     assignments = [
         ObstacleAssignment(item.obstacle.name, item.class_name, item.params, item.detection_index, None)
         for item in items
