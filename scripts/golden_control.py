@@ -15,8 +15,9 @@ Every set flies the paper's scenes (``scenarios/paper/index.yaml``) on STORED pl
 - ``followers``: ``scripts/bench_many_followers.py`` (20 scenes x 8 and 16 followers, 1 run, A* plans).
 
 A run's record holds its outcome (success, failure, contacts, per-class min clearance, passing speeds, yields,
-re-plans) and a digest of its trajectory (step count, final positions, sums of all positions and setpoints,
-and a time-weighted sum) that ``compare`` checks to ``--tol`` (relative, default 1e-9).
+re-plans, the largest formation error en route, the open-space formation RMS and the same en route) and a digest
+of its trajectory (step count, final positions, sums of all positions and setpoints, and a time-weighted sum)
+that ``compare`` checks to ``--tol`` (relative, default 1e-9).
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ OUTCOME_KEYS = (
     "leader_speed_passing_m_s",
     "yields",
     "replans",
+    "formation_error_max_en_route_m",
+    "formation_error_open_rms_m",
+    "formation_error_open_rms_en_route_m",
 )
 
 logger = logging.getLogger("golden_control")

@@ -93,3 +93,12 @@ def test_metrics_are_strict_json_and_carry_collisions():
     back = json.loads(text)
     assert back["collisions"] == 1 and back["collision_events"][0]["other"] == "pole"
     assert back["failure_reason"] == "collision" and back["time_to_goal_s"] is None
+
+
+def test_open_space_rms_en_route_leaves_out_the_goal_zone():
+    log = make_log(follower_dy=0.1)
+    log.pos_m[log.t_s >= 3.5, 1, 1] += 0.4  # off the circle near the goal (a goal slot): 0.5 m
+    m = metrics(log, goal_zone_m=0.6)  # the leader is within 0.6 m of the goal from t = 3.5 s
+    assert m["formation_error_open_rms_en_route_m"] == pytest.approx(0.1)
+    assert m["formation_error_open_rms_m"] > 0.2
+    assert m["formation_error_max_en_route_m"] == pytest.approx(0.1)

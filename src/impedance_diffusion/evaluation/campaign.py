@@ -237,6 +237,7 @@ def _run_record(
         "formation_error_open_rms_m",
         "formation_error_max_outside_deflection_m",
         "formation_error_max_en_route_m",
+        "formation_error_open_rms_en_route_m",
         "failed_drones",
         "max_setpoint_step_m",
     )
@@ -320,6 +321,9 @@ def summarise(records: list[dict]) -> dict[str, object]:
             _present(records, "formation_error_max_outside_deflection_m")
         ),
         "formation_error_max_en_route_m": _stats(_present(records, "formation_error_max_en_route_m")),
+        "formation_error_open_rms_en_route_m": _stats(
+            _present(records, "formation_error_open_rms_en_route_m")
+        ),
         "failed_drone_reasons": drone_reasons,
         **{counter: int(sum(r.get(counter) or 0 for r in records)) for counter in COUNTERS},
         **{duration: float(sum(r.get(duration) or 0.0 for r in records)) for duration in DURATIONS},
@@ -516,6 +520,9 @@ def campaign_report(summary: dict) -> str:
         + " |",
         "| the same, en route (leader 1.5 m or more from the goal), largest mean (max) (m) | - | "
         + _stats_text(summary.get("formation_error_max_en_route_m"))
+        + " |",
+        "| formation error in open space en route, RMS mean (max) (m) | - | "
+        + _stats_text(summary.get("formation_error_open_rms_en_route_m"))
         + " |",
         f"| yields (drone-seconds) / re-plans | - | {summary.get('yields', 0)} "
         f"({summary.get('yield_time_s', 0.0):.1f}) / {summary.get('replans', 0)} |",

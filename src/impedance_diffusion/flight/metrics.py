@@ -27,6 +27,7 @@ Definitions (all distances horizontal, at flight altitude):
   ``formation_error_max_en_route_m``: the same before the goal, over the samples before the leader's arrival
   with the leader at least ``goal_zone_m`` from the goal (nearer, the swarm takes its goal slots, which may
   leave the paper's circle on purpose: turned clear of a walker's lane, or assigned free spots);
+  ``formation_error_open_rms_en_route_m``: the open-space RMS over those en-route samples only;
 * ``max_deflection_m[c]``: largest obstacle-impedance displacement caused by an obstacle of class ``c``;
 * ``max_setpoint_step_m``: (N,) largest distance between two consecutive setpoints sent to each drone;
 * ``drones``: one entry per drone (0 = leader) with ``arrived``, ``final_error_m`` (leader: to the goal,
@@ -342,8 +343,11 @@ def compute_flight_metrics(
         to_goal = np.hypot(*(log.pos_m[:, 0, :2] - np.asarray(goal_m, float)[:2]).T)  # (T,)
         en_route = outside & (transit & (to_goal >= goal_zone_m))[:, None]
         en_route_max = float(np.sqrt(err2[en_route].max())) if en_route.any() else None
+        open_en_route = open_space & en_route
+        open_en_route_rms = float(np.sqrt(err2[open_en_route].mean())) if open_en_route.any() else None
     else:
         min_inter, formation_rms, open_rms, outside_max, en_route_max = None, None, None, None, None
+        open_en_route_rms = None
     drones = drone_outcomes(
         log, field, collisions, goal_m, goal_tolerance_m, slot_tolerance_m, stall_speed_m_s, stall_time_s
     )
@@ -379,6 +383,7 @@ def compute_flight_metrics(
         "formation_error_open_rms_m": open_rms,
         "formation_error_max_outside_deflection_m": outside_max,
         "formation_error_max_en_route_m": en_route_max,
+        "formation_error_open_rms_en_route_m": open_en_route_rms,
         "max_deflection_m": _per_class(kinds, max_defl),
         "max_setpoint_step_m": max_setpoint_step_m(log.setpoints_m).tolist(),
         "human_mode_fraction": float(log.human_mode.mean()) if log.human_mode.size else 0.0,
