@@ -3,6 +3,7 @@
 Usage (P1 / P2 sets: store their plans first with ``plans --planners diffusion fpv``):
     python scripts/golden_control.py plans --planners astar diffusion fpv --out tests/golden/plans
     python scripts/golden_control.py record --sets paper_astar walkers followers --out DIR [--shape-setpoints]
+        [--flown-slot-push]
     python scripts/golden_control.py compare --golden DIR [--sets ...] [--only SCENE ...]
 
 Every set flies the paper's scenes (``scenarios/paper/index.yaml``) on STORED plans (``tests/golden/plans/
@@ -63,11 +64,17 @@ OUTCOME_KEYS = (
 logger = logging.getLogger("golden_control")
 
 
-def campaign_flight_config(shape_setpoints: bool = False):
+def campaign_flight_config(shape_setpoints: bool = False, flown_slot_push: bool = False):
     """The campaign's flight settings without plots (what every golden set flies with); ``shape_setpoints``:
-    with setpoint shaping (``ShapingConfig.enabled``) whatever its default."""
+    with setpoint shaping (``ShapingConfig.enabled``) whatever its default; ``flown_slot_push``: with the
+    drone--obstacle push evaluated where the followers fly their targets and its return led
+    (``ObstacleImpedanceConfig.at_flown_slot`` and ``lead_return``)."""
     campaign = CampaignConfig()
     flight = campaign.flight.with_shaped_setpoints() if shape_setpoints else campaign.flight
+    if flown_slot_push:
+        ctl = flight.controller
+        imp = replace(ctl.obstacle_impedance, at_flown_slot=True, lead_return=True)
+        flight = replace(flight, controller=replace(ctl, obstacle_impedance=imp))
     return replace(
         flight,
         start_jitter_m=campaign.start_jitter_m,
@@ -197,11 +204,15 @@ def runs_of(set_name: str, only: set[str] | None = None):
 
 
 def fly_set(
-    set_name: str, only: set[str] | None = None, select=None, shape_setpoints: bool = False
+    set_name: str,
+    only: set[str] | None = None,
+    select=None,
+    shape_setpoints: bool = False,
+    flown_slot_push: bool = False,
 ) -> list[dict]:
     """Records of the flights of a set (``only``: these scenes; ``select``: runs whose keys it accepts;
-    ``shape_setpoints``: with setpoint shaping)."""
-    table, cfg = default_parameter_table(), campaign_flight_config(shape_setpoints)
+    ``shape_setpoints``, ``flown_slot_push``: as :func:`campaign_flight_config`)."""
+    table, cfg = default_parameter_table(), campaign_flight_config(shape_setpoints, flown_slot_push)
     rows = []
     for keys, scenario, path, rng, replanner in runs_of(set_name, only):
         if select is not None and not select(keys):
@@ -291,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--only", nargs="*", default=None, help="only these scenes")
         p.add_argument("--tol", type=float, default=1e-9)
         p.add_argument("--shape-setpoints", action="store_true", help="fly with setpoint shaping on")
+        p.add_argument(
+            "--flown-slot-push",
+            action="store_true",
+            help="fly with the drone--obstacle push evaluated where the followers fly their targets",
+        )
         if name == "record":
             p.add_argument("--out", type=Path, required=True)
         else:
@@ -304,7 +320,9 @@ def main(argv: list[str] | None = None) -> int:
         args.sets = [s for s in SETS if (PLANS / f"{_planner_of(s)}.npz").exists()]
     failed = False
     for set_name in args.sets:
-        rows = fly_set(set_name, only, shape_setpoints=args.shape_setpoints)
+        rows = fly_set(
+            set_name, only, shape_setpoints=args.shape_setpoints, flown_slot_push=args.flown_slot_push
+        )
         if args.command == "record":
             args.out.mkdir(parents=True, exist_ok=True)
             data = {"set": set_name, "summary": summary(rows), "runs": rows}

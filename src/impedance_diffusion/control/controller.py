@@ -94,8 +94,8 @@ class ControllerConfig:
         apf: leader tracking.
         formation: formation impedance.
         obstacle_impedance: drone--obstacle impedance; the default uses a deflection horizon of
-            :data:`DEFAULT_DEFLECTION_HORIZON_S` (``ObstacleImpedanceConfig()`` is the paper's literal
-            ``dt``).
+            :data:`DEFAULT_DEFLECTION_HORIZON_S` and caps each push at its penetration
+            (``ObstacleImpedanceConfig()`` is the paper's literal ``dt``).
         human_hysteresis: NearHuman thresholds.
         escape: grid paths for followers whose way to the slot is blocked
             (:mod:`~impedance_diffusion.control.followers.escape`; needs the arena).
@@ -217,6 +217,7 @@ class SwarmController:
         self.obstacle_impedance = ObstacleImpedance(
             f, table.deflection_m, *table.drone_obstacle.T, cfg.obstacle_impedance
         )
+        self.deflection = follow.ObstacleDeflection(self.obstacle_impedance, dt, drone.tracking_lag_s)
         self.hysteresis = HysteresisSwitch(f, cfg.human_hysteresis)
         self.formation = FormationImpedance(f, cfg.formation)
         self.separation = SeparationFilter(
@@ -249,12 +250,19 @@ class SwarmController:
                 (follow.FormationDynamics(self.formation, self.separation, self.min_radius_m, dt), True),
                 (
                     people.LaneSlotTurn(
-                        self.people, self.lane_slots, self.route, table, arena, pcfg, dt, cfg.clearances.lane_m
+                        self.people,
+                        self.lane_slots,
+                        self.route,
+                        table,
+                        arena,
+                        pcfg,
+                        dt,
+                        cfg.clearances.lane_m,
                     ),
                     walkers and pcfg.lane_slots.enabled and f > 0,
                 ),
                 (follow.FormationTargets(self.angles_rad, cfg.formation), True),
-                (follow.ObstacleDeflection(self.obstacle_impedance, dt), True),
+                (self.deflection, True),
                 (
                     follow.GoalSlots(
                         self.slot_assignment,
@@ -314,6 +322,7 @@ class SwarmController:
         self.formation.reset()
         self.hysteresis.reset()
         self.obstacle_impedance.reset()
+        self.deflection.reset()
         if self.escape is not None:
             self.escape.reset()
         if self.slot_assignment is not None:
@@ -359,7 +368,11 @@ class SwarmController:
         view = self.view.build(state, centres, apf_point, self.route.goal_m, obstacle_vel_m_s)
         leader = run_chain(self.leader_stages, view, lead.LeaderStep())
         leader_sp = np.array([leader.setpoint_xy_m[0], leader.setpoint_xy_m[1], self.altitude_m])
-        start = follow.FollowerStep(leader_setpoint_m=leader_sp, yielding=self._yielding[1:].copy())
+        start = follow.FollowerStep(
+            leader_setpoint_m=leader_sp,
+            yielding=self._yielding[1:].copy(),
+            lag_lead_m=self.leader.velocity_m_s[:2] * self.config.drone.tracking_lag_s,
+        )
         followers = run_chain(self.follower_stages, view, start)
         yielding = np.concatenate([[leader.yielding], followers.yielding])
         events = self._events(yielding)

@@ -28,7 +28,13 @@ paper is silent on the sign. Regions of several obstacles may overlap; their dis
 u``, and the authors' code). Targets follow the leader's setpoint, which carries no pose noise, so the finite
 differences are clean and the correction is a pure feed-forward with no loop through the drone (evaluated at
 the measured follower, ``delta''`` closes a loop through the drone and oscillates at the control rate; measured
-and not kept, see ``docs/benchmarks.md``).
+and not kept, see ``docs/benchmarks.md``). With ``at_flown_slot`` they are evaluated, for the obstacles standing
+still, at the target less the leader's velocity command times the drones' tracking lag: the point where the
+follower's drone flies the target, as the targets ride on the leader's lag-led setpoint. That point carries no
+pose noise either, and the push starts and ends where the drone enters and leaves the deflection radius, not a
+tracking lag ahead of it; with ``lead_return`` a push that shrinks is sent one tracking lag ahead of its decay,
+so the drone is back on its slot as it leaves the radius. Both are off by default (see
+:class:`~impedance_diffusion.control.followers.stages.ObstacleDeflection` and ``docs/benchmarks.md``).
 
 :func:`keep_clear` is the safety complement (a static projection, no derivatives, so no such loop): whatever
 the impedance does, a follower's final target must lie on the follower's side of the tangent line to each
@@ -74,16 +80,27 @@ class ObstacleImpedanceConfig:
             m (0 = off); default 0.30.
         cap_at_penetration: limit each pair's displacement to its penetration ``delta`` (see the module
             docstring); default False (the paper).
+        at_flown_slot: evaluate ``d`` and ``n_hat`` of the obstacles standing still where the follower's drone
+            flies its target, the target less the leader's velocity command times the drones' tracking lag,
+            instead of at the target itself (walkers' stay at the target;
+            :class:`~impedance_diffusion.control.followers.stages.ObstacleDeflection`); default False (the
+            paper's ``x_j``).
+        lead_return: a push that shrinks is sent one tracking lag ahead of its decay (the same class); default
+            False.
     """
 
     horizon_s: float | None = None
     escape_slide_m: float = 0.30
     cap_at_penetration: bool = False
+    at_flown_slot: bool = False
+    lead_return: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon_s is not None:
             check_fields(self, check_positive, ("horizon_s",))
         check_bool("ObstacleImpedanceConfig", "cap_at_penetration", self.cap_at_penetration)
+        check_bool("ObstacleImpedanceConfig", "at_flown_slot", self.at_flown_slot)
+        check_bool("ObstacleImpedanceConfig", "lead_return", self.lead_return)
         check_fields(self, check_non_negative, ("escape_slide_m",))
 
 
@@ -192,9 +209,7 @@ class ObstacleImpedance:
         inside = dist_m < self.d_def
         delta = np.where(inside, self.d_def - dist_m, 0.0)
         delta_dot, delta_ddot = self.history.update(delta, inside, dt_s)
-        force = impedance_force_n(
-            delta, delta_dot, delta_ddot, self.m, self.k, self.d, UNILATERAL
-        )
+        force = impedance_force_n(delta, delta_dot, delta_ddot, self.m, self.k, self.d, UNILATERAL)
         force = np.where(inside, force, 0.0)
         horizon = self.config.horizon_s if self.config.horizon_s is not None else dt_s
         magnitude = deflection_m(force, self.m, horizon)

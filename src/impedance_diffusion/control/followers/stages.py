@@ -42,6 +42,9 @@ class FollowerStep:
 
     Attributes:
         leader_setpoint_m: (3,) the leader's setpoint of this step.
+        lag_lead_m: (2,) how far the leader's setpoint, and so every target on the formation circle around it,
+            leads the drone that flies it: the leader's velocity command times the drones' tracking lag, m
+            (None: no lead is known; read as none).
         yielding: (F,) bool, a follower's target is a yield to a person (kept from the last step until the
             yield stage decides again).
         links: (F, 3) each follower's formation link ``[m, k, d]``.
@@ -61,6 +64,7 @@ class FollowerStep:
 
     leader_setpoint_m: np.ndarray
     yielding: np.ndarray
+    lag_lead_m: np.ndarray | None = None
     links: np.ndarray | None = None
     human_mode: np.ndarray | None = None
     formation_m: np.ndarray | None = None
@@ -148,18 +152,59 @@ class FormationTargets:
 
 
 class ObstacleDeflection:
-    """The drone--obstacle impedance evaluated at the targets pushes each target off the obstacles."""
+    """The drone--obstacle impedance pushes each target off the obstacles.
 
-    def __init__(self, impedance: ObstacleImpedance, dt_s: float) -> None:
-        self.impedance, self.dt_s = impedance, dt_s
+    Two settings of ``ObstacleImpedanceConfig`` bring the push in line with the drone that flies the target
+    about one tracking lag late (``tracking_lag_s``, 0.45 s):
+
+    * ``at_flown_slot``: the push of an obstacle standing still is evaluated where the follower's drone flies
+      its target, the target less ``FollowerStep.lag_lead_m``, not at the target (the paper's ``x_j``). The
+      targets ride on the leader's setpoint, which leads the drones by their tracking lag (about 0.45 m at
+      1 m/s); evaluated at the target, the push starts and ends that far ahead of the drone, and a follower
+      whose slot enters a deflection radius before the drone does is pushed off its slot while still outside
+      the radius. A walker's push is still evaluated at the target: by the time the drone is there, the walker
+      has moved on too, and the push one tracking lag ahead keeps the followers farther from walkers (at the
+      flown slot, the smallest person gap of the P1 campaign's walker runs fell from 0.181 to 0.161 m);
+    * ``lead_return``: a push that shrinks (the slot leaving the region) is sent as it will be one tracking
+      lag later, its magnitude less ``tracking_lag_s`` times its rate of decrease (at least 0), so the drone is
+      back on its slot as the push ends instead of trailing it out past the edge of the radius. A growing push
+      is sent as it is (led, it would push the drone before it reaches the radius).
+
+    Args:
+        impedance: the drone--obstacle impedance of the F followers.
+        dt_s: control period, s.
+        tracking_lag_s: the drones' tracking lag, s (``DroneModel.tracking_lag_s``; ``lead_return``'s lead).
+    """
+
+    def __init__(self, impedance: ObstacleImpedance, dt_s: float, tracking_lag_s: float = 0.0) -> None:
+        self.impedance, self.dt_s, self.tracking_lag_s = impedance, dt_s, float(tracking_lag_s)
+        self._last_size_m = np.zeros(impedance.history.samples.shape[0])  # (F,) |u| of the last step
+
+    def reset(self) -> None:
+        self._last_size_m[:] = 0.0
 
     def apply(self, view: StepView, command: FollowerStep) -> FollowerStep:
-        t_dist, t_normal = view.query(command.targets_m[:, :2])
+        config = self.impedance.config
+        targets = command.targets_m[:, :2]
+        t_dist, t_normal = view.query(targets)  # (F, O), (F, O, 2)
+        if config.at_flown_slot and command.lag_lead_m is not None:
+            flown_dist, flown_normal = view.query(targets - command.lag_lead_m[None, :2])
+            still = ~view.walking[None, :]  # walkers: at the targets, one tracking lag ahead, as they move on
+            t_dist = np.where(still, flown_dist, t_dist)
+            t_normal = np.where(still[..., None], flown_normal, t_normal)
         deflection = self.impedance.step(t_dist, t_normal, self.dt_s)
+        push = deflection.displacement_m
+        if config.lead_return and self.tracking_lag_s > 0.0:
+            size = np.linalg.norm(push, axis=1)
+            rate = (size - self._last_size_m) / self.dt_s  # (F,) m/s, < 0 while the push shrinks
+            self._last_size_m = size
+            shrinking = (rate < 0.0) & (size > 1e-9)
+            led = np.clip(1.0 + self.tracking_lag_s * rate / np.maximum(size, 1e-9), 0.0, 1.0)
+            push = push * np.where(shrinking, led, 1.0)[:, None]
         return replace(
             command,
-            xy_m=command.targets_m[:, :2] + deflection.displacement_m,
-            slot_offset_m=deflection.displacement_m + command.slot_offset_m,
+            xy_m=command.targets_m[:, :2] + push,
+            slot_offset_m=push + command.slot_offset_m,
             pair_deflection_m=deflection.pair_displacement_m,
         )
 
@@ -328,5 +373,9 @@ class Escape:
         )
         if detour is None:
             return command
-        off = self.escape.escaping if command.off_formation is None else command.off_formation | self.escape.escaping
+        off = (
+            self.escape.escaping
+            if command.off_formation is None
+            else command.off_formation | self.escape.escaping
+        )
         return replace(command, xy_m=self.project(detour, view, command), off_formation=off.copy())
