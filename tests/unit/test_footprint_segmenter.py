@@ -224,31 +224,27 @@ def test_an_unexplained_footprint_takes_the_segmenters_class_only_when_it_is_nam
     assert _segmenter_class(None, _blob(), 0.6) is None
 
 
-def test_a_gates_two_posts_become_one_component_and_other_blobs_stay_apart():
-    def disc(label: int, x: float, y: float) -> Component:
-        pts = np.array([[x, y], [x + 0.02, y], [x, y + 0.02]])
-        return Component(label, pts * 100, pts, np.full(3, 1e-4))
+def _disc(label: int, x: float, y: float) -> Component:
+    pts = np.array([[x, y], [x + 0.02, y], [x, y + 0.02]])
+    return Component(label, pts * 100, pts, np.full(3, 1e-4))
 
-    posts = [disc(1, 1.0, 1.0), disc(2, 1.9, 1.0)]
-    pole = disc(3, 3.0, 1.0)
+
+def test_a_gates_two_posts_become_one_component_and_other_blobs_stay_apart():
+    posts = [_disc(1, 1.0, 1.0), _disc(2, 1.9, 1.0)]
+    pole = _disc(3, 3.0, 1.0)
     gate = DetectedObject("gate", 50.0, 50.0, x_m=1.45, y_m=1.0, confidence=0.9, class_name="gate")
     res = PhraseResolution("gate", "gate", 1.0, "", default_parameter_table()["gate"])
     joined, owned = _join_gate_posts([*posts, pole], [gate], [res], set(), 0.15)
     assert len(joined) == 2 and owned == {0: 0}
     assert joined[0].points_m.shape == (6, 2) and joined[1] is pole
     # a pole within the gate's span but nearer its own detection stays apart
-    near_pole = disc(4, 1.45, 1.3)
+    near_pole = _disc(4, 1.45, 1.3)
     pole_det = DetectedObject("pole", 50.0, 50.0, x_m=1.45, y_m=1.3, confidence=0.9, class_name="cylinder")
     pole_res = PhraseResolution("pole", "cylinder", 1.0, "", default_parameter_table()["cylinder"])
     kept, _ = _join_gate_posts([*posts, near_pole], [gate, pole_det], [res, pole_res], set(), 0.15)
     assert len(kept) == 2 and any(c is near_pole for c in kept)
     # without a gate detection nothing is joined
     assert len(_join_gate_posts([*posts, pole], [gate], [pole_res], set(), 0.15)[0]) == 3
-
-
-def _disc(label: int, x: float, y: float) -> Component:
-    pts = np.array([[x, y], [x + 0.02, y], [x, y + 0.02]])
-    return Component(label, pts * 100, pts, np.full(3, 1e-4))
 
 
 def _detection(kind: str, x: float, y: float, confidence: float) -> tuple[DetectedObject, PhraseResolution]:
