@@ -523,6 +523,10 @@ def perceive_world(
     items: list[PerceivedObstacle] = []
     counters: dict[str, int] = {}
 
+    def next_name(kind_class: str) -> str:
+        counters[kind_class] = counters.get(kind_class, 0) + 1
+        return f"{kind_class}_{counters[kind_class]}"
+
     def add(
         kind_class: str,
         params: ImpedanceParameters,
@@ -541,9 +545,7 @@ def perceive_world(
         if not fits_class_size(kind, comp, footprint_camera, config.class_size_margin_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj, confidence = retriever.table.conservative, None, 0.0
-        counters[kind_class] = counters.get(kind_class, 0) + 1
-        name = f"{kind_class}_{counters[kind_class]}"
-        obstacle = _make_obstacle(name, kind, comp)
+        obstacle = _make_obstacle(next_name(kind_class), kind, comp)
         if obj is not None and kind in OBSTACLE_KINDS and kind != UNKNOWN_CLASS:
             obstacle = _at_least_class_size(obstacle, obj, config.min_size_fraction)
         if footprint_map is not None and kind != "human":  # a person's margin is the people layer's clearance
@@ -591,9 +593,8 @@ def perceive_world(
         if footprint_map is None or not pole:
             dropped.append(i)
         else:
-            counters[res.class_name] = counters.get(res.class_name, 0) + 1
-            name = f"{res.class_name}_{counters[res.class_name]}"
-            obstacle = Obstacle(name, res.class_name, obj.x_m, obj.y_m, **DEFAULT_SIZES_M[res.class_name])
+            name, sizes = next_name(res.class_name), DEFAULT_SIZES_M[res.class_name]
+            obstacle = Obstacle(name, res.class_name, obj.x_m, obj.y_m, **sizes)
             items.append(
                 PerceivedObstacle(obstacle, res.class_name, obj.confidence, True, res.params, 0.0, i)
             )
