@@ -357,3 +357,25 @@ def test_the_size_a_class_may_show_grows_with_its_lean_away_from_the_camera():
     assert not fits_class_size("trolley", component(1.75, math.pi / 2), camera, 0.05)  # no lean at the nadir
     assert not fits_class_size("trolley", component(3.0, 0.0), camera, 0.05)  # its width across the lean
     assert fits_class_size("unknown", component(1.75, 0.0), camera, 0.05)
+
+
+def test_a_learned_footprint_may_show_the_lean_of_a_lower_height_and_a_poles_none():
+    """A learned base is checked with the lean of ``lean_height_m``: 0.5 m high, 1.25 m from the nadir of a 4.4 m
+    camera, is 0.16 m. A 0.70 m person-like disc passes there (largest 0.56 m + 0.05 m), not under the camera;
+    a pole of that size is clutter wherever it stands; a chair 0.72 m along the lean passes, 0.85 m does not."""
+    camera = PinholeCeilingCamera(width_px=960, height_px=540)  # nadir (1.75, 1.75)
+    ortho = OrthoTopCamera(3.5, 3.5, 700, 700)
+
+    def component(obstacle: Obstacle):
+        (comp,) = segment_obstacles(render_topview(_scene(obstacle), ortho), ortho, ARENA).components
+        return comp
+
+    away = component(Obstacle("d", "cylinder", 3.0, 1.75, radius_m=0.35))
+    under = component(Obstacle("d", "cylinder", 1.75, 1.75, radius_m=0.35))
+    assert fits_class_size("human", away, camera, 0.05, lean_height_m=0.5)
+    assert not fits_class_size("human", away, camera, 0.05)  # the whole-component check allows a person none
+    assert not fits_class_size("human", under, camera, 0.05, lean_height_m=0.5)
+    assert not fits_class_size("cylinder", away, camera, 0.05, lean_height_m=0.5)
+    for length_m, fits in ((0.72, True), (0.85, False)):
+        seat = component(Obstacle("s", "unknown", 3.0, 1.75, length_m=length_m, width_m=0.5))
+        assert fits_class_size("chair", seat, camera, 0.05, lean_height_m=0.5) is fits

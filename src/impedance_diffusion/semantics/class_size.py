@@ -11,6 +11,13 @@ the floor at a distance ``r`` from the camera's nadir is seen ``r h / (H - h)`` 
 typical height, split between the footprint's long and short side by the angle between its long axis and the
 direction to the nadir (:data:`LEANING_KINDS`); other classes are allowed their largest base and the margin.
 An orthographic view or a plane homography has no nadir and shows no lean.
+
+A learned footprint (:mod:`impedance_diffusion.perception.footprint_model`) is meant to be the base alone,
+but the segmenter still marks the lowest part of what stands on it: on held-out photoreal frames a chair's
+fitted footprint is a median 0.11 m (a person's 0.02 m, with a tail to 0.17 m) longer than its base. Its check
+therefore allows the lean of a lower height, the same for every class (``lean_height_m``); poles get none, as
+the segmenter marks a pole's base within a few centimetres whatever its height, and a "pole" larger than a
+pole is clutter.
 """
 
 from __future__ import annotations
@@ -60,16 +67,9 @@ def lean_m(camera, point_m: tuple[float, float], height_m: float) -> tuple[float
     return math.hypot(dx, dy) * height_m / (camera_height_m - height_m), math.atan2(dy, dx)
 
 
-def _fitted_extents_m(kind: str, component: Component) -> tuple[float, float]:
-    """The longer and shorter extent (m) of the footprint fitted to ``component`` as class ``kind``."""
-    if kind in DISC_KINDS:
-        diameter_m = 2 * fit_disc(component).radius_m
-        return diameter_m, diameter_m
-    box = fit_box(component)  # a gate: post edge to post edge, and a post's diameter
-    return box.length_m, box.width_m
-
-
-def fits_class_size(kind: str, component: Component, camera, margin_m: float) -> bool:
+def fits_class_size(
+    kind: str, component: Component, camera, margin_m: float, lean_height_m: float | None = None
+) -> bool:
     """Whether ``component``, seen by ``camera``, is small enough to be an obstacle of class ``kind``.
 
     Args:
@@ -77,20 +77,27 @@ def fits_class_size(kind: str, component: Component, camera, margin_m: float) ->
         component: the footprint's image component (metres on the floor).
         camera: the camera that took the image (its position gives the lean; see the module docstring).
         margin_m: the fit's error allowed on each side, metres.
+        lean_height_m: None: the footprint is the whole image component, and the classes of
+            :data:`LEANING_KINDS` are allowed the lean of their typical height, the others none; a height
+            (m): the footprint is a learned base, and every class but ``cylinder`` is allowed the lean of this
+            height (at most its typical one).
     """
     largest = largest_footprint_m(kind)
     if largest is None:
         return True
-    if kind not in LEANING_KINDS:
-        long_m, short_m = _fitted_extents_m(kind, component)
-        return long_m <= largest[0] + margin_m and short_m <= largest[1] + margin_m
+    if lean_height_m is None:
+        height_m = DEFAULT_SIZES_M[kind]["height_m"] if kind in LEANING_KINDS else 0.0
+    else:
+        height_m = 0.0 if kind == "cylinder" else min(lean_height_m, DEFAULT_SIZES_M[kind]["height_m"])
     centre = tuple(component.centroid_m)
-    lean, towards_rad = lean_m(
-        camera, (float(centre[0]), float(centre[1])), DEFAULT_SIZES_M[kind]["height_m"]
+    lean, towards_rad = (
+        lean_m(camera, (float(centre[0]), float(centre[1])), height_m) if height_m > 0 else (0.0, 0.0)
     )
     if not math.isfinite(lean):
         return True
-    box = fit_box(component)
+    if kind in DISC_KINDS:
+        return 2 * fit_disc(component).radius_m <= largest[0] + margin_m + lean
+    box = fit_box(component)  # a gate: post edge to post edge, and a post's diameter
     angle = towards_rad - box.yaw_rad
     long_ok = box.length_m <= largest[0] + margin_m + lean * abs(math.cos(angle))
     short_ok = box.width_m <= largest[1] + margin_m + lean * abs(math.sin(angle))

@@ -161,6 +161,11 @@ class PerceptionConfig:
             segmenter misses thin bases (a pole is 1-2 px of the 128 px view); a missed pole is flown into.
             Other classes are not kept so: a gate's posts need its yaw, and the segmenter does not miss a
             person's or a chair's base for its size.
+        learned_lean_height_m: the class-size check of a learned footprint allows the lean of this height
+            (at most the class's typical one; none for poles), seen from the camera that took the image: the
+            segmenter still marks the lowest part of what stands on a base (a chair's seat, a person's legs),
+            metres (:func:`~impedance_diffusion.semantics.class_size.fits_class_size`; ``docs/benchmarks.md``
+            has the heights measured).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -175,6 +180,7 @@ class PerceptionConfig:
     segmenter_override_share: float = 0.8
     learned_margin_m: float = 0.02
     unseen_pole_min_confidence: float = 0.5
+    learned_lean_height_m: float = 0.5
 
     def __post_init__(self) -> None:
         if self.footprints not in FOOTPRINT_SOURCES:
@@ -202,6 +208,7 @@ class PerceptionConfig:
             "segmenter_override_share",
             "learned_margin_m",
             "unseen_pole_min_confidence",
+            "learned_lean_height_m",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
@@ -494,9 +501,7 @@ def perceive_world(
             [o.class_text for o in scene.objects], [o.class_name for o in scene.objects]
         )
     )
-    segmentation, footprint_camera, footprint_map = _segment(
-        image, camera, arena, config, background, segmenter
-    )
+    segmentation, footprint_map = _segment(image, camera, arena, config, background, segmenter)
     skipped = _gates_read_twice(scene.objects, resolutions) | {
         i for i, r in enumerate(resolutions) if r.ignored
     }
@@ -542,7 +547,8 @@ def perceive_world(
                 resolution = retriever.resolve_labelled([vote[0]], [vote[0]])[0]
                 kind_class, params = resolution.class_name, resolution.params
                 kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
-        if not fits_class_size(kind, comp, footprint_camera, config.class_size_margin_m):
+        lean_height_m = None if footprint_map is None else config.learned_lean_height_m
+        if not fits_class_size(kind, comp, camera, config.class_size_margin_m, lean_height_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj, confidence = retriever.table.conservative, None, 0.0
         obstacle = _make_obstacle(next_name(kind_class), kind, comp)
@@ -686,17 +692,17 @@ def _segment(
     config: PerceptionConfig,
     background: np.ndarray | None,
     segmenter: FootprintSegmenter | None,
-) -> tuple[Segmentation, Any, FootprintMap | None]:
-    """The footprint components of ``image``, the camera their pixels belong to and the learned footprint map
-    (None without one); see the module docstring."""
+) -> tuple[Segmentation, FootprintMap | None]:
+    """The footprint components of ``image`` and the learned footprint map (None without one); see the module
+    docstring."""
     if background is not None or config.footprints == "floor-colour":
-        return segment_obstacles(image, camera, arena, config.segmentation, background), camera, None
+        return segment_obstacles(image, camera, arena, config.segmentation, background), None
     segmenter = segmenter or shipped_segmenter()
     size = segmenter.image_size_px
     view = rectify_to_topview(image, camera, (arena.width_m, arena.height_m), size, max_missing_fraction=1.0)
     footprint_map = segmenter.segment([view.image])[0]
     segmentation = segment_footprint_map(footprint_map.occupied, view.camera, arena, config.segmentation)
-    return segmentation, view.camera, footprint_map
+    return segmentation, footprint_map
 
 
 def _segmenter_class(
