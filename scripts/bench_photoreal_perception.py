@@ -9,7 +9,8 @@ are free floor).
 
     impdiff data generate --kind photoreal --split test --n 100 --shard-size 20 --seed 1 --out HELDOUT
     PYTHONPATH=src python scripts/bench_photoreal_perception.py --split HELDOUT/test --frames 100 \
-        --out runs/eval/photoreal_perception.json [--detector CHECKPOINT_DIR] [--footprints floor-colour|DIR]
+        --out runs/eval/photoreal_perception.json [--detector CHECKPOINT_DIR] [--footprints floor-colour|DIR] \
+        [--classifier CHECKPOINT_DIR]
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from impedance_diffusion.evaluation.perception_eval import (
     score_image,
     summarise_counts,
 )
+from impedance_diffusion.perception.crop_classifier import CropClassifier
 from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.perception.footprint_model import FootprintSegmenter
 from impedance_diffusion.retrieval.retriever import Retriever
@@ -50,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         "--footprints",
         default="learned",
         help="'learned' (the shipped footprint segmenter), 'floor-colour', or a footprint checkpoint folder",
+    )
+    parser.add_argument(
+        "--classifier", default=None, help="crop classifier checkpoint folder (default: the shipped)"
     )
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument(
@@ -81,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         if k.startswith("segmentation.")
     }
     flat = {k: v for k, v in overrides.items() if not k.startswith("segmentation.")}
+    classifier = CropClassifier.from_pretrained(args.classifier) if args.classifier else None
     retriever = Retriever()
     config = PerceptionConfig(footprints=source, segmentation=SegmentationConfig(**nested), **flat)
     counts, times, frames = [], [], []
@@ -95,7 +101,14 @@ def main(argv: list[str] | None = None) -> int:
         truth = obstacle_objects(scenario.obstacles, grid)
         start = time.perf_counter()
         world = perceive_world(
-            record.image, record.camera, reader, retriever, arena, config, segmenter=segmenter
+            record.image,
+            record.camera,
+            reader,
+            retriever,
+            arena,
+            config,
+            segmenter=segmenter,
+            classifier=classifier,
         )
         times.append(time.perf_counter() - start)
         counts.append(score_image(truth, obstacle_objects(world.obstacles, grid), floor, grid))
@@ -113,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         "frames": len(counts),
         "detector": args.detector or "shipped",
         "footprints": args.footprints,
+        "classifier": args.classifier or "shipped",
         "perception_overrides": overrides,
         "seconds_per_frame": round(sum(times) / max(len(times), 1), 3),
         **summarise_counts(counts),

@@ -110,3 +110,5 @@ TOPVIEW_CHECKPOINT = checkpoint_dir("topview")
 DETECTOR_CHECKPOINT = checkpoint_dir("detector")
 #: The shipped footprint segmenter.
 FOOTPRINT_CHECKPOINT = checkpoint_dir("footprints")
+#: The shipped crop classifier.
+CROP_CLASSIFIER_CHECKPOINT = checkpoint_dir("crop_classifier")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,7 @@ from safetensors.torch import load_file
 from safetensors.torch import save as safetensors_bytes
 
 from impedance_diffusion.atomic_io import write_bytes_atomic, write_text_atomic
-from impedance_diffusion.errors import CheckpointError, short_repr
+from impedance_diffusion.errors import CheckpointError, ConfigError, short_repr
 from impedance_diffusion.input_files import read_bytes_bounded
 
 CONFIG_NAME = "config.json"
@@ -168,6 +168,30 @@ def load_matching_state(
         if tensor.is_floating_point() and not torch.isfinite(tensor).all():
             raise CheckpointError(f"{weights}: tensor '{key}' holds non-finite values")
     model.load_state_dict(state)
+
+
+def load_configured_model(
+    folder: str | os.PathLike,
+    meta: Mapping[str, Any],
+    config_cls: Any,
+    build: Callable[[Any], torch.nn.Module],
+) -> Any:
+    """The model a checkpoint folder holds, in eval mode: ``meta["model"]`` (its parsed ``config.json``) read by
+    ``config_cls.from_dict``, the network ``build(config)``, its weights loaded by :func:`load_matching_state`.
+
+    Raises:
+        CheckpointError: (one line naming ``config.json``) an invalid model configuration, or weights that do
+            not match it.
+    """
+    cfg = Path(folder) / CONFIG_NAME
+    try:
+        config = config_cls.from_dict(meta.get("model", {}), source=str(cfg))
+    except (ConfigError, TypeError) as exc:
+        reason = str(exc).removeprefix(f"{cfg}: ")
+        raise CheckpointError(f"{cfg}: invalid model configuration ({reason})") from exc
+    model = build(config)
+    load_matching_state(folder, model)
+    return model.eval()
 
 
 def copy_matching_tensors(model: torch.nn.Module, source: dict[str, torch.Tensor]) -> list[str]:

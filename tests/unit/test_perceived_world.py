@@ -8,9 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from impedance_diffusion.errors import ConfigError, InputError
 from impedance_diffusion.perception.base import DetectedObject, SceneDescription
+from impedance_diffusion.perception.crop_classifier import CropClassifier, CropClassifierConfig, CropNet
+from impedance_diffusion.perception.crop_data import CROP_CLASSES
 from impedance_diffusion.perception.embedded import EmbeddedReader
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.semantics.class_size import fits_class_size, lean_m
@@ -93,7 +96,8 @@ def test_a_component_no_detection_explains_is_unknown_and_a_detection_on_bare_fl
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
     image = render_topview(_scene(pole, seat), camera)
     reader = FixedReader([("cylinder", 1.0, 1.0), ("human", 2.0, 0.5)])
-    never = PerceptionConfig(footprints=footprints, segmenter_class_share=1.5)  # no class from the segmenter
+    # no class from the segmenter nor the crop classifier
+    never = PerceptionConfig(footprints=footprints, segmenter_class_share=1.5, crop_class_min_prob=2.0)
     world = perceive_world(image, camera, reader, RESOLVER, ARENA, never)
     kinds = sorted(i.obstacle.kind for i in world.items)
     assert kinds == ["cylinder", "unknown"]
@@ -303,8 +307,8 @@ def test_a_camera_that_sees_past_the_arena_edge_adds_no_edge_obstacle():
     ],
 )
 def test_a_detection_whose_footprint_does_not_fit_its_class_size_is_unknown(called, length_m, width_m, kind):
-    """The reader's class against the footprint's size (the segmenter's own class vote is turned off: it would
-    call the 0.45 m box a chair, see the next test)."""
+    """The reader's class against the footprint's size (the segmenter's and the crop classifier's own class
+    votes are turned off: they would call the 0.45 m box a chair, see the next tests)."""
     box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=length_m, width_m=width_m)
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
     world = perceive_world(
@@ -313,7 +317,7 @@ def test_a_detection_whose_footprint_does_not_fit_its_class_size_is_unknown(call
         FixedReader([(called, 2.0, 1.6)]),
         RESOLVER,
         ARENA,
-        PerceptionConfig(segmenter_override_share=2.0),
+        PerceptionConfig(segmenter_override_share=2.0, crop_class_min_prob=2.0),
     )
     (item,) = world.items
     assert item.obstacle.kind == kind
@@ -324,15 +328,16 @@ def test_a_detection_whose_footprint_does_not_fit_its_class_size_is_unknown(call
 def test_the_segmenters_clear_class_replaces_the_readers_for_a_detections_footprint():
     """A flat 0.45 m box the reader calls a person: the segmenter gives its footprint to ``chair`` with more than
     ``segmenter_override_share`` of its obstacle probability, so it is a chair with the chair's parameters;
-    with the override off the reader's class stands."""
+    with the override off the reader's class stands (the crop classifier is off in both)."""
     box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=0.45, width_m=0.45)
     camera = OrthoTopCamera(3.5, 3.5, 350, 350)
     image = render_topview(_scene(box), camera)
     reader = FixedReader([("human", 2.0, 1.6)])
-    (item,) = perceive_world(image, camera, reader, RESOLVER, ARENA).items
+    no_crop = PerceptionConfig(crop_class_min_prob=2.0)
+    (item,) = perceive_world(image, camera, reader, RESOLVER, ARENA, no_crop).items
     assert (item.class_name, item.obstacle.kind, item.params) == ("chair", "chair", TABLE.for_class("chair"))
     assert item.detection_index == 0 and _iou(item.obstacle, box) > 0.6
-    off = PerceptionConfig(segmenter_override_share=2.0)
+    off = PerceptionConfig(segmenter_override_share=2.0, crop_class_min_prob=2.0)
     (kept,) = perceive_world(image, camera, reader, RESOLVER, ARENA, off).items
     assert (kept.class_name, kept.params) == ("human", TABLE.for_class("human"))
     with pytest.raises(ConfigError, match="segmenter_override_share"):
@@ -379,3 +384,45 @@ def test_a_learned_footprint_may_show_the_lean_of_a_lower_height_and_a_poles_non
     for length_m, fits in ((0.72, True), (0.85, False)):
         seat = component(Obstacle("s", "unknown", 3.0, 1.75, length_m=length_m, width_m=0.5))
         assert fits_class_size("chair", seat, camera, 0.05, lean_height_m=0.5) is fits
+
+
+def _sure_classifier(class_name: str, logit: float) -> CropClassifier:
+    """A crop classifier that gives every window ``class_name`` with the softmax of ``logit`` against zeros."""
+    net = CropNet.from_config(CropClassifierConfig(image_size_px=16, channels=(4,)))
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.zero_()
+        net.head.bias[CROP_CLASSES.index(class_name)] = logit
+    return CropClassifier(net)
+
+
+def test_the_crop_classifiers_clear_class_replaces_the_readers_and_unknown_is_conservative():
+    """A 0.45 m box the reader calls a chair (the segmenter's vote off): a crop classifier sure it is a person
+    (p = 0.97) makes it a person with the person's parameters; one that is unsure (p = 0.37, under
+    ``crop_class_min_prob``) leaves the chair; one sure it is clutter makes it ``unknown``, conservative, with
+    confidence 0. Gates neither give nor take a class this way: a window on one of a gate's posts alone looks
+    like a pole, and one on a single footprint shows no joined posts."""
+    box = Obstacle("thing", "unknown", 2.0, 1.6, yaw_rad=0.4, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(box), camera)
+    config = PerceptionConfig(segmenter_override_share=2.0)
+
+    def perceived(classifier: CropClassifier, called: str = "chair"):
+        reader = FixedReader([(called, 2.0, 1.6)])
+        (item,) = perceive_world(image, camera, reader, RESOLVER, ARENA, config, classifier=classifier).items
+        return item
+
+    person = perceived(_sure_classifier("human", 5.0))
+    assert (person.class_name, person.obstacle.kind, person.params) == (
+        "human",
+        "human",
+        TABLE.for_class("human"),
+    )
+    assert perceived(_sure_classifier("human", 1.0)).class_name == "chair"
+    assert perceived(_sure_classifier("gate", 5.0)).class_name == "chair"  # a window shows no joined posts
+    clutter = perceived(_sure_classifier("unknown", 5.0))
+    assert (clutter.obstacle.kind, clutter.params, clutter.confidence) == ("unknown", TABLE.conservative, 0.0)
+    assert _iou(clutter.obstacle, box) > 0.6
+    post = Obstacle("post", "cylinder", 2.0, 1.6, radius_m=0.05)
+    image = render_topview(_scene(post), camera)
+    assert perceived(_sure_classifier("cylinder", 5.0), called="gate").class_name == "gate"

@@ -29,7 +29,7 @@ from torch import nn
 
 from impedance_diffusion.checkpoint_io import (
     CONFIG_NAME,
-    load_matching_state,
+    load_configured_model,
     read_typed_config,
     write_checkpoint,
 )
@@ -249,15 +249,7 @@ class ObstacleDetector(nn.Module):
                 weights that do not match the configuration.
         """
         folder = Path(path)
-        meta = read_checkpoint_config(folder)
-        try:
-            config = DetectorConfig.from_dict(meta.get("model", {}), source=str(folder / CONFIG_NAME))
-        except (ConfigError, TypeError) as exc:
-            reason = str(exc).removeprefix(f"{folder / CONFIG_NAME}: ")
-            raise CheckpointError(f"{folder / CONFIG_NAME}: invalid model configuration ({reason})") from exc
-        model = cls(config)
-        load_matching_state(folder, model)
-        model.eval()
+        model = load_configured_model(folder, read_checkpoint_config(folder), DetectorConfig, cls)
         logger.info("loaded %s (%d parameters) from %s", CHECKPOINT_TYPE, model.num_parameters(), folder)
         return model
 

@@ -28,12 +28,11 @@ import torch.nn.functional as nnf
 from torch import nn
 
 from impedance_diffusion.checkpoint_io import (
-    CONFIG_NAME,
-    load_matching_state,
+    load_configured_model,
     read_typed_config,
     write_checkpoint,
 )
-from impedance_diffusion.errors import CheckpointError, ConfigError, InputError, field_error
+from impedance_diffusion.errors import InputError, field_error
 from impedance_diffusion.perception.detector_model import conv_bn_relu
 from impedance_diffusion.validation import DictConfigMixin, check_int, check_str, check_tuple, set_checked
 
@@ -156,15 +155,12 @@ class FootprintNet(nn.Module):
                 weights that do not match the configuration.
         """
         folder = Path(path)
-        meta = read_typed_config(folder, CHECKPOINT_TYPE, FORMAT_VERSION, (CHECKPOINT_KIND,))
-        try:
-            config = FootprintConfig.from_dict(meta.get("model", {}), source=str(folder / CONFIG_NAME))
-        except (ConfigError, TypeError) as exc:
-            reason = str(exc).removeprefix(f"{folder / CONFIG_NAME}: ")
-            raise CheckpointError(f"{folder / CONFIG_NAME}: invalid model configuration ({reason})") from exc
-        model = cls(config)
-        load_matching_state(folder, model)
-        model.eval()
+        model = load_configured_model(
+            folder,
+            read_typed_config(folder, CHECKPOINT_TYPE, FORMAT_VERSION, (CHECKPOINT_KIND,)),
+            FootprintConfig,
+            cls,
+        )
         logger.info("loaded %s (%d parameters) from %s", CHECKPOINT_TYPE, model.num_parameters(), folder)
         return model
 

@@ -28,13 +28,19 @@
    footprint and the conservative parameter set, and so does a detection whose fitted footprint does not
    fit its class's physical size range (:mod:`~impedance_diffusion.semantics.class_size`: a 1.0 x 0.7 m
    dark crate the detector calls a trolley is wider than any trolley), allowing for the fit's error and
-   for how far the camera sees the class's top lean outward (none in the learned footprints' top view); a
+   for how far the camera sees the class's top lean outward (for a learned footprint, which is meant to be
+   the base, the lean of ``learned_lean_height_m``: the segmenter still marks the lowest part); a
    detection with no component under it is dropped (nothing is on the floor there) and listed in
    :attr:`PerceivedWorld.dropped`, but for a confident pole with learned footprints, which keeps the class's
    default size (``unseen_pole_min_confidence``: the segmenter misses thin bases);
 6. with learned footprints the segmenter's class of a detection's footprint also counts: it replaces the
    detector's class, before the size check, when it is another named class and clear
-   (``segmenter_override_share``).
+   (``segmenter_override_share``);
+7. last, before the size check, the crop classifier looks again at every footprint through a floor window
+   centred on it, resampled from the camera's image (:mod:`~impedance_diffusion.perception.crop_classifier`);
+   its class, ``unknown`` included, is the footprint's when it is clear (``crop_class_min_prob``), and two
+   looks that agree allow a larger footprint (``crop_confirmed_margin_m``); gates neither give nor take a
+   class this way (their footprint is two joined posts).
 
 Heights are the class's typical height (``DEFAULT_SIZES_M``); an unknown obstacle's height is not known and
 takes the ``unknown`` default (2 m, i.e. assumed to reach the flight altitude).
@@ -83,7 +89,8 @@ from impedance_diffusion.world.scenario import (
     SwarmSettings,
 )
 
-if TYPE_CHECKING:  # the segmenter's module imports torch: loaded only when footprints are learned
+if TYPE_CHECKING:  # the networks' modules import torch: loaded only when they are used
+    from impedance_diffusion.perception.crop_classifier import CropClassifier
     from impedance_diffusion.perception.footprint_model import FootprintMap, FootprintSegmenter
 
 #: Classes whose footprint is an oriented box (``length_m`` along ``yaw_rad``, ``width_m`` across).
@@ -166,6 +173,14 @@ class PerceptionConfig:
             segmenter still marks the lowest part of what stands on a base (a chair's seat, a person's legs),
             metres (:func:`~impedance_diffusion.semantics.class_size.fits_class_size`; ``docs/benchmarks.md``
             has the heights measured).
+        crop_class_min_prob: every footprint's class is the crop classifier's
+            (:mod:`~impedance_diffusion.perception.crop_classifier`: a floor window centred on it, resampled
+            from the camera's image) when the classifier gives that class at least this probability, before
+            the class-size check; ``unknown`` too, gates neither (above 1: never, and the classifier is not
+            loaded).
+        crop_confirmed_margin_m: a footprint whose class the crop classifier gives too may be this much
+            larger than the class-size check allows otherwise, metres (two looks agree: what is left is the
+            segmenter's spill; a desk the detector calls a chair is still far too large).
     """
 
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -181,6 +196,8 @@ class PerceptionConfig:
     learned_margin_m: float = 0.02
     unseen_pole_min_confidence: float = 0.5
     learned_lean_height_m: float = 0.5
+    crop_class_min_prob: float = 0.6
+    crop_confirmed_margin_m: float = 0.10
 
     def __post_init__(self) -> None:
         if self.footprints not in FOOTPRINT_SOURCES:
@@ -209,6 +226,8 @@ class PerceptionConfig:
             "learned_margin_m",
             "unseen_pole_min_confidence",
             "learned_lean_height_m",
+            "crop_class_min_prob",
+            "crop_confirmed_margin_m",
         ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and 0 <= value <= 10):
@@ -461,6 +480,7 @@ def perceive_world(
     config: PerceptionConfig | None = None,
     background: np.ndarray | None = None,
     segmenter: FootprintSegmenter | None = None,
+    classifier: CropClassifier | None = None,
 ) -> PerceivedWorld:
     """Perceive every obstacle of ``image``: class, centre, footprint, height, confidence and parameters.
 
@@ -475,6 +495,7 @@ def perceive_world(
             None: the footprints are then what differs from it (a detection with no change under it is
             dropped; a changed blob no detection explains is an ``unknown`` obstacle).
         segmenter: the footprint segmenter of ``footprints="learned"``; None = the shipped one.
+        classifier: the crop classifier of ``config.crop_class_min_prob``; None = the shipped one.
 
     Returns:
         The perceived world (see the module docstring for how each obstacle is found).
@@ -527,6 +548,8 @@ def perceive_world(
         owners.setdefault(k, []).append(i)
     items: list[PerceivedObstacle] = []
     counters: dict[str, int] = {}
+    if config.crop_class_min_prob <= 1.0:
+        classifier = classifier or shipped_crop_classifier()
 
     def next_name(kind_class: str) -> str:
         counters[kind_class] = counters.get(kind_class, 0) + 1
@@ -547,8 +570,22 @@ def perceive_world(
                 resolution = retriever.resolve_labelled([vote[0]], [vote[0]])[0]
                 kind_class, params = resolution.class_name, resolution.params
                 kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+        # a gate's footprint is its two posts; a window on one post alone looks like a pole
+        crop = (
+            None
+            if kind == "gate"
+            else _crop_class(classifier, image, camera, comp, config.crop_class_min_prob)
+        )
+        if crop == UNKNOWN_CLASS:
+            kind = kind_class = UNKNOWN_CLASS
+            params, obj, confidence = retriever.table.conservative, None, 0.0
+        elif crop is not None and crop != kind:
+            resolution = retriever.resolve_labelled([crop], [crop])[0]
+            kind_class, params = resolution.class_name, resolution.params
+            kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
         lean_height_m = None if footprint_map is None else config.learned_lean_height_m
-        if not fits_class_size(kind, comp, camera, config.class_size_margin_m, lean_height_m):
+        margin_m = config.class_size_margin_m + (config.crop_confirmed_margin_m if crop == kind else 0.0)
+        if not fits_class_size(kind, comp, camera, margin_m, lean_height_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj, confidence = retriever.table.conservative, None, 0.0
         obstacle = _make_obstacle(next_name(kind_class), kind, comp)
@@ -719,6 +756,30 @@ def _segmenter_class(
     if name == UNKNOWN_CLASS or name not in OBSTACLE_KINDS or share < min_share:
         return None
     return name, share
+
+
+def _crop_class(
+    classifier: CropClassifier | None, image: np.ndarray, camera, component: Component, min_prob: float
+) -> str | None:
+    """The class the crop classifier gives the floor window around ``component``, when it is a scenario kind
+    (``unknown`` included) but a gate and its probability is at least ``min_prob``; None otherwise or without
+    one. A gate's footprint is its two joined posts, which a window on one component does not show."""
+    if classifier is None or min_prob > 1.0:
+        return None
+    probs = classifier.classify(image, camera, component.centroid_m.reshape(1, 2))[0]
+    best = int(np.argmax(probs))
+    name = classifier.class_names[best]
+    if probs[best] < min_prob or name not in OBSTACLE_KINDS or name == "gate":
+        return None
+    return name
+
+
+@functools.cache
+def shipped_crop_classifier() -> CropClassifier:
+    """The shipped crop classifier, loaded once per process."""
+    from impedance_diffusion.perception.crop_classifier import CropClassifier
+
+    return CropClassifier.from_pretrained()
 
 
 @functools.cache
