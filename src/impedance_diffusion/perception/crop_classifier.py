@@ -16,21 +16,16 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from impedance_diffusion.checkpoint_io import (
-    load_configured_model,
-    read_typed_config,
-    write_checkpoint,
-)
 from impedance_diffusion.errors import InputError, field_error
 from impedance_diffusion.perception.crop_data import CROP_CLASSES, floor_window
 from impedance_diffusion.perception.detector_model import conv_bn_relu
+from impedance_diffusion.perception.embedded_net import EmbeddedNet
 from impedance_diffusion.validation import (
     DictConfigMixin,
     check_int,
@@ -79,16 +74,20 @@ class CropClassifierConfig(DictConfigMixin):
         set_checked(self, "class_names", names)
 
 
-class CropNet(nn.Module):
+class CropNet(EmbeddedNet):
     """Class logits of RGB floor windows.
 
     Args:
         config: network hyperparameters.
     """
 
+    checkpoint_type = CHECKPOINT_TYPE
+    checkpoint_kind = CHECKPOINT_KIND
+    format_version = FORMAT_VERSION
+    config_cls = CropClassifierConfig
+
     def __init__(self, config: CropClassifierConfig) -> None:
-        super().__init__()
-        self.config = config
+        super().__init__(config)
         chans = config.channels
         stages = [conv_bn_relu(3, chans[0])]
         for k in range(1, len(chans)):
@@ -99,13 +98,6 @@ class CropNet(nn.Module):
             )
         self.features = nn.Sequential(*stages)
         self.head = nn.Linear(chans[-1], len(config.class_names))
-
-    @classmethod
-    def from_config(cls, config: CropClassifierConfig, seed: int = 0) -> CropNet:
-        """A freshly initialised network whose weights depend only on ``seed`` (global RNG untouched)."""
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            return cls(config)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """Run the network.
@@ -118,33 +110,6 @@ class CropNet(nn.Module):
         """
         x = self.features((images - 0.5) / 0.25)
         return self.head(x.mean(dim=(2, 3)))
-
-    def num_parameters(self) -> int:
-        """Number of trainable parameters."""
-        return sum(p.numel() for p in self.parameters() if p.requires_grad)
-
-    def save_pretrained(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
-        """Write ``config.json`` and ``model.safetensors`` into the folder ``path`` (created if needed)."""
-        meta = {"kind": CHECKPOINT_KIND, "model": self.config.to_dict(), "extra": extra or {}}
-        return write_checkpoint(path, self, CHECKPOINT_TYPE, FORMAT_VERSION, meta)
-
-    @classmethod
-    def from_pretrained(cls, path: str | os.PathLike) -> CropNet:
-        """Load a checkpoint folder written by :meth:`save_pretrained` (CPU, eval mode).
-
-        Raises:
-            CheckpointError: missing folder or files, corrupt JSON or weights, wrong type or version,
-                weights that do not match the configuration.
-        """
-        folder = Path(path)
-        model = load_configured_model(
-            folder,
-            read_typed_config(folder, CHECKPOINT_TYPE, FORMAT_VERSION, (CHECKPOINT_KIND,)),
-            CropClassifierConfig,
-            cls,
-        )
-        logger.info("loaded %s (%d parameters) from %s", CHECKPOINT_TYPE, model.num_parameters(), folder)
-        return model
 
 
 class CropClassifier:

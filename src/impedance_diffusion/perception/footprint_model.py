@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,13 +26,9 @@ import torch
 import torch.nn.functional as nnf
 from torch import nn
 
-from impedance_diffusion.checkpoint_io import (
-    load_configured_model,
-    read_typed_config,
-    write_checkpoint,
-)
 from impedance_diffusion.errors import InputError, field_error
 from impedance_diffusion.perception.detector_model import conv_bn_relu
+from impedance_diffusion.perception.embedded_net import EmbeddedNet
 from impedance_diffusion.validation import DictConfigMixin, check_int, check_str, check_tuple, set_checked
 
 logger = logging.getLogger(__name__)
@@ -84,16 +79,20 @@ class FootprintConfig(DictConfigMixin):
         return len(self.class_names)
 
 
-class FootprintNet(nn.Module):
+class FootprintNet(EmbeddedNet):
     """Per-pixel floor / class logits of an RGB top view.
 
     Args:
         config: network hyperparameters.
     """
 
+    checkpoint_type = CHECKPOINT_TYPE
+    checkpoint_kind = CHECKPOINT_KIND
+    format_version = FORMAT_VERSION
+    config_cls = FootprintConfig
+
     def __init__(self, config: FootprintConfig) -> None:
-        super().__init__()
-        self.config = config
+        super().__init__(config)
         chans = config.channels
         levels = [nn.Sequential(conv_bn_relu(3, chans[0]), conv_bn_relu(chans[0], chans[0]))]
         for k in range(1, len(chans)):
@@ -107,13 +106,6 @@ class FootprintNet(nn.Module):
         self.lateral = nn.ModuleList(nn.Conv2d(chans[k + 1], chans[k], 1) for k in range(len(chans) - 1))
         self.merge = nn.ModuleList(conv_bn_relu(chans[k], chans[k]) for k in range(len(chans) - 1))
         self.head = nn.Conv2d(chans[0], config.num_classes, 1)
-
-    @classmethod
-    def from_config(cls, config: FootprintConfig, seed: int = 0) -> FootprintNet:
-        """A freshly initialised network whose weights depend only on ``seed`` (global RNG untouched)."""
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            return cls(config)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         """Run the network.
@@ -136,33 +128,6 @@ class FootprintNet(nn.Module):
             )
             y = self.merge[k](feats[k] + up)
         return self.head(y)
-
-    def num_parameters(self) -> int:
-        """Number of trainable parameters."""
-        return sum(p.numel() for p in self.parameters() if p.requires_grad)
-
-    def save_pretrained(self, path: str | os.PathLike, extra: dict[str, Any] | None = None) -> Path:
-        """Write ``config.json`` and ``model.safetensors`` into the folder ``path`` (created if needed)."""
-        meta = {"kind": CHECKPOINT_KIND, "model": self.config.to_dict(), "extra": extra or {}}
-        return write_checkpoint(path, self, CHECKPOINT_TYPE, FORMAT_VERSION, meta)
-
-    @classmethod
-    def from_pretrained(cls, path: str | os.PathLike) -> FootprintNet:
-        """Load a checkpoint folder written by :meth:`save_pretrained` (CPU, eval mode).
-
-        Raises:
-            CheckpointError: missing folder or files, corrupt JSON or weights, wrong type or version,
-                weights that do not match the configuration.
-        """
-        folder = Path(path)
-        model = load_configured_model(
-            folder,
-            read_typed_config(folder, CHECKPOINT_TYPE, FORMAT_VERSION, (CHECKPOINT_KIND,)),
-            FootprintConfig,
-            cls,
-        )
-        logger.info("loaded %s (%d parameters) from %s", CHECKPOINT_TYPE, model.num_parameters(), folder)
-        return model
 
 
 @dataclass(frozen=True)
