@@ -13,7 +13,6 @@ A checkpoint is a folder with ``config.json`` (type, format version, model confi
 
 from __future__ import annotations
 
-import logging
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -34,8 +33,6 @@ from impedance_diffusion.validation import (
     check_tuple,
     set_checked,
 )
-
-logger = logging.getLogger(__name__)
 
 CHECKPOINT_TYPE = "impedance_diffusion.crop_classifier"
 CHECKPOINT_KIND = "crop_classifier"

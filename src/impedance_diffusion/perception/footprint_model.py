@@ -16,7 +16,6 @@ A checkpoint is a folder with ``config.json`` (type, format version, model confi
 
 from __future__ import annotations
 
-import logging
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -30,8 +29,6 @@ from impedance_diffusion.errors import InputError, field_error
 from impedance_diffusion.perception.detector_model import conv_bn_relu
 from impedance_diffusion.perception.embedded_net import EmbeddedNet
 from impedance_diffusion.validation import DictConfigMixin, check_int, check_str, check_tuple, set_checked
-
-logger = logging.getLogger(__name__)
 
 CHECKPOINT_TYPE = "impedance_diffusion.footprint_segmenter"
 CHECKPOINT_KIND = "footprints"
