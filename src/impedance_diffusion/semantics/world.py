@@ -564,28 +564,27 @@ def perceive_world(
         confidence: float = 0.0,
     ) -> None:
         kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+
+        def relabelled(name: str) -> tuple[str, ImpedanceParameters, str]:
+            resolution = retriever.resolve_labelled([name], [name])[0]
+            named = resolution.class_name
+            return named, resolution.params, named if named in OBSTACLE_KINDS else UNKNOWN_CLASS
+
         if obj is not None:
             vote = _segmenter_class(footprint_map, comp, config.segmenter_override_share)
             if vote is not None and vote[0] != kind:
-                resolution = retriever.resolve_labelled([vote[0]], [vote[0]])[0]
-                kind_class, params = resolution.class_name, resolution.params
-                kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+                kind_class, params, kind = relabelled(vote[0])
         # a gate's footprint is its two posts; a window on one post alone looks like a pole
         crop = (
             None
             if kind == "gate"
             else _crop_class(classifier, image, camera, comp, config.crop_class_min_prob)
         )
-        if crop == UNKNOWN_CLASS:
-            kind = kind_class = UNKNOWN_CLASS
-            params, obj, confidence = retriever.table.conservative, None, 0.0
-        elif crop is not None and crop != kind:
-            resolution = retriever.resolve_labelled([crop], [crop])[0]
-            kind_class, params = resolution.class_name, resolution.params
-            kind = kind_class if kind_class in OBSTACLE_KINDS else UNKNOWN_CLASS
+        if crop is not None and crop != UNKNOWN_CLASS and crop != kind:
+            kind_class, params, kind = relabelled(crop)
         lean_height_m = None if footprint_map is None else config.learned_lean_height_m
         margin_m = config.class_size_margin_m + (config.crop_confirmed_margin_m if crop == kind else 0.0)
-        if not fits_class_size(kind, comp, camera, margin_m, lean_height_m):
+        if crop == UNKNOWN_CLASS or not fits_class_size(kind, comp, camera, margin_m, lean_height_m):
             kind = kind_class = UNKNOWN_CLASS
             params, obj, confidence = retriever.table.conservative, None, 0.0
         obstacle = _make_obstacle(next_name(kind_class), kind, comp)
