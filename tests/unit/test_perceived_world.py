@@ -44,18 +44,20 @@ def reader() -> EmbeddedReader:
 
 
 class FixedReader:
-    """A reader that reports fixed objects, placed in the reader's top view by their metres."""
+    """A reader that reports fixed objects ``(class, x_m, y_m[, confidence])`` (confidence 0.8 unless given),
+    placed in the reader's top view by their metres."""
 
     name = "fixed"
 
-    def __init__(self, objects: list[tuple[str, float, float]], arena: Arena = ARENA, size_px: int = 128):
+    def __init__(self, objects: list[tuple], arena: Arena = ARENA, size_px: int = 128):
         self.objects, self.camera = objects, OrthoTopCamera(arena.width_m, arena.height_m, size_px, size_px)
 
     def read(self, image: np.ndarray) -> SceneDescription:
         objs = []
-        for name, x, y in self.objects:
+        for name, x, y, *confidence in self.objects:
             u, v = self.camera.metres_to_pixels(np.array([[x, y]]))[0]
-            objs.append(DetectedObject(name, float(u), float(v), confidence=0.8, class_name=name))
+            score = confidence[0] if confidence else 0.8
+            objs.append(DetectedObject(name, float(u), float(v), confidence=score, class_name=name))
         return SceneDescription(objects=tuple(objs), free_text="", reader=self.name)
 
 
@@ -426,3 +428,58 @@ def test_the_crop_classifiers_clear_class_replaces_the_readers_and_unknown_is_co
     post = Obstacle("post", "cylinder", 2.0, 1.6, radius_m=0.05)
     image = render_topview(_scene(post), camera)
     assert perceived(_sure_classifier("cylinder", 5.0), called="gate").class_name == "gate"
+
+
+def test_a_doubtful_pole_the_footprints_miss_is_kept_when_the_crop_classifier_sees_a_pole_there():
+    """Below ``unseen_pole_min_confidence`` a pole detection with nothing under it is kept only when the crop
+    classifier, on the window at the detection, calls it a pole (``unseen_crop_min_confidence``)."""
+    seat = Obstacle("seat", "chair", 2.5, 2.5, yaw_rad=0.3, length_m=0.45, width_m=0.45)
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(seat), camera)
+    reader = FixedReader([("chair", 2.5, 2.5), ("cylinder", 1.0, 1.0)])
+    doubtful = PerceptionConfig(unseen_pole_min_confidence=0.9, unseen_crop_min_confidence=0.5)  # it says 0.8
+
+    def poles(classifier: CropClassifier, config: PerceptionConfig = doubtful) -> list:
+        world = perceive_world(image, camera, reader, RESOLVER, ARENA, config, classifier=classifier)
+        return [i for i in world.items if i.detection_index == 1]  # the chair may be called a pole too
+
+    (pole,) = poles(_sure_classifier("cylinder", 5.0))
+    assert (pole.obstacle.x_m, pole.obstacle.y_m) == pytest.approx((1.0, 1.0), abs=0.03)
+    assert pole.obstacle.kind == "cylinder"
+    assert not poles(_sure_classifier("unknown", 5.0))
+    assert not poles(_sure_classifier("cylinder", 5.0), replace(doubtful, unseen_crop_min_confidence=0.85))
+
+
+def test_a_confirmed_gate_stands_on_the_posts_found_on_the_map_and_takes_a_post_read_as_a_pole():
+    """A gate at yaw 0.6 rad between two poles (as in E2): the reader sees the gate 0.1 m off its centre, one
+    of its posts as a doubtful pole (0.5) and the two poles (0.8), a gate's span apart across the gate. With the
+    crop classifier calling the gate's window a gate, the gate stands on the posts the post search finds (axis
+    within 5 degrees, posts within 4 cm), not on the poles, and the doubtful pole is dropped as one of its
+    posts; when the classifier does not call it a gate, the doubtful pole is kept as before."""
+    gate = Obstacle("g", "gate", 1.8, 1.7, yaw_rad=0.6, opening_m=0.8, post_radius_m=0.05, height_m=1.6)
+    across = 0.5 * np.array([math.cos(0.6), math.sin(0.6)])  # the gate's local x axis
+    poles = [
+        Obstacle(f"p{k}", "cylinder", *(np.array([1.8, 1.7]) + sign * across), radius_m=0.1, height_m=2.0)
+        for k, sign in enumerate((1, -1))
+    ]
+    posts = gate.gate_post_centres_m()
+    camera = OrthoTopCamera(3.5, 3.5, 350, 350)
+    image = render_topview(_scene(gate, *poles), camera)
+    reader = FixedReader(
+        [("gate", 1.9, 1.75), ("cylinder", *posts[0], 0.5)] + [("cylinder", p.x_m, p.y_m) for p in poles]
+    )
+    config = PerceptionConfig(segmenter_override_share=2.0)
+    world = perceive_world(
+        image, camera, reader, RESOLVER, ARENA, config, classifier=_sure_classifier("gate", 5.0)
+    )
+    item, *kept = sorted(world.items, key=lambda i: i.obstacle.kind != "gate")
+    assert item.obstacle.kind == "gate" and item.detection_index == 0 and world.dropped == (1,)
+    assert sorted((i.obstacle.kind, i.detection_index) for i in kept) == [("cylinder", 2), ("cylinder", 3)]
+    axis_err = abs((item.obstacle.yaw_rad - gate.yaw_rad + math.pi / 2) % math.pi - math.pi / 2)
+    assert math.degrees(axis_err) < 5.0
+    found = item.obstacle.gate_post_centres_m()
+    assert max(np.min(np.linalg.norm(found - p, axis=1)) for p in posts) < 0.04
+    world = perceive_world(
+        image, camera, reader, RESOLVER, ARENA, config, classifier=_sure_classifier("unknown", 0.5)
+    )
+    assert 1 in {i.detection_index for i in world.items if i.obstacle.kind == "cylinder"}

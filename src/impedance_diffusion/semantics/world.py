@@ -76,10 +76,11 @@ from impedance_diffusion.semantics.footprints import (
     segment_obstacles,
     split_component,
 )
+from impedance_diffusion.semantics.gate_posts import find_gate_posts
 from impedance_diffusion.world.camera import OrthoTopCamera
 from impedance_diffusion.world.class_sizes import GATE_OPENING_M, largest_footprint_m
 from impedance_diffusion.world.geometry import union_signed_distance_m
-from impedance_diffusion.world.rectify import rectify_to_topview
+from impedance_diffusion.world.rectify import rectify_to_topview, topview_camera
 from impedance_diffusion.world.scenario import (
     DEFAULT_SIZES_M,
     OBSTACLE_KINDS,
@@ -95,6 +96,11 @@ if TYPE_CHECKING:  # the networks' modules import torch: loaded only when they a
 
 #: Classes whose footprint is an oriented box (``length_m`` along ``yaw_rad``, ``width_m`` across).
 BOX_KINDS = frozenset({"chair", "trolley", "wall", UNKNOWN_CLASS})
+#: A footprint wholly within this distance of a found gate post's centre, or a pole detection that close, is
+#: that post, metres (the largest post radius, 0.07 m, and the segmenter's spill and lean).
+GATE_POST_REACH_M = 0.15
+#: A pole detection under this confidence may be one of a gate's posts read as a pole.
+POST_AS_POLE_MAX_CONFIDENCE = 0.6
 
 
 class Resolver(Protocol):
@@ -161,13 +167,24 @@ class PerceptionConfig:
             obstacle probability (above 1: never; ``docs/benchmarks.md`` has what each share gave).
         learned_margin_m: every footprint fitted to the learned map but a person's (whom the controller
             keeps a clearance from) is grown by this much on every side after the class-size check, metres
-            (the segmenter's boundary falls up to a top-view pixel inside the base: 0.027 m at 3.5 m / 128 px).
+            (the segmenter's boundary falls up to a top-view pixel inside the base: 0.027 m at 3.5 m / 128 px;
+            ``docs/benchmarks.md`` has what growing a person's gave).
         unseen_pole_min_confidence: with learned footprints, a cylinder detection with no footprint within its
             reach is still an obstacle, of the class's default size at the detection's centre, when its
             confidence is at least this (above 1: never; it is dropped like other unsupported detections). The
             segmenter misses thin bases (a pole is 1-2 px of the 128 px view); a missed pole is flown into.
-            Other classes are not kept so: a gate's posts need its yaw, and the segmenter does not miss a
-            person's or a chair's base for its size.
+            Other classes are not kept so: a gate stands on the posts searched for on the map
+            (``gate_post_min_confidence``), and the segmenter does not miss a person's or a chair's base for
+            its size (kept, a person's second reading became a second person).
+        unseen_crop_min_confidence: a less confident such pole detection is kept the same way when its
+            confidence is at least this and the crop classifier, on the floor window centred on the detection,
+            calls it a pole with at least ``crop_class_min_prob`` (two looks agree that a pole the segmenter
+            missed stands there).
+        gate_post_min_confidence: with learned footprints, a gate detection at least this confident whose
+            floor window the crop classifier calls a gate (at least ``crop_class_min_prob``) stands on the two
+            posts :func:`~impedance_diffusion.semantics.gate_posts.find_gate_posts` finds on the map around it,
+            whether or not they passed the segmenter's threshold; the footprints and the pole detections on
+            those posts are the gate's (above 1: never).
         learned_lean_height_m: the class-size check of a learned footprint allows the lean of this height
             (at most the class's typical one; none for poles), seen from the camera that took the image: the
             segmenter still marks the lowest part of what stands on a base (a chair's seat, a person's legs),
@@ -195,6 +212,8 @@ class PerceptionConfig:
     segmenter_override_share: float = 0.8
     learned_margin_m: float = 0.02
     unseen_pole_min_confidence: float = 0.5
+    unseen_crop_min_confidence: float = 0.4
+    gate_post_min_confidence: float = 0.4
     learned_lean_height_m: float = 0.5
     crop_class_min_prob: float = 0.6
     crop_confirmed_margin_m: float = 0.10
@@ -225,6 +244,8 @@ class PerceptionConfig:
             "segmenter_override_share",
             "learned_margin_m",
             "unseen_pole_min_confidence",
+            "unseen_crop_min_confidence",
+            "gate_post_min_confidence",
             "learned_lean_height_m",
             "crop_class_min_prob",
             "crop_confirmed_margin_m",
@@ -459,6 +480,37 @@ def _class_radius_m(class_name: str) -> float:
     return Obstacle("default", class_name, 0.0, 0.0, **DEFAULT_SIZES_M[class_name]).bounding_radius_m()
 
 
+def _too_small(obstacle: Obstacle, config: PerceptionConfig) -> bool:
+    """Whether a fitted footprint is far smaller than its class's default (``min_size_fraction``)."""
+    return obstacle.bounding_radius_m() < config.min_size_fraction * _class_radius_m(obstacle.kind)
+
+
+def _gate_on_posts(
+    name: str,
+    obj: DetectedObject,
+    footprint_map: FootprintMap,
+    components: Sequence[Component],
+    others_m: Sequence[np.ndarray],
+    arena: Arena,
+    config: PerceptionConfig,
+) -> Obstacle:
+    """The gate detected at ``obj`` standing on the two posts :func:`find_gate_posts` finds on the map, where
+    no other detection among ``others_m`` claims a footprint (:func:`_where_posts_may_be`)."""
+    occupied = _where_posts_may_be(footprint_map, components, others_m, arena, config.match_distance_m)
+    camera = topview_camera((arena.width_m, arena.height_m), occupied.shape[-1])
+    posts = find_gate_posts(occupied, camera.metres_to_pixels, (obj.x_m, obj.y_m))
+    return Obstacle(
+        name,
+        "gate",
+        posts.x_m,
+        posts.y_m,
+        yaw_rad=posts.yaw_rad,
+        opening_m=posts.opening_m,
+        post_radius_m=posts.post_radius_m,
+        height_m=DEFAULT_SIZES_M["gate"]["height_m"],
+    )
+
+
 def _at_least_class_size(obstacle: Obstacle, obj: DetectedObject, fraction: float) -> Obstacle:
     """``obstacle``, or its class's default size at the detection's centre when the fit is far smaller."""
     if obstacle.bounding_radius_m() >= fraction * _class_radius_m(obstacle.kind):
@@ -526,13 +578,35 @@ def perceive_world(
     skipped = _gates_read_twice(scene.objects, resolutions) | {
         i for i, r in enumerate(resolutions) if r.ignored
     }
+    if config.crop_class_min_prob <= 1.0:
+        classifier = classifier or shipped_crop_classifier()
+    posted: list[tuple[int, Obstacle]] = []
+    on_posts: set[int] = set()
+    components = list(segmentation.components)
+    if footprint_map is not None and config.gate_post_min_confidence <= 1.0:
+        posted, components, on_posts = _gates_on_found_posts(
+            image,
+            camera,
+            arena,
+            scene.objects,
+            resolutions,
+            skipped,
+            components,
+            footprint_map,
+            classifier,
+            config,
+        )
+    on_found_posts = {i for i, _ in posted}
+    skipped |= on_found_posts | on_posts
     components, gates = _join_gate_posts(
-        segmentation.components, scene.objects, resolutions, skipped, config.match_distance_m
+        components, scene.objects, resolutions, skipped, config.match_distance_m
     )
     owners: dict[int, list[int]] = {}
     dropped: list[int] = []
     unsupported: list[int] = []
     for i, (obj, res) in enumerate(zip(scene.objects, resolutions, strict=True)):
+        if i in on_found_posts:
+            continue
         if i in skipped or not components:
             dropped.append(i)
             continue
@@ -548,8 +622,6 @@ def perceive_world(
         owners.setdefault(k, []).append(i)
     items: list[PerceivedObstacle] = []
     counters: dict[str, int] = {}
-    if config.crop_class_min_prob <= 1.0:
-        classifier = classifier or shipped_crop_classifier()
 
     def next_name(kind_class: str) -> str:
         counters[kind_class] = counters.get(kind_class, 0) + 1
@@ -578,7 +650,7 @@ def perceive_world(
         crop = (
             None
             if kind == "gate"
-            else _crop_class(classifier, image, camera, comp, config.crop_class_min_prob)
+            else _crop_class(classifier, image, camera, comp.centroid_m, config.crop_class_min_prob)
         )
         if crop is not None and crop != UNKNOWN_CLASS and crop != kind:
             kind_class, params, kind = relabelled(crop)
@@ -588,6 +660,9 @@ def perceive_world(
             kind = kind_class = UNKNOWN_CLASS
             params, obj, confidence = retriever.table.conservative, None, 0.0
         obstacle = _make_obstacle(next_name(kind_class), kind, comp)
+        if obj is not None and kind == "gate" and footprint_map is not None and _too_small(obstacle, config):
+            others = _not_its_posts_m(scene.objects, resolutions, skipped, index)
+            obstacle = _gate_on_posts(obstacle.name, obj, footprint_map, components, others, arena, config)
         if obj is not None and kind in OBSTACLE_KINDS and kind != UNKNOWN_CLASS:
             obstacle = _at_least_class_size(obstacle, obj, config.min_size_fraction)
         if footprint_map is not None and kind != "human":  # a person's margin is the people layer's clearance
@@ -629,10 +704,17 @@ def perceive_world(
                 dropped.append(i)
                 continue
             add(resolutions[i].class_name, resolutions[i].params, part, scene.objects[i], i)
+    for i, gate in posted:
+        name = next_name("gate")
+        obstacle = _grown(replace(gate, name=name), config.learned_margin_m)
+        items.append(
+            PerceivedObstacle(
+                obstacle, "gate", scene.objects[i].confidence, True, resolutions[i].params, 0.0, i
+            )
+        )
     for i in unsupported:
         obj, res = scene.objects[i], resolutions[i]
-        pole = res.class_name == "cylinder" and obj.confidence >= config.unseen_pole_min_confidence
-        if footprint_map is None or not pole:
+        if footprint_map is None or not _kept_unseen(obj, res.class_name, config, classifier, image, camera):
             dropped.append(i)
         else:
             name, sizes = next_name(res.class_name), DEFAULT_SIZES_M[res.class_name]
@@ -651,6 +733,110 @@ def perceive_world(
         PerceivedParameters(assignments, retriever.table),
         tuple(sorted(dropped)),
     )
+
+
+def _gates_on_found_posts(
+    image: np.ndarray,
+    camera,
+    arena: Arena,
+    objects: Sequence[DetectedObject],
+    resolutions: Sequence[PhraseResolution],
+    skipped: set[int],
+    components: list[Component],
+    footprint_map: FootprintMap,
+    classifier: CropClassifier | None,
+    config: PerceptionConfig,
+) -> tuple[list[tuple[int, Obstacle]], list[Component], set[int]]:
+    """The gates that stand on the posts :func:`find_gate_posts` finds (``gate_post_min_confidence``).
+
+    The posts are not searched for on the footprints of other detections, but for those of doubtful poles
+    (confidence under ``POST_AS_POLE_MAX_CONFIDENCE``: a post read as a pole): a confident pole beside a gate
+    is a pole, not one of its posts.
+
+    Returns:
+        ``(detection index, gate)`` for every such gate detection; ``components`` without those lying wholly
+        within ``GATE_POST_REACH_M`` of one of their posts or within the gate's reach (:func:`_within_gate`);
+        and the doubtful pole detections within ``GATE_POST_REACH_M`` of a post.
+    """
+    live = [j for j in range(len(objects)) if j not in skipped]
+    points = {j: np.array([objects[j].x_m, objects[j].y_m]) for j in live}
+    doubtful_poles = {j for j in live if _maybe_post(objects[j], resolutions[j])}
+    posted: list[tuple[int, Obstacle]] = []
+    on_posts: set[int] = set()
+    for i in live:
+        obj = objects[i]
+        if resolutions[i].class_name != "gate" or obj.confidence < config.gate_post_min_confidence:
+            continue
+        crop = _crop_class(classifier, image, camera, points[i], config.crop_class_min_prob, with_gates=True)
+        if crop != "gate":
+            continue
+        others = _not_its_posts_m(objects, resolutions, skipped, i)
+        gate = _gate_on_posts(f"gate_{i}", obj, footprint_map, components, others, arena, config)
+        posts = gate.gate_post_centres_m()
+
+        def near_post(points_m: np.ndarray, posts: np.ndarray = posts) -> np.ndarray:
+            d = np.linalg.norm(np.asarray(points_m)[:, None, :] - posts[None, :, :], axis=2)
+            return d.min(axis=1) <= GATE_POST_REACH_M
+
+        components = [
+            c
+            for c in components
+            if not near_post(c.points_m).all()
+            and not _within_gate(c, points[i], others, config.match_distance_m)
+        ]
+        on_posts |= {j for j in doubtful_poles if near_post(points[j][None, :])[0]}
+        posted.append((i, gate))
+    return posted, components, on_posts
+
+
+def _maybe_post(obj: DetectedObject, resolution: PhraseResolution) -> bool:
+    """Whether a detection may be one of a gate's posts read as a pole (a doubtful pole)."""
+    return resolution.class_name == "cylinder" and obj.confidence < POST_AS_POLE_MAX_CONFIDENCE
+
+
+def _not_its_posts_m(
+    objects: Sequence[DetectedObject], resolutions: Sequence[PhraseResolution], skipped: set[int], gate: int
+) -> list[np.ndarray]:
+    """(2,) floor points of the detections that are other obstacles than the gate detection ``gate`` and its
+    posts: all but ``gate``, those in ``skipped`` and the doubtful poles."""
+    return [
+        np.array([o.x_m, o.y_m])
+        for j, (o, r) in enumerate(zip(objects, resolutions, strict=True))
+        if j != gate and j not in skipped and not _maybe_post(o, r)
+    ]
+
+
+def _where_posts_may_be(
+    footprint_map: FootprintMap,
+    components: Sequence[Component],
+    others_m: Sequence[np.ndarray],
+    arena: Arena,
+    reach_m: float,
+) -> np.ndarray:
+    """(S, S) the map's obstacle probability with every component within ``reach_m`` of a detection among
+    ``others_m`` (another obstacle's footprint) set to 0, with the halo ``GATE_POST_REACH_M`` around it that the
+    threshold left."""
+    blocked = np.zeros(footprint_map.occupied.shape, dtype=bool)
+    for c in components:
+        if any(_component_distance_m(c, p) <= reach_m for p in others_m):
+            u, v = np.rint(c.pixels_uv).astype(int).T
+            blocked[v, u] = True
+    if blocked.any():
+        halo_px = math.ceil(GATE_POST_REACH_M * blocked.shape[1] / arena.width_m)
+        blocked = ndimage.binary_dilation(blocked, iterations=halo_px)
+    return np.where(blocked, 0.0, footprint_map.occupied)
+
+
+def _within_gate(
+    component: Component, point_m: np.ndarray, others_m: Sequence[np.ndarray], margin_m: float
+) -> bool:
+    """Whether ``component`` lies wholly within half the largest gate's span plus ``margin_m`` of a gate detected
+    at ``point_m`` and no nearer to any detection among ``others_m`` (a part of that gate's footprint)."""
+    radius_m = largest_footprint_m("gate")[0] / 2 + margin_m
+    if float(np.max(np.linalg.norm(component.points_m - point_m, axis=1))) > radius_m:
+        return False
+    own = _component_distance_m(component, point_m)
+    return all(_component_distance_m(component, p) >= own for p in others_m)
 
 
 def _gates_read_twice(objects: Sequence[DetectedObject], resolutions: Sequence[PhraseResolution]) -> set[int]:
@@ -690,20 +876,12 @@ def _join_gate_posts(
     """
     out = list(components)
     owned: dict[int, Component] = {}
-    radius_m = largest_footprint_m("gate")[0] / 2 + margin_m
     points = [np.array([o.x_m, o.y_m]) for i, o in enumerate(objects) if i not in skipped]
     for i, (obj, res) in enumerate(zip(objects, resolutions, strict=True)):
         if i in skipped or res.class_name != "gate":
             continue
         point = np.array([obj.x_m, obj.y_m])
-
-        def belongs(c: Component, point: np.ndarray = point) -> bool:
-            if float(np.max(np.linalg.norm(c.points_m - point, axis=1))) > radius_m:
-                return False
-            own = _component_distance_m(c, point)
-            return all(_component_distance_m(c, p) >= own for p in points)
-
-        near = [k for k, c in enumerate(out) if belongs(c)]
+        near = [k for k, c in enumerate(out) if _within_gate(c, point, points, margin_m)]
         if len(near) < 2:
             continue
         parts = [out[k] for k in near]
@@ -757,18 +935,42 @@ def _segmenter_class(
     return name, share
 
 
+def _kept_unseen(
+    obj: DetectedObject,
+    class_name: str,
+    config: PerceptionConfig,
+    classifier: CropClassifier | None,
+    image: np.ndarray,
+    camera,
+) -> bool:
+    """Whether a detection no learned footprint supports stands for an obstacle all the same
+    (``unseen_pole_min_confidence``, ``unseen_crop_min_confidence``)."""
+    if class_name != "cylinder" or obj.confidence < config.unseen_crop_min_confidence:
+        return False
+    if obj.confidence >= config.unseen_pole_min_confidence:
+        return True
+    point = np.array([[obj.x_m, obj.y_m]])
+    return _crop_class(classifier, image, camera, point, config.crop_class_min_prob) == "cylinder"
+
+
 def _crop_class(
-    classifier: CropClassifier | None, image: np.ndarray, camera, component: Component, min_prob: float
+    classifier: CropClassifier | None,
+    image: np.ndarray,
+    camera,
+    centre_m: np.ndarray,
+    min_prob: float,
+    with_gates: bool = False,
 ) -> str | None:
-    """The class the crop classifier gives the floor window around ``component``, when it is a scenario kind
-    (``unknown`` included) but a gate and its probability is at least ``min_prob``; None otherwise or without
-    one. A gate's footprint is its two joined posts, which a window on one component does not show."""
+    """The class the crop classifier gives the floor window centred on ``centre_m`` (metres, any shape of 2
+    values), when it is a scenario kind (``unknown`` included) and its probability is at least ``min_prob``;
+    None otherwise or without one. A gate only ``with_gates``: a window on one of a gate's footprints (a post)
+    does not show the gate, one on a gate detection's point does."""
     if classifier is None or min_prob > 1.0:
         return None
-    probs = classifier.classify(image, camera, component.centroid_m.reshape(1, 2))[0]
+    probs = classifier.classify(image, camera, np.reshape(centre_m, (1, 2)))[0]
     best = int(np.argmax(probs))
     name = classifier.class_names[best]
-    if probs[best] < min_prob or name not in OBSTACLE_KINDS or name == "gate":
+    if probs[best] < min_prob or name not in OBSTACLE_KINDS or (name == "gate" and not with_gates):
         return None
     return name
 
