@@ -95,22 +95,21 @@ def _largest_steps_m(setpoints_csv) -> dict[int, float]:
     return steps
 
 
-def test_shape_setpoints_makes_the_crazyflie_dry_run_stream_feasible(tmp_path):
-    """`impdiff fly ... --backend crazyflie --dry-run --shape-setpoints`: every drone's setpoints.csv step
-    within the bound; without the option a follower's setpoint jumps past it."""
+def test_the_crazyflie_dry_run_streams_feasible_setpoints_unless_told_not_to_shape(tmp_path):
+    """`impdiff fly ... --backend crazyflie --dry-run`: shaped by default, every drone's setpoints.csv step
+    within the bound; with `--no-shape-setpoints` a follower's setpoint jumps past it."""
     from ..conftest import PAPER_SCENARIOS
 
     common = [str(PAPER_SCENARIOS / "e6_a.yaml"), "--planner", "astar", "--no-animation"]
     common += ["--backend", "crazyflie", "--dry-run", "--swarm", str(data_file("swarm_example.yaml"))]
-    assert main(["fly", *common, "--out", str(tmp_path / "shaped"), "--shape-setpoints"]) == 0
+    assert main(["fly", *common, "--out", str(tmp_path / "shaped")]) == 0
     shaped = _largest_steps_m(tmp_path / "shaped" / "setpoints.csv")
     assert max(shaped.values()) <= BOUND_M + TOL_M, shaped
-    assert main(["fly", *common, "--out", str(tmp_path / "unshaped")]) == 0
+    assert main(["fly", *common, "--out", str(tmp_path / "unshaped"), "--no-shape-setpoints"]) == 0
     assert max(_largest_steps_m(tmp_path / "unshaped" / "setpoints.csv").values()) > 2 * BOUND_M
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="setpoint shaping is off by default (ShapingConfig.enabled)")
 def test_the_demo_dry_run_streams_feasible_setpoints(tmp_path, monkeypatch):
     """`impdiff run` with the Makefile's demo flags on the Crazyflie backend, dry run: setpoints.csv's steps."""
     monkeypatch.setenv("IMPDIFF_CACHE_DIR", str(tmp_path / "cache"))

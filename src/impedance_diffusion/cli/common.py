@@ -125,14 +125,28 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
     add_shaping_argument(parser)
 
 
+#: Backends whose drones are shaped unless ``--no-shape-setpoints``: a real Crazyflie (or its dry run) and
+#: crazyflow's simulated one fly every setpoint they are sent.
+SHAPED_BACKENDS = ("crazyflie", "crazyflow")
+
+
 def add_shaping_argument(parser: argparse.ArgumentParser) -> None:
-    """``--shape-setpoints`` (read back with ``FlightConfig.with_shaped_setpoints``)."""
+    """``--shape-setpoints`` / ``--no-shape-setpoints`` (read back by :func:`shapes_setpoints`)."""
     parser.add_argument(
         "--shape-setpoints",
-        action="store_true",
-        help="limit every drone's setpoint steps to what it can fly (speed and acceleration; "
-        "docs/hardware.md: recommended on crazyflow and real drones)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="limit every drone's setpoint steps to what it can fly (speed and acceleration; docs/hardware.md); "
+        f"default: on with --backend {' or '.join(SHAPED_BACKENDS)}, off in the embedded simulator",
     )
+
+
+def shapes_setpoints(args: argparse.Namespace) -> bool:
+    """Whether ``--shape-setpoints`` is on: as given, else on for the backends of :data:`SHAPED_BACKENDS`."""
+    given = getattr(args, "shape_setpoints", None)
+    if given is not None:
+        return bool(given)
+    return getattr(args, "backend", "sim") in SHAPED_BACKENDS
 
 
 def flight_config(args: argparse.Namespace):
@@ -140,7 +154,7 @@ def flight_config(args: argparse.Namespace):
     from impedance_diffusion.flight.loop import FlightConfig
 
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
-    return flight.with_shaped_setpoints() if getattr(args, "shape_setpoints", False) else flight
+    return flight.with_shaped_setpoints() if shapes_setpoints(args) else flight
 
 
 def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:

@@ -21,6 +21,7 @@ from impedance_diffusion.cli.common import (
     make_cli_planner,
     mission_validity_options,
     seeded_rng,
+    shapes_setpoints,
 )
 from impedance_diffusion.errors import ConfigError
 
@@ -206,7 +207,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out,
         seed=args.seed,
         config=CampaignConfig(
-            flight=flight.with_shaped_setpoints() if args.shape_setpoints else flight,
+            flight=flight.with_shaped_setpoints() if shapes_setpoints(args) else flight,
             write_flights=args.write_flights,
             human_speeds_m_s=human_speeds,
             allow_invalid=bool(getattr(args, "allow_invalid", False)),
