@@ -23,7 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from impedance_diffusion.evaluation.campaign import CampaignConfig, load_campaign_entries
-from impedance_diffusion.evaluation.crossing_bound import straight_crossing_separation_m
+from impedance_diffusion.evaluation.crossing_bound import (
+    space_time_person_gap_m,
+    straight_crossing_separation_m,
+)
 from impedance_diffusion.flight.loop import fly
 from impedance_diffusion.planning.scenario_planning import make_planner, plan_on_scenario
 from impedance_diffusion.retrieval.database import default_parameter_table
@@ -94,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--feasibility",
         action="store_true",
-        help="only print the straight-crossing bound (straight_crossing_separation_m) per scene and speed",
+        help="only print the bounds per scene and speed: the straight crossing's (straight_crossing_separation_m, "
+        "centre to footprint) and any trip's (space_time_person_gap_m, body gap)",
     )
     parser.add_argument(
         "--people",
@@ -133,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                     for limit in (0.6, None):
                         key = f"near_{near}_approach_{limit}"
                         row[key] = round(straight_crossing_separation_m(sc, near, limit), 3)
+                row["any_trip_body_gap"] = round(space_time_person_gap_m(sc), 3)
                 print(json.dumps(row))
         return 0
     table = default_parameter_table()

@@ -3,7 +3,7 @@
 Usage (P1 / P2 sets: store their plans first with ``plans --planners diffusion fpv``):
     python scripts/golden_control.py plans --planners astar diffusion fpv --out tests/golden/plans
     python scripts/golden_control.py record --sets paper_astar walkers followers --out DIR [--shape-setpoints]
-        [--flown-slot-push]
+        [--flown-slot-push] [--space-time]
     python scripts/golden_control.py compare --golden DIR [--sets ...] [--only SCENE ...]
 
 Every set flies the paper's scenes (``scenarios/paper/index.yaml``) on STORED plans (``tests/golden/plans/
@@ -64,17 +64,24 @@ OUTCOME_KEYS = (
 logger = logging.getLogger("golden_control")
 
 
-def campaign_flight_config(shape_setpoints: bool = False, flown_slot_push: bool = False):
+def campaign_flight_config(
+    shape_setpoints: bool = False, flown_slot_push: bool = False, space_time: bool = False
+):
     """The campaign's flight settings without plots (what every golden set flies with); ``shape_setpoints``:
     with setpoint shaping (``ShapingConfig.enabled``) whatever its default; ``flown_slot_push``: with the
     drone--obstacle push evaluated where the followers fly their targets and its return led
-    (``ObstacleImpedanceConfig.at_flown_slot`` and ``lead_return``)."""
+    (``ObstacleImpedanceConfig.at_flown_slot`` and ``lead_return``); ``space_time``: with the leader's
+    space-time plan among people (``PeopleConfig.space_time``)."""
     campaign = CampaignConfig()
     flight = campaign.flight.with_shaped_setpoints() if shape_setpoints else campaign.flight
     if flown_slot_push:
         ctl = flight.controller
         imp = replace(ctl.obstacle_impedance, at_flown_slot=True, lead_return=True)
         flight = replace(flight, controller=replace(ctl, obstacle_impedance=imp))
+    if space_time:
+        ctl = flight.controller
+        plan = replace(ctl.people.space_time, enabled=True)
+        flight = replace(flight, controller=replace(ctl, people=replace(ctl.people, space_time=plan)))
     return replace(
         flight,
         start_jitter_m=campaign.start_jitter_m,
@@ -209,10 +216,12 @@ def fly_set(
     select=None,
     shape_setpoints: bool = False,
     flown_slot_push: bool = False,
+    space_time: bool = False,
 ) -> list[dict]:
     """Records of the flights of a set (``only``: these scenes; ``select``: runs whose keys it accepts;
-    ``shape_setpoints``, ``flown_slot_push``: as :func:`campaign_flight_config`)."""
-    table, cfg = default_parameter_table(), campaign_flight_config(shape_setpoints, flown_slot_push)
+    ``shape_setpoints``, ``flown_slot_push``, ``space_time``: as :func:`campaign_flight_config`)."""
+    table = default_parameter_table()
+    cfg = campaign_flight_config(shape_setpoints, flown_slot_push, space_time)
     rows = []
     for keys, scenario, path, rng, replanner in runs_of(set_name, only):
         if select is not None and not select(keys):
@@ -307,6 +316,9 @@ def main(argv: list[str] | None = None) -> int:
             action="store_true",
             help="fly with the drone--obstacle push evaluated where the followers fly their targets",
         )
+        p.add_argument(
+            "--space-time", action="store_true", help="fly with the leader's space-time plan among people"
+        )
         if name == "record":
             p.add_argument("--out", type=Path, required=True)
         else:
@@ -321,7 +333,11 @@ def main(argv: list[str] | None = None) -> int:
     failed = False
     for set_name in args.sets:
         rows = fly_set(
-            set_name, only, shape_setpoints=args.shape_setpoints, flown_slot_push=args.flown_slot_push
+            set_name,
+            only,
+            shape_setpoints=args.shape_setpoints,
+            flown_slot_push=args.flown_slot_push,
+            space_time=args.space_time,
         )
         if args.command == "record":
             args.out.mkdir(parents=True, exist_ok=True)

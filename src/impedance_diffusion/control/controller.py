@@ -6,7 +6,9 @@ each :meth:`SwarmController.step` reads (the names are the stage classes):
 1. **view** (:class:`~impedance_diffusion.control.view.StepView`): one batched obstacle query of the APF
    point, the goal, the followers and the leader; the active obstacle; the people model's walkers;
 2. **leader**: FollowWaypoint, ApfCommand, [TtcRepulsion, ApproachLimit, LeaderGapAcceptance, LeaderYield],
-   LeaderSetpoint, [YieldClearance], ShapeLeaderSetpoint;
+   LeaderSetpoint, [YieldClearance], ShapeLeaderSetpoint; with ``PeopleConfig.space_time`` on and people in the
+   scene, LeaderSpaceTime (:mod:`~impedance_diffusion.control.people.space_time`) takes the place of TtcRepulsion
+   and LeaderGapAcceptance (until someone walks fast) before the yield, which stays as the last check;
 3. **followers**: FormationLinks, FormationDynamics, [LaneSlotTurn], FormationTargets, ObstacleDeflection,
    [GoalSlots], [FollowerGapAcceptance], SafetyProjection, [Escape], [FollowerYield], ShapeFollowerSetpoints
    (the shaping stages: :mod:`~impedance_diffusion.control.shaping`);
@@ -52,6 +54,7 @@ from impedance_diffusion.control.people import stages as people
 from impedance_diffusion.control.people.gap_acceptance import CROSS, FREE, WAIT
 from impedance_diffusion.control.people.lane_slots import LaneSlots
 from impedance_diffusion.control.people.model import PeopleModel
+from impedance_diffusion.control.people.space_time import SpaceTimePlanner
 from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import PeopleConfig
 from impedance_diffusion.control.route import Route
@@ -199,14 +202,17 @@ class SwarmController:
         self.shaper = SetpointShaper(1 + f, cfg.shaping, dt)
         gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
         walkers = self.people is not None
+        planned = walkers and pcfg.space_time.enabled and arena is not None and "human" in table.kinds
+        self.space_time = self._space_time_stage(arena, pcfg) if planned else None
         self.leader_stages = tuple(
             stage
             for stage, wanted in (
                 (lead.FollowWaypoint(self.route), True),
                 (lead.ApfCommand(self.route, table, cfg.apf, drone), True),
-                (people.TtcRepulsion(self.leader, pcfg), walkers),
+                (people.UnlessPlanned(people.TtcRepulsion(self.leader, pcfg), self.space_time), walkers),
                 (people.ApproachLimit(limits), with_limits),
-                (people.LeaderGapAcceptance(self.people, table, pcfg), gaps),
+                (people.UnlessPlanned(people.LeaderGapAcceptance(self.people, table, pcfg), self.space_time), gaps),
+                (self.space_time, planned),
                 (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
@@ -290,6 +296,41 @@ class SwarmController:
         self._escaping = np.zeros(f, dtype=bool)
         self._gap_state = np.zeros(1 + f, dtype=int)
 
+    def _space_time_stage(self, arena: Arena, config: PeopleConfig) -> people.LeaderSpaceTime:
+        """The leader's space-time plan among the people (every obstacle of class ``human``; the others and the
+        arena's walls block its grid)."""
+        table, field_ = self.table, self.field
+        humans = np.flatnonzero(np.asarray(table.kinds) == "human")
+        others = np.flatnonzero(np.asarray(table.kinds) != "human")
+
+        def static_gap_m(points_m: np.ndarray) -> np.ndarray:
+            if not others.size:
+                return np.full(len(points_m), np.inf)
+            return field_.query(points_m)[0][:, others].min(axis=1)
+
+        cfg = self.config
+        planner = SpaceTimePlanner(
+            (arena.width_m, arena.height_m),
+            static_gap_m,
+            self.route.goal_m,
+            config.space_time,
+            cfg.apf.goal_tolerance_m,
+        )
+        return people.LeaderSpaceTime(
+            planner,
+            self.tracks,
+            humans,
+            table.radius_m,
+            self._slot_offsets_m,
+            cfg.drone.radius_m,
+            cfg.apf.max_speed_m_s,
+        )
+
+    def _slot_offsets_m(self) -> np.ndarray:
+        """(F, 2) the followers' slots about the leader now (formation radius and angles in use)."""
+        a = self.lane_slots.angles_rad
+        return self.separation.value_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+
     def replace_path(self, path_m: np.ndarray) -> None:
         """Fly ``path_m`` ((M, 2) metres, from near the leader to the same goal) from the next step on.
 
@@ -327,6 +368,8 @@ class SwarmController:
             self.escape.reset()
         if self.slot_assignment is not None:
             self.slot_assignment.reset()
+        if self.space_time is not None:
+            self.space_time.reset()
         self.separation.value_m = self.initial_separation_m(state.pos_m[0, :2])
         self.leader.reset(state.pos_m[0, :2])
         self.view.reset()

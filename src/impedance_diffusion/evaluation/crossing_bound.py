@@ -74,3 +74,65 @@ def straight_crossing_separation_m(
             k += 1
         best = max(best, low)
     return float(best)
+
+
+
+def space_time_person_gap_m(
+    scenario: Scenario,
+    speed_m_s: float = 1.2,
+    time_limit_s: float = 60.0,
+    cell_m: float = 0.025,
+    reach_cells: int = 3,
+    goal_tolerance_m: float = 0.10,
+    drone_radius_m: float = 0.05,
+) -> float:
+    """Largest smallest body gap to a person that any drone keeps from the scenario's start to its goal.
+
+    An offline bound that reads the walkers' schedules (the controller never does). A point with the drone's
+    radius moves on a grid of ``cell_m`` cells, at most ``speed_m_s``, along any path, waiting wherever it
+    likes; it stays inside the arena and clear of every obstacle that is not a person, and it is done once it
+    is within ``goal_tolerance_m`` of the goal before ``time_limit_s``. The answer is the largest, over all such
+    trips, of the smallest gap between its body and a person's footprint (standing or walking), found on the
+    grid by the widest-path sweep of the leader's space-time plan
+    (:func:`~impedance_diffusion.control.people.space_time.widest_paths`), one step of ``reach_cells *
+    cell_m / speed_m_s`` seconds at a time, with nothing capped.
+
+    A drone has an acceleration limit and a formation to keep, and the walkers are sampled once a step, so a
+    flown drone does no better than this to within the grid (half a cell): below the 0.30 m the people layer
+    asks for, no flight of the scene keeps it, however it is controlled. ``inf`` when nobody is in the scene.
+    """
+    from scipy.ndimage import grey_dilation
+
+    from impedance_diffusion.control.people.space_time import SpaceTimeConfig, SpaceTimePlanner
+    from impedance_diffusion.world.obstacle_field import ObstacleField
+
+    people = [o for o in scenario.obstacles if o.kind == "human"]
+    if not people:
+        return float("inf")
+    others = tuple(o for o in scenario.obstacles if o.kind != "human")
+    field_ = ObstacleField(others) if others else None
+    config = SpaceTimeConfig(
+        cell_m=cell_m, reach_cells=reach_cells, speed_m_s=speed_m_s, obstacle_clearance_m=drone_radius_m
+    )
+    grid = SpaceTimePlanner(
+        (scenario.arena.width_m, scenario.arena.height_m),
+        None if field_ is None else (lambda p: field_.query(p)[0].min(axis=1)),
+        np.asarray(scenario.goal_m, float),
+        config,
+        goal_tolerance_m,
+    )
+    radius = np.array([o.radius_m for o in people])
+    reach = grid.reach
+
+    def gaps(t_s: float) -> np.ndarray:
+        return grid.gaps_m(np.array([[o.position_at(t_s) for o in people]]), radius, drone_radius_m)[0]
+
+    best = np.full(grid.blocked.shape, -np.inf)
+    start = grid.cell_of(np.asarray(scenario.start_m, float))
+    best[start] = gaps(0.0)[start]
+    answer = float(best[grid.goal].max())
+    for n in range(1, int(time_limit_s / config.step_s) + 1):
+        spread = grey_dilation(best, footprint=reach, mode="constant", cval=-np.inf)
+        best = np.minimum(gaps(n * config.step_s), spread)
+        answer = max(answer, float(best[grid.goal].max()))
+    return answer

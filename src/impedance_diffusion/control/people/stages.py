@@ -1,9 +1,9 @@
 """The people stages of the leader's and the followers' chains (walkers from :class:`~.model.PeopleModel`).
 
-Leader: :class:`TtcRepulsion`, :class:`ApproachLimit`, :class:`LeaderGapAcceptance`, :class:`LeaderYield`
-(before its setpoint) and :class:`YieldClearance` (after it). Followers: :class:`LaneSlotTurn` (the formation's
-orientation near the goal), :class:`FollowerGapAcceptance` (before the safety projections) and
-:class:`FollowerYield` (after the escape).
+Leader: :class:`TtcRepulsion`, :class:`ApproachLimit`, :class:`LeaderGapAcceptance` or
+:class:`LeaderSpaceTime`, :class:`LeaderYield` (before its setpoint) and :class:`YieldClearance` (after it).
+Followers: :class:`LaneSlotTurn` (the formation's orientation near the goal), :class:`FollowerGapAcceptance`
+(before the safety projections) and :class:`FollowerYield` (after the escape).
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ from impedance_diffusion.control.leader.stages import LeaderStep
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.people.lane_slots import LaneSlots, candidate_slots_m, slot_margin_m
 from impedance_diffusion.control.people.model import PeopleModel
+from impedance_diffusion.control.people.space_time import SpaceTimePlanner
+from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import (
     SPEED_CAP_BRAKING_M_S2,
     STATIC_CLEARANCE_M,
@@ -75,11 +77,18 @@ def static_gap(view: StepView) -> Callable[[np.ndarray], np.ndarray]:
     """(N, 2) points -> (N,) smallest surface distance from the obstacles not walking now (the yield's
     stopping-trajectory check)."""
     still = ~view.walking
+    import os
+    size = view.arena_size_m if os.environ.get("EXP_WALLS") else None
 
     def gap(points_m: np.ndarray) -> np.ndarray:
-        if not still.any():
-            return np.full(len(points_m), np.inf)
-        return view.query(points_m)[0][:, still].min(axis=1)
+        out = np.full(len(points_m), np.inf)
+        if still.any():
+            out = view.query(points_m)[0][:, still].min(axis=1)
+        if size is not None:
+            p = np.asarray(points_m, float).reshape(-1, 2)
+            walls = np.minimum.reduce([p[:, 0], size[0] - p[:, 0], p[:, 1], size[1] - p[:, 1]])
+            out = np.minimum(out, walls)
+        return out
 
     return gap
 
@@ -180,6 +189,72 @@ class LeaderYield:
         )
         cap = self.limits.yield_cap_m_s(command.max_speed_m_s) if yielded else command.max_speed_m_s
         return replace(command, velocity_m_s=velocity, yielding=bool(yielded), max_speed_m_s=cap)
+
+
+class LeaderSpaceTime:
+    """The leader flies a space-time plan among the people (:mod:`~.space_time`): its velocity command points
+    at the plan's point ``look_ahead_s`` ahead; the plan is made again every ``replan_s`` from the leader's
+    reference, with every person predicted by the tracks and seen from the leader and each follower's slot."""
+
+    def __init__(
+        self,
+        planner: SpaceTimePlanner,
+        tracks: ObstacleTracks,
+        people_index: np.ndarray,
+        radius_m: np.ndarray,
+        slot_offsets_m: Callable[[], np.ndarray],
+        drone_radius_m: float,
+        max_speed_m_s: float,
+    ) -> None:
+        self.planner, self.tracks, self.people_index = planner, tracks, np.asarray(people_index, int)
+        self.radius_m, self.slot_offsets_m = np.asarray(radius_m, float), slot_offsets_m
+        self.drone_radius_m, self.max_speed_m_s = drone_radius_m, max_speed_m_s
+
+    def reset(self) -> None:
+        self.planner.plan_now = None
+
+    def active(self) -> bool:
+        """The plan flies the leader: nobody has been seen walking ``max_walker_speed_m_s`` or faster."""
+        top = self.tracks.top_speed_m_s[self.people_index]
+        return bool(top.max() < self.planner.config.max_walker_speed_m_s)
+
+    def _replan(self, view: StepView) -> None:
+        cfg, planner, h = self.planner.config, self.planner, self.people_index
+        times = np.arange(planner.steps + 1) * cfg.step_s
+        centres = self.tracks.predict_m(view.centres_m[h], view.obstacle_velocity_m_s[h], times, h)  # (T, H, 2)
+        offsets = np.vstack([np.zeros((1, 2)), np.asarray(self.slot_offsets_m(), float).reshape(-1, 2)])
+        seen = centres[:, :, None, :] - offsets[None, None]  # (T, H, S, 2): a person as each slot sees them
+        radius = np.repeat(self.radius_m[h], offsets.shape[0])
+        from_slot = np.tile(np.arange(offsets.shape[0]) > 0, len(h))
+        gaps = planner.gaps_m(seen.reshape(len(times), -1, 2), radius, self.drone_radius_m, from_slot)
+        planner.plan(view.t_s, view.apf_point_m, gaps)
+
+    def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
+        if not self.active():
+            self.planner.plan_now = None
+            return command
+        plan = self.planner.plan_now
+        if plan is None or view.t_s - plan.t0_s >= self.planner.config.replan_s - 1e-9:
+            self._replan(view)
+            plan = self.planner.plan_now
+        look = self.planner.config.look_ahead_s
+        v = (plan.at(view.t_s + look) - view.apf_point_m) / look
+        speed = float(np.hypot(v[0], v[1]))
+        if speed > self.max_speed_m_s:
+            v *= self.max_speed_m_s / speed
+        return replace(command, velocity_m_s=v, compensate_lag=True)
+
+
+class UnlessPlanned:
+    """A leader stage that steps aside while the space-time plan flies the leader (:class:`LeaderSpaceTime`)."""
+
+    def __init__(self, stage, plan: LeaderSpaceTime | None) -> None:
+        self.stage, self.plan = stage, plan
+
+    def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
+        if self.plan is not None and self.plan.active():
+            return command
+        return self.stage.apply(view, command)
 
 
 class YieldClearance:

@@ -41,6 +41,7 @@ from impedance_diffusion.control.approach import approach_speed_m_s, limit_appro
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.control.people.gap_acceptance import GapAcceptanceConfig
 from impedance_diffusion.control.people.lane_slots import LaneSlotConfig
+from impedance_diffusion.control.people.space_time import SpaceTimeConfig
 from impedance_diffusion.validation import (
     check_bool,
     check_fields,
@@ -96,6 +97,8 @@ class PeopleConfig:
             (:mod:`~impedance_diffusion.control.people.lane_slots`).
         gap_acceptance: a drone that must cross a walker's lane waits outside it and crosses when the
             prediction leaves a gap (:mod:`~impedance_diffusion.control.people.gap_acceptance`).
+        space_time: the leader flies a plan over space and time among the people instead of its TTC
+            repulsion, gap acceptance and yield (:mod:`~impedance_diffusion.control.people.space_time`).
     """
 
     enabled: bool = True
@@ -104,12 +107,14 @@ class PeopleConfig:
     min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
+    space_time: SpaceTimeConfig = field(default_factory=SpaceTimeConfig)
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled", "speed_limits"))
         check_fields(self, check_positive, ("horizon_s", "min_separation_m", "yield_speed_m_s"))
         check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
+        check_fields(self, check_instance, ("space_time",), SpaceTimeConfig)
         check_fields(self, check_instance, ("gap_acceptance",), GapAcceptanceConfig)
 
 

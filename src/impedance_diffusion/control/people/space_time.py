@@ -1,0 +1,313 @@
+"""Space-time planning among people: where the leader should be at every moment of the next seconds.
+
+The yield check and gap acceptance look a fraction of a second ahead at one drone. A drone that yields along a
+walker's lane ahead of them is herded to the lane's end and the wall; one that crosses the first of two close
+lanes is caught in the strip between them. A plan over space *and time* sees both: it waits where nobody comes,
+and crosses when the walkers are elsewhere.
+
+* **the grid**: the arena in square cells of ``cell_m``; a cell the leader may not enter (inside the arena's
+  walls or within ``obstacle_clearance_m`` of an obstacle that is not a person) is blocked;
+* **the gaps** (``(N + 1, X, Y)``): at each of the next N steps of ``reach_cells * cell_m / speed_m_s``
+  seconds, the smallest body gap a cell's formation would have to a person: the leader in the cell and each
+  follower on its slot, every person where the people model predicts them (constant velocity, reflected at
+  the remembered ends of their walk; a person standing still stays where they are);
+* **the widest paths** (:func:`widest_paths`): ``B[n, c]``, the largest smallest gap of any trip from the
+  leader's cell now to cell ``c`` at step ``n``, moving at most ``reach_cells`` cells a step (waiting
+  included), capped at ``required_gap_m`` so that every trip keeping that gap counts the same;
+* **the choice**: the earliest step at which a trip keeping the required gap reaches the goal and may stay there
+  ``hold_s``; without one, the cell at the horizon with the best capped gap and then the shortest way to the
+  goal (a geodesic distance around the blocked cells); the trip to it is read back step by step
+  (:func:`trace_back`).
+
+The leader flies the plan's point ``look_ahead_s`` ahead; the plan is made again every ``replan_s`` from where
+the leader's reference is. Everything but :class:`SpaceTimePlanner` is a pure function of arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import grey_dilation
+
+from impedance_diffusion.validation import check_bool, check_fields, check_int, check_positive
+
+#: Two gaps closer than this are the same level of a widest path (m).
+LEVEL_TOLERANCE_M = 1e-6
+
+
+@dataclass(frozen=True)
+class SpaceTimeConfig:
+    """Settings of the leader's space-time plan among people.
+
+    Attributes:
+        enabled: plan the leader in space and time whenever people are in the scene and none has been seen
+            walking ``max_walker_speed_m_s`` or faster (the plan replaces the leader's TTC repulsion and gap
+            acceptance; its yield stays as the last check); default False.
+        max_walker_speed_m_s: a person seen walking this fast hands the leader back to its TTC repulsion and
+            gap acceptance (made for fast walkers: gap acceptance's ``min_walker_speed_m_s``), m/s.
+        cell_m: grid cell, m.
+        reach_cells: cells the plan may move in one step (a disc); a step lasts
+            ``reach_cells * cell_m / speed_m_s``.
+        speed_m_s: speed the plan assumes, m/s.
+        horizon_s: how far ahead the plan looks, s.
+        replan_s: how often it is made again, s.
+        required_gap_m: body gap to every person the plan asks of the leader and the followers' slots, m
+            (Table I's 0.30 m person clearance plus what the drones trail their plan by).
+        hold_s: a plan that reaches the goal must be able to stay there this long, s.
+        look_ahead_s: the leader flies to the plan's point this far ahead, s.
+        trail_s: a cell the plan passes at a step must keep the gap this much longer (the drone is there
+            later than its plan), s.
+        goal_slot_radius_m: within this of the goal only the leader's own gap counts (the followers fly to
+            their goal slots there, not to their formation slots), m.
+        obstacle_clearance_m: the leader's centre keeps this far from an obstacle that is not a person and
+            from the arena's walls, m.
+    """
+
+    enabled: bool = False
+    max_walker_speed_m_s: float = 1.2
+    cell_m: float = 0.05
+    reach_cells: int = 2
+    speed_m_s: float = 0.9
+    horizon_s: float = 8.0
+    replan_s: float = 0.25
+    required_gap_m: float = 0.40
+    hold_s: float = 1.0
+    look_ahead_s: float = 0.3
+    trail_s: float = 0.3
+    goal_slot_radius_m: float = 1.0
+    obstacle_clearance_m: float = 0.15
+
+    def __post_init__(self) -> None:
+        check_fields(self, check_bool, ("enabled",))
+        check_fields(
+            self,
+            check_positive,
+            (
+                "max_walker_speed_m_s",
+                "cell_m",
+                "speed_m_s",
+                "horizon_s",
+                "replan_s",
+                "required_gap_m",
+                "hold_s",
+                "look_ahead_s",
+                "trail_s",
+                "goal_slot_radius_m",
+                "obstacle_clearance_m",
+            ),
+        )
+        check_int(type(self).__name__, "reach_cells", self.reach_cells, 1, 10)
+
+    @property
+    def step_s(self) -> float:
+        return self.reach_cells * self.cell_m / self.speed_m_s
+
+
+def reach_kernel(reach_cells: int) -> np.ndarray:
+    """(2R + 1, 2R + 1) bool disc of the cells one step reaches (its centre: waiting)."""
+    k = np.arange(-reach_cells, reach_cells + 1)
+    return np.hypot(*np.meshgrid(k, k, indexing="ij")) <= reach_cells + 1e-9
+
+
+def widest_paths(
+    gaps_m: np.ndarray, start: tuple[int, int], reach: np.ndarray, cap_m: float = np.inf
+) -> np.ndarray:
+    """(N + 1, X, Y) the largest smallest gap of any trip from ``start`` at step 0 to each cell at each step.
+
+    Args:
+        gaps_m: (N + 1, X, Y) the gap of every cell at every step (-inf: blocked).
+        start: the cell at step 0 (its gap counts as ``cap_m``: where the drone is now is no choice of the
+            plan's, and a blocked start must not keep it there).
+        reach: the cells one step reaches (:func:`reach_kernel`).
+        cap_m: gaps above this count as this (every trip that keeps it is as good).
+    """
+    out = np.full(gaps_m.shape, -np.inf)
+    out[0][start] = cap_m
+    for n in range(1, gaps_m.shape[0]):
+        spread = grey_dilation(out[n - 1], footprint=reach, mode="constant", cval=-np.inf)
+        out[n] = np.minimum(np.minimum(gaps_m[n], cap_m), spread)
+    return out
+
+
+def trace_back(best: np.ndarray, step: int, cell: tuple[int, int], reach: np.ndarray) -> np.ndarray:
+    """(step + 1, 2) the cells of a trip that reaches ``cell`` at ``step`` with its widest gap ``best[step,
+    cell]``, from step 0 (waiting where it may, else the nearest cell that keeps the level)."""
+    r = (reach.shape[0] - 1) // 2
+    offsets = np.argwhere(reach) - r  # (K, 2)
+    order = np.argsort(np.hypot(offsets[:, 0], offsets[:, 1]), kind="stable")
+    offsets = offsets[order]
+    cells = [np.array(cell)]
+    level = best[step][cell]
+    nx, ny = best.shape[1:]
+    for n in range(step, 0, -1):
+        c = cells[-1]
+        cand = c[None] + offsets
+        ok = (cand[:, 0] >= 0) & (cand[:, 0] < nx) & (cand[:, 1] >= 0) & (cand[:, 1] < ny)
+        cand = cand[ok]
+        values = best[n - 1][cand[:, 0], cand[:, 1]]
+        good = np.flatnonzero(values >= level - LEVEL_TOLERANCE_M)
+        k = int(good[0]) if good.size else int(np.argmax(values))
+        cells.append(cand[k])
+    return np.array(cells[::-1])
+
+
+def geodesic_steps(blocked: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """(X, Y) cells' distance (in cells, 8-connected) to the nearest ``goal`` cell around the ``blocked`` ones
+    (inf where none reaches)."""
+    dist = np.full(blocked.shape, np.inf)
+    frontier = goal & ~blocked
+    dist[frontier] = 0.0
+    seen = frontier.copy()
+    k = np.ones((3, 3), bool)
+    n = 0
+    while frontier.any():
+        n += 1
+        grown = grey_dilation(frontier.astype(np.uint8), footprint=k).astype(bool) & ~seen & ~blocked
+        dist[grown] = n
+        seen |= grown
+        frontier = grown
+    return dist
+
+
+@dataclass(frozen=True)
+class SpaceTimePlan:
+    """A plan made at ``t0_s``: ``xy_m`` (S + 1, 2) where the leader should be at ``t0_s + k * step_s``;
+    ``gap_m``: the smallest gap it keeps (capped at the required one); ``reaches_goal``: it ends at the goal."""
+
+    t0_s: float
+    step_s: float
+    xy_m: np.ndarray
+    gap_m: float
+    reaches_goal: bool
+
+    def at(self, t_s: float) -> np.ndarray:
+        """(2,) the plan's point at ``t_s`` (linear between steps, its last point after its end)."""
+        u = max(0.0, (t_s - self.t0_s) / self.step_s)
+        k = int(np.clip(np.floor(u), 0, len(self.xy_m) - 1))
+        if k >= len(self.xy_m) - 1:
+            return self.xy_m[-1].copy()
+        f = u - k
+        return (1.0 - f) * self.xy_m[k] + f * self.xy_m[k + 1]
+
+
+class SpaceTimePlanner:
+    """The grid of an arena and its blocked cells; :meth:`plan` makes a :class:`SpaceTimePlan`.
+
+    Args:
+        size_m: (width, height) of the arena.
+        static_gap_m: maps (N, 2) points to their (N,) surface distance from the obstacles that are not people
+            (None: none).
+        goal_m: (2,) the goal.
+        config: settings.
+        goal_tolerance_m: cells within this of the goal are the goal.
+    """
+
+    def __init__(
+        self,
+        size_m: tuple[float, float],
+        static_gap_m,
+        goal_m: np.ndarray,
+        config: SpaceTimeConfig,
+        goal_tolerance_m: float,
+    ) -> None:
+        self.config = cfg = config
+        xs = np.arange(cfg.cell_m / 2, size_m[0], cfg.cell_m)
+        ys = np.arange(cfg.cell_m / 2, size_m[1], cfg.cell_m)
+        self.grid_m = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)  # (X, Y, 2)
+        flat = self.grid_m.reshape(-1, 2)
+        c = cfg.obstacle_clearance_m
+        inside = (flat[:, 0] >= c) & (flat[:, 0] <= size_m[0] - c) & (flat[:, 1] >= c) & (flat[:, 1] <= size_m[1] - c)
+        if static_gap_m is not None:
+            inside &= np.asarray(static_gap_m(flat), float) >= c
+        self.blocked = ~inside.reshape(self.grid_m.shape[:2])
+        self.reach = reach_kernel(cfg.reach_cells)
+        self.steps = max(1, int(round(cfg.horizon_s / cfg.step_s)))
+        self.goal_m = np.asarray(goal_m, float)[:2].copy()
+        d_goal = np.hypot(self.grid_m[..., 0] - self.goal_m[0], self.grid_m[..., 1] - self.goal_m[1])
+        self.goal = d_goal <= max(goal_tolerance_m, cfg.cell_m * 0.75)
+        if not (self.goal & ~self.blocked).any():  # a goal in a blocked cell: its nearest cell is the goal
+            self.goal = d_goal <= d_goal.min() + 1e-9
+        self.to_goal = geodesic_steps(self.blocked & ~self.goal, self.goal)
+        self.near_goal = d_goal <= cfg.goal_slot_radius_m
+        self.plan_now: SpaceTimePlan | None = None
+
+    def cell_of(self, xy_m: np.ndarray) -> tuple[int, int]:
+        shape = self.grid_m.shape[:2]
+        i = int(np.clip(np.floor(xy_m[0] / self.config.cell_m), 0, shape[0] - 1))
+        j = int(np.clip(np.floor(xy_m[1] / self.config.cell_m), 0, shape[1] - 1))
+        return i, j
+
+    def gaps_m(
+        self,
+        centres_m: np.ndarray,
+        radius_m: np.ndarray,
+        drone_radius_m: float,
+        from_slot: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(N + 1, X, Y) body gaps from (N + 1, Q, 2) person centres (each seen from one slot) of (Q,) radii,
+        each the smallest over the ``trail_s`` after its step; -inf in blocked cells.
+
+        ``from_slot``: (Q,) bool, the centre is a person as a follower's slot sees them; those count only in
+        cells farther than ``goal_slot_radius_m`` from the goal (near it the followers take their own goal
+        slots)."""
+        c = np.asarray(centres_m, np.float32)
+        steps = c.shape[0]
+        out = np.full((steps, *self.grid_m.shape[:2]), np.inf)
+        if c.shape[1]:
+            xs = self.grid_m[:, 0, 0].astype(np.float32)
+            ys = self.grid_m[0, :, 1].astype(np.float32)
+            dx2 = (xs[None, None, :] - c[..., 0:1]) ** 2  # (T, Q, X)
+            dy2 = (ys[None, None, :] - c[..., 1:2]) ** 2  # (T, Q, Y)
+            d = np.sqrt(dx2[..., :, None] + dy2[..., None, :])  # (T, Q, X, Y)
+            d -= np.asarray(radius_m, np.float32)[None, :, None, None]
+            slot = np.zeros(c.shape[1], bool) if from_slot is None else np.asarray(from_slot, bool)
+            if (~slot).any():
+                out = d[:, ~slot].min(axis=1).astype(float)
+            if slot.any():
+                out = np.minimum(out, np.where(self.near_goal, np.inf, d[:, slot].min(axis=1)))
+        out -= drone_radius_m
+        trail = int(np.ceil(self.config.trail_s / self.config.step_s - 1e-9))
+        if trail > 0:  # a cell passed at step n must stay clear until step n + trail
+            swept = out.copy()
+            for k in range(1, trail + 1):
+                np.minimum(swept[:-k], out[k:], out=swept[:-k])
+            out = swept
+        out[:, self.blocked] = -np.inf
+        return out
+
+    def plan(self, t_s: float, start_m: np.ndarray, gaps_m: np.ndarray) -> SpaceTimePlan:
+        """The plan from ``start_m`` at ``t_s`` over the (N + 1, X, Y) gaps of the next steps."""
+        cfg = self.config
+        start = self.cell_of(np.asarray(start_m, float))
+        best = widest_paths(gaps_m, start, self.reach, cfg.required_gap_m)
+        need = cfg.required_gap_m - LEVEL_TOLERANCE_M
+        hold = max(1, int(np.ceil(cfg.hold_s / cfg.step_s)))
+        # a goal cell may be stayed in from step n when its gap keeps the requirement for the next hold steps
+        safe = gaps_m >= need
+        stay = np.zeros_like(safe)
+        for n in range(safe.shape[0]):
+            stay[n] = safe[n : n + hold + 1].all(axis=0)
+        arrive = (best >= need) & stay & self.goal[None]
+        steps = np.flatnonzero(arrive.reshape(arrive.shape[0], -1).any(axis=1))
+        if steps.size:
+            n = int(steps[0])
+            cells = np.argwhere(arrive[n])
+            cell = tuple(cells[int(np.argmin(self.to_goal[cells[:, 0], cells[:, 1]]))])
+            reaches = True
+        else:
+            n = best.shape[0] - 1
+            last = best[n]
+            top = float(last.max())
+            level = min(top, cfg.required_gap_m)
+            ok = last >= level - LEVEL_TOLERANCE_M
+            score = np.where(ok, self.to_goal, np.inf)
+            if not np.isfinite(score).any():
+                score = np.where(ok, 0.0, np.inf)
+            cell = np.unravel_index(int(np.argmin(score)), last.shape)
+            reaches = False
+        cells = trace_back(best, n, cell, self.reach)
+        xy = self.grid_m[cells[:, 0], cells[:, 1]]
+        xy[0] = np.asarray(start_m, float)[:2]
+        self.plan_now = SpaceTimePlan(t_s, cfg.step_s, xy, float(best[n][cell]), reaches)
+        return self.plan_now

@@ -1,0 +1,133 @@
+"""The leader's space-time plan among people: widest paths over time, the trip read back, the choice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from impedance_diffusion.control.people.space_time import (
+    SpaceTimeConfig,
+    SpaceTimePlan,
+    SpaceTimePlanner,
+    geodesic_steps,
+    reach_kernel,
+    trace_back,
+    widest_paths,
+)
+from impedance_diffusion.errors import ConfigError
+
+CFG = SpaceTimeConfig(enabled=True, horizon_s=6.0)
+ARENA = (3.0, 2.0)
+DRONE_R = 0.05
+PERSON_R = 0.25
+
+
+def _planner(config: SpaceTimeConfig = CFG, static_gap_m=None, goal=(2.7, 1.0)) -> SpaceTimePlanner:
+    return SpaceTimePlanner(ARENA, static_gap_m, np.array(goal), config, 0.10)
+
+
+def _walker_centres(planner: SpaceTimePlanner, x_m: float, y0_m: float, vy_m_s: float) -> np.ndarray:
+    """(N + 1, 1, 2) a person walking along x = ``x_m`` from ``y0_m`` at ``vy_m_s``."""
+    t = np.arange(planner.steps + 1) * planner.config.step_s
+    return np.stack([np.full_like(t, x_m), y0_m + vy_m_s * t], axis=1)[:, None, :]
+
+
+def _gap_along(plan: SpaceTimePlan, centres: np.ndarray) -> float:
+    """Smallest body gap of the plan's points to the person at the same steps."""
+    n = min(len(plan.xy_m), len(centres))
+    d = np.hypot(*(plan.xy_m[:n] - centres[:n, 0]).T) - PERSON_R - DRONE_R
+    return float(d.min())
+
+
+def test_the_widest_path_goes_through_the_gap_in_a_wall_and_keeps_its_level():
+    gaps = np.ones((16, 9, 9))
+    gaps[:, 4, :] = 0.1  # a wall of small gaps across the grid ...
+    gaps[:, 4, 7] = 0.8  # ... with one wide hole
+    reach = reach_kernel(1)
+    best = widest_paths(gaps, (0, 4), reach)
+    assert best[15, 8, 4] == pytest.approx(0.8)  # through the hole, not the wall
+    cells = trace_back(best, 15, (8, 4), reach)
+    assert tuple(cells[0]) == (0, 4) and tuple(cells[-1]) == (8, 4)
+    assert np.abs(np.diff(cells, axis=0)).max() <= 1  # one cell a step at most
+    assert min(gaps[n][tuple(c)] for n, c in enumerate(cells)) == pytest.approx(0.8)
+
+
+def test_the_cap_makes_every_trip_that_keeps_it_equal():
+    gaps = np.ones((5, 6, 6))
+    gaps[:, 2, :] = 0.5
+    best = widest_paths(gaps, (0, 0), reach_kernel(1), cap_m=0.4)
+    assert best.max() == pytest.approx(0.4)
+
+
+def test_a_trip_cannot_outrun_its_reach():
+    best = widest_paths(np.ones((3, 10, 10)), (0, 0), reach_kernel(2))
+    assert np.isfinite(best[2, 4, 0]) and not np.isfinite(best[2, 5, 0])
+
+
+def test_the_geodesic_distance_goes_round_a_wall():
+    blocked = np.zeros((7, 7), bool)
+    blocked[3, :6] = True
+    goal = np.zeros((7, 7), bool)
+    goal[6, 0] = True
+    steps = geodesic_steps(blocked, goal)
+    assert steps[6, 0] == 0
+    assert steps[0, 0] > 6  # round the wall's open end, not through it
+    assert np.isinf(steps[3, 0])
+
+
+def test_an_empty_arena_plan_goes_straight_to_the_goal():
+    planner = _planner()
+    none = np.zeros((planner.steps + 1, 0, 2))
+    plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(none, np.zeros(0), DRONE_R))
+    assert plan.reaches_goal
+    assert np.hypot(*(plan.xy_m[-1] - [2.7, 1.0])) <= 0.10
+    # as fast as the planned speed allows (within a step)
+    assert (len(plan.xy_m) - 1) * plan.step_s == pytest.approx(2.4 / CFG.speed_m_s, abs=2 * plan.step_s)
+
+
+def test_the_plan_keeps_the_required_gap_from_a_walker_crossing_the_way():
+    planner = _planner()
+    walker = _walker_centres(planner, 1.5, 0.0, 0.5)  # walks up across y = 1.0 at 0.5 m/s
+    plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(walker, np.array([PERSON_R]), DRONE_R))
+    assert plan.reaches_goal
+    assert plan.gap_m == pytest.approx(CFG.required_gap_m)
+    assert _gap_along(plan, walker) >= CFG.required_gap_m - CFG.cell_m  # within a cell of the grid
+    # a straight flight at the same speed would have met the walker
+    straight = np.stack([0.3 + CFG.speed_m_s * np.arange(len(walker)) * CFG.step_s, np.ones(len(walker))], 1)
+    straight = np.minimum(straight, [[2.7, 1.0]])
+    assert (np.hypot(*(straight - walker[:, 0]).T) - PERSON_R - DRONE_R).min() < 0.2
+
+
+def test_a_goal_a_standing_person_crowds_is_not_reached_but_approached():
+    planner = _planner()
+    person = np.broadcast_to(np.array([[[2.7, 1.45]]]), (planner.steps + 1, 1, 2))  # 0.15 m from the goal
+    plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(person, np.array([PERSON_R]), DRONE_R))
+    assert not plan.reaches_goal
+    assert _gap_along(plan, person) >= CFG.required_gap_m - CFG.cell_m
+    assert np.hypot(*(plan.xy_m[-1] - [2.7, 1.0])) < 0.5  # as near the goal as the gap allows
+
+
+def test_the_leader_keeps_out_of_blocked_cells():
+    def pole_gap(points_m):
+        return np.hypot(points_m[:, 0] - 1.5, points_m[:, 1] - 1.0) - 0.3
+
+    planner = _planner(static_gap_m=pole_gap)
+    none = np.zeros((planner.steps + 1, 0, 2))
+    plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(none, np.zeros(0), DRONE_R))
+    assert plan.reaches_goal
+    assert pole_gap(plan.xy_m[1:]).min() >= CFG.obstacle_clearance_m - 1e-9
+
+
+def test_a_plan_is_read_between_its_steps_and_held_at_its_end():
+    plan = SpaceTimePlan(1.0, 0.5, np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.4, True)
+    np.testing.assert_allclose(plan.at(1.25), [0.5, 0.0])
+    np.testing.assert_allclose(plan.at(1.75), [1.0, 0.5])
+    np.testing.assert_allclose(plan.at(9.0), [1.0, 1.0])
+    np.testing.assert_allclose(plan.at(0.0), [0.0, 0.0])
+
+
+def test_bad_settings_name_their_field():
+    with pytest.raises(ConfigError, match="required_gap_m"):
+        SpaceTimeConfig(required_gap_m=0.0)
+    with pytest.raises(ConfigError, match="reach_cells"):
+        SpaceTimeConfig(reach_cells=0)
