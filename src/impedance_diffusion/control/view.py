@@ -102,7 +102,6 @@ class StepView:
     speed_caps_m_s: np.ndarray
     goal_reached: bool
     field: ObstacleField
-    arena_size_m: tuple[float, float] | None = None
 
     @property
     def num_followers(self) -> int:
@@ -274,7 +273,6 @@ class ViewBuilder:
                 np.hypot(pos[0, 0] - goal_m[0], pos[0, 1] - goal_m[1]) <= self.goal_tolerance_m
             ),
             field=self.field,
-            arena_size_m=None if self.arena is None else (self.arena.width_m, self.arena.height_m),
         )
 
     def _active(self, dist_apf: np.ndarray) -> ActiveObstacle:

@@ -77,18 +77,11 @@ def static_gap(view: StepView) -> Callable[[np.ndarray], np.ndarray]:
     """(N, 2) points -> (N,) smallest surface distance from the obstacles not walking now (the yield's
     stopping-trajectory check)."""
     still = ~view.walking
-    import os
-    size = view.arena_size_m if os.environ.get("EXP_WALLS") else None
 
     def gap(points_m: np.ndarray) -> np.ndarray:
-        out = np.full(len(points_m), np.inf)
-        if still.any():
-            out = view.query(points_m)[0][:, still].min(axis=1)
-        if size is not None:
-            p = np.asarray(points_m, float).reshape(-1, 2)
-            walls = np.minimum.reduce([p[:, 0], size[0] - p[:, 0], p[:, 1], size[1] - p[:, 1]])
-            out = np.minimum(out, walls)
-        return out
+        if not still.any():
+            return np.full(len(points_m), np.inf)
+        return view.query(points_m)[0][:, still].min(axis=1)
 
     return gap
 
