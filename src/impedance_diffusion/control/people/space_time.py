@@ -309,5 +309,7 @@ class SpaceTimePlanner:
         cells = trace_back(best, n, cell, self.reach)
         xy = self.grid_m[cells[:, 0], cells[:, 1]]
         xy[0] = np.asarray(start_m, float)[:2]
+        if reaches:  # the goal cell stands for the goal itself
+            xy = np.vstack([xy, self.goal_m[None]]) if n == 0 else np.vstack([xy[:-1], self.goal_m[None]])
         self.plan_now = SpaceTimePlan(t_s, cfg.step_s, xy, float(best[n][cell]), reaches)
         return self.plan_now

@@ -131,3 +131,12 @@ def test_bad_settings_name_their_field():
         SpaceTimeConfig(required_gap_m=0.0)
     with pytest.raises(ConfigError, match="reach_cells"):
         SpaceTimeConfig(reach_cells=0)
+
+
+def test_a_plan_from_a_goal_cell_still_ends_on_the_goal_itself():
+    planner = _planner()
+    none = np.zeros((planner.steps + 1, 0, 2))
+    start = np.array([2.6001, 1.0499])  # in a goal cell (its centre is within the tolerance), 0.11 m from the goal
+    plan = planner.plan(0.0, start, planner.gaps_m(none, np.zeros(0), DRONE_R))
+    assert plan.reaches_goal
+    np.testing.assert_allclose(plan.xy_m[-1], [2.7, 1.0])
