@@ -114,3 +114,18 @@ def test_eval_planner_astar_on_paper_scenarios(tmp_path, capsys):
 def test_eval_planner_needs_one_source(tmp_path, capsys):
     assert main(["eval", "planner", "--planner", "astar", "--out", str(tmp_path / "x.json")]) == 2
     assert "exactly one of" in capsys.readouterr().err
+
+
+def test_fly_plan_among_people_keeps_the_swarm_farther_from_the_walkers(tmp_path):
+    """`impdiff fly --plan-among-people` flies the leader on the space-time plan: E8's two walkers are passed
+    farther away, and sooner, than by the yields alone."""
+    outcome = {}
+    for name, extra in (("plan", ["--plan-among-people"]), ("yields", [])):
+        out = tmp_path / name
+        args = ["fly", str(PAPER_SCENARIOS / "e8_b.yaml"), "--planner", "astar", "--out", str(out)]
+        assert main([*args, "--no-animation", *extra]) == 0
+        outcome[name] = json.loads((out / "metrics.json").read_text())
+    plan, yields = outcome["plan"], outcome["yields"]
+    assert plan["success"] and plan["collisions"] == 0
+    assert plan["min_clearance_m"]["human"] >= yields["min_clearance_m"]["human"] + 0.05
+    assert plan["flight_time_s"] < yields["flight_time_s"]

@@ -119,10 +119,31 @@ def emit_result(args: argparse.Namespace, result: Any, text: str | None = None) 
 
 
 def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--max-time-s``, ``--no-animation`` and ``--shape-setpoints``, read back by :func:`flight_config`."""
+    """``--max-time-s``, ``--no-animation``, ``--shape-setpoints`` and ``--plan-among-people``, read back by
+    :func:`flight_config`."""
     parser.add_argument("--max-time-s", type=float, default=60.0, help="flight time limit in seconds")
     parser.add_argument("--no-animation", action="store_true", help="skip flight.gif")
     add_shaping_argument(parser)
+    add_people_plan_argument(parser)
+
+
+def add_people_plan_argument(parser: argparse.ArgumentParser) -> None:
+    """``--plan-among-people`` (read back by :func:`with_flight_options`)."""
+    parser.add_argument(
+        "--plan-among-people",
+        action="store_true",
+        help="fly the leader on a space-time plan among the people while nobody walks at 1.2 m/s or faster "
+        "(PeopleConfig.space_time; docs/benchmarks.md)",
+    )
+
+
+def with_flight_options(args: argparse.Namespace, flight):
+    """``flight`` with ``--shape-setpoints`` (:func:`shapes_setpoints`) and ``--plan-among-people`` applied."""
+    if shapes_setpoints(args):
+        flight = flight.with_shaped_setpoints()
+    if getattr(args, "plan_among_people", False):
+        flight = flight.with_people_plan()
+    return flight
 
 
 #: Backends whose drones are shaped unless ``--no-shape-setpoints``: a real Crazyflie (or its dry run) and
@@ -154,7 +175,7 @@ def flight_config(args: argparse.Namespace):
     from impedance_diffusion.flight.loop import FlightConfig
 
     flight = FlightConfig(max_time_s=args.max_time_s, write_animation=not args.no_animation)
-    return flight.with_shaped_setpoints() if shapes_setpoints(args) else flight
+    return with_flight_options(args, flight)
 
 
 def add_planner_argument(parser: argparse.ArgumentParser, choices: tuple[str, ...] = PLANNERS) -> None:

@@ -13,6 +13,7 @@ from impedance_diffusion.cli.common import (
     add_diffusion_arguments,
     add_flight_arguments,
     add_json_flag,
+    add_people_plan_argument,
     add_planner_argument,
     add_shaping_argument,
     diffusion_settings,
@@ -21,7 +22,7 @@ from impedance_diffusion.cli.common import (
     make_cli_planner,
     mission_validity_options,
     seeded_rng,
-    shapes_setpoints,
+    with_flight_options,
 )
 from impedance_diffusion.errors import ConfigError
 
@@ -95,6 +96,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="accept index entries outside the index's folder",
     )
     add_shaping_argument(campaign)
+    add_people_plan_argument(campaign)
     add_json_flag(campaign)
     add_diffusion_arguments(campaign, seed_option="--sampler-seed")
     campaign.set_defaults(handler=cmd_campaign, out_record="summary.json")
@@ -207,7 +209,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         args.out,
         seed=args.seed,
         config=CampaignConfig(
-            flight=flight.with_shaped_setpoints() if shapes_setpoints(args) else flight,
+            flight=with_flight_options(args, flight),
             write_flights=args.write_flights,
             human_speeds_m_s=human_speeds,
             allow_invalid=bool(getattr(args, "allow_invalid", False)),

@@ -168,6 +168,12 @@ class FlightConfig:
         shaping = replace(controller.shaping, enabled=True)
         return replace(self, controller=replace(controller, shaping=shaping))
 
+    def with_people_plan(self) -> FlightConfig:
+        """These settings with the leader's space-time plan among people on (``PeopleConfig.space_time``)."""
+        controller = self.controller
+        plan = replace(controller.people.space_time, enabled=True)
+        return replace(self, controller=replace(controller, people=replace(controller.people, space_time=plan)))
+
 
 @dataclass(frozen=True)
 class FlightResult:
