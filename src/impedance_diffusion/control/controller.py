@@ -211,7 +211,12 @@ class SwarmController:
                 (lead.ApfCommand(self.route, table, cfg.apf, drone), True),
                 (people.UnlessPlanned(people.TtcRepulsion(self.leader, pcfg), self.space_time), walkers),
                 (people.ApproachLimit(limits), with_limits),
-                (people.UnlessPlanned(people.LeaderGapAcceptance(self.people, table, pcfg), self.space_time), gaps),
+                (
+                    people.UnlessPlanned(
+                        people.LeaderGapAcceptance(self.people, table, pcfg), self.space_time
+                    ),
+                    gaps,
+                ),
                 (self.space_time, planned),
                 (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),

@@ -76,7 +76,6 @@ def straight_crossing_separation_m(
     return float(best)
 
 
-
 def space_time_person_gap_m(
     scenario: Scenario,
     speed_m_s: float = 1.2,

@@ -104,6 +104,19 @@ class SpaceTimeConfig:
         return self.reach_cells * self.cell_m / self.speed_m_s
 
 
+def reflected_inside(xy_m: np.ndarray, size_m: tuple[float, float], radius_m: np.ndarray) -> np.ndarray:
+    """(T, P, 2) predicted centres folded back into the arena: a person walks back from a wall (their footprint
+    of (P,) radii inside it), never through it."""
+    out = np.asarray(xy_m, float).copy()
+    r = np.asarray(radius_m, float)[None, :]
+    for axis in (0, 1):
+        lo, hi = r, np.maximum(size_m[axis] - r, r + 1e-6)
+        span = hi - lo
+        u = np.mod(out[..., axis] - lo, 2.0 * span)
+        out[..., axis] = lo + np.where(u > span, 2.0 * span - u, u)
+    return out
+
+
 def reach_kernel(reach_cells: int) -> np.ndarray:
     """(2R + 1, 2R + 1) bool disc of the cells one step reaches (its centre: waiting)."""
     k = np.arange(-reach_cells, reach_cells + 1)
@@ -212,12 +225,18 @@ class SpaceTimePlanner:
         goal_tolerance_m: float,
     ) -> None:
         self.config = cfg = config
+        self.size_m = (float(size_m[0]), float(size_m[1]))
         xs = np.arange(cfg.cell_m / 2, size_m[0], cfg.cell_m)
         ys = np.arange(cfg.cell_m / 2, size_m[1], cfg.cell_m)
         self.grid_m = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)  # (X, Y, 2)
         flat = self.grid_m.reshape(-1, 2)
         c = cfg.obstacle_clearance_m
-        inside = (flat[:, 0] >= c) & (flat[:, 0] <= size_m[0] - c) & (flat[:, 1] >= c) & (flat[:, 1] <= size_m[1] - c)
+        inside = (
+            (flat[:, 0] >= c)
+            & (flat[:, 0] <= size_m[0] - c)
+            & (flat[:, 1] >= c)
+            & (flat[:, 1] <= size_m[1] - c)
+        )
         if static_gap_m is not None:
             inside &= np.asarray(static_gap_m(flat), float) >= c
         self.blocked = ~inside.reshape(self.grid_m.shape[:2])

@@ -20,7 +20,7 @@ from impedance_diffusion.control.leader.stages import LeaderStep
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.people.lane_slots import LaneSlots, candidate_slots_m, slot_margin_m
 from impedance_diffusion.control.people.model import PeopleModel
-from impedance_diffusion.control.people.space_time import SpaceTimePlanner
+from impedance_diffusion.control.people.space_time import SpaceTimePlanner, reflected_inside
 from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import (
     SPEED_CAP_BRAKING_M_S2,
@@ -214,7 +214,10 @@ class LeaderSpaceTime:
     def _replan(self, view: StepView) -> None:
         cfg, planner, h = self.planner.config, self.planner, self.people_index
         times = np.arange(planner.steps + 1) * cfg.step_s
-        centres = self.tracks.predict_m(view.centres_m[h], view.obstacle_velocity_m_s[h], times, h)  # (T, H, 2)
+        centres = self.tracks.predict_m(
+            view.centres_m[h], view.obstacle_velocity_m_s[h], times, h
+        )  # (T, H, 2)
+        centres = reflected_inside(centres, planner.size_m, self.radius_m[h])
         offsets = np.vstack([np.zeros((1, 2)), np.asarray(self.slot_offsets_m(), float).reshape(-1, 2)])
         seen = centres[:, :, None, :] - offsets[None, None]  # (T, H, S, 2): a person as each slot sees them
         radius = np.repeat(self.radius_m[h], offsets.shape[0])

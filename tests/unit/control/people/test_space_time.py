@@ -136,7 +136,20 @@ def test_bad_settings_name_their_field():
 def test_a_plan_from_a_goal_cell_still_ends_on_the_goal_itself():
     planner = _planner()
     none = np.zeros((planner.steps + 1, 0, 2))
-    start = np.array([2.6001, 1.0499])  # in a goal cell (its centre is within the tolerance), 0.11 m from the goal
+    start = np.array(
+        [2.6001, 1.0499]
+    )  # in a goal cell (its centre is within the tolerance), 0.11 m from the goal
     plan = planner.plan(0.0, start, planner.gaps_m(none, np.zeros(0), DRONE_R))
     assert plan.reaches_goal
     np.testing.assert_allclose(plan.xy_m[-1], [2.7, 1.0])
+
+
+def test_a_predicted_person_walks_back_from_a_wall_never_through_it():
+    from impedance_diffusion.control.people.space_time import reflected_inside
+
+    xy = np.array([[[1.0, 0.1]], [[1.0, -0.5]], [[3.6, 3.0]]])  # (T, 1, 2), past the walls of a 3.5 m arena
+    np.testing.assert_allclose(
+        reflected_inside(xy, (3.5, 3.5), np.array([0.25]))[:, 0], [[1.0, 0.4], [1.0, 1.0], [2.9, 3.0]]
+    )
+    inside = np.array([[[1.0, 1.0]]])
+    np.testing.assert_allclose(reflected_inside(inside, (3.5, 3.5), np.array([0.25])), inside)
