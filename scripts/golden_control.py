@@ -79,9 +79,7 @@ def campaign_flight_config(
         imp = replace(ctl.obstacle_impedance, at_flown_slot=True, lead_return=True)
         flight = replace(flight, controller=replace(ctl, obstacle_impedance=imp))
     if space_time:
-        ctl = flight.controller
-        plan = replace(ctl.people.space_time, enabled=True)
-        flight = replace(flight, controller=replace(ctl, people=replace(ctl.people, space_time=plan)))
+        flight = flight.with_people_plan()
     return replace(
         flight,
         start_jitter_m=campaign.start_jitter_m,

@@ -202,8 +202,8 @@ class SwarmController:
         self.shaper = SetpointShaper(1 + f, cfg.shaping, dt)
         gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
         walkers = self.people is not None
-        planned = walkers and pcfg.space_time.enabled and arena is not None and "human" in table.kinds
-        self.space_time = self._space_time_stage(arena, pcfg) if planned else None
+        planned = walkers and pcfg.space_time and arena is not None and "human" in table.kinds
+        self.space_time = self._space_time_stage(arena) if planned else None
         self.leader_stages = tuple(
             stage
             for stage, wanted in (
@@ -301,7 +301,7 @@ class SwarmController:
         self._escaping = np.zeros(f, dtype=bool)
         self._gap_state = np.zeros(1 + f, dtype=int)
 
-    def _space_time_stage(self, arena: Arena, config: PeopleConfig) -> people.LeaderSpaceTime:
+    def _space_time_stage(self, arena: Arena) -> people.LeaderSpaceTime:
         """The leader's space-time plan among the people (every obstacle of class ``human``; the others and the
         arena's walls block its grid)."""
         table, field_ = self.table, self.field
@@ -318,7 +318,6 @@ class SwarmController:
             (arena.width_m, arena.height_m),
             static_gap_m,
             self.route.goal_m,
-            config.space_time,
             cfg.apf.goal_tolerance_m,
         )
         return people.LeaderSpaceTime(

@@ -102,7 +102,7 @@ def space_time_person_gap_m(
     """
     from scipy.ndimage import grey_dilation
 
-    from impedance_diffusion.control.people.space_time import SpaceTimeConfig, SpaceTimePlanner
+    from impedance_diffusion.control.people.space_time import PlanGrid, SpaceTimePlanner
     from impedance_diffusion.world.obstacle_field import ObstacleField
 
     people = [o for o in scenario.obstacles if o.kind == "human"]
@@ -110,15 +110,15 @@ def space_time_person_gap_m(
         return float("inf")
     others = tuple(o for o in scenario.obstacles if o.kind != "human")
     field_ = ObstacleField(others) if others else None
-    config = SpaceTimeConfig(
+    config = PlanGrid(
         cell_m=cell_m, reach_cells=reach_cells, speed_m_s=speed_m_s, obstacle_clearance_m=drone_radius_m
     )
     grid = SpaceTimePlanner(
         (scenario.arena.width_m, scenario.arena.height_m),
         None if field_ is None else (lambda p: field_.query(p)[0].min(axis=1)),
         np.asarray(scenario.goal_m, float),
-        config,
         goal_tolerance_m,
+        config,
     )
     radius = np.array([o.radius_m for o in people])
     reach = grid.reach

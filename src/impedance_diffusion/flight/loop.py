@@ -171,8 +171,8 @@ class FlightConfig:
     def with_people_plan(self) -> FlightConfig:
         """These settings with the leader's space-time plan among people on (``PeopleConfig.space_time``)."""
         controller = self.controller
-        plan = replace(controller.people.space_time, enabled=True)
-        return replace(self, controller=replace(controller, people=replace(controller.people, space_time=plan)))
+        people = replace(controller.people, space_time=True)
+        return replace(self, controller=replace(controller, people=people))
 
 
 @dataclass(frozen=True)

@@ -5,22 +5,23 @@ walker's lane ahead of them is herded to the lane's end and the wall; one that c
 lanes is caught in the strip between them. A plan over space *and time* sees both: it waits where nobody comes,
 and crosses when the walkers are elsewhere.
 
-* **the grid**: the arena in square cells of ``cell_m``; a cell the leader may not enter (inside the arena's
-  walls or within ``obstacle_clearance_m`` of an obstacle that is not a person) is blocked;
+* **the grid** (:class:`PlanGrid`): the arena in square cells of ``cell_m``; a cell the leader may not enter
+  (inside the arena's walls or within ``obstacle_clearance_m`` of an obstacle that is not a person) is blocked;
 * **the gaps** (``(N + 1, X, Y)``): at each of the next N steps of ``reach_cells * cell_m / speed_m_s``
   seconds, the smallest body gap a cell's formation would have to a person: the leader in the cell and each
   follower on its slot, every person where the people model predicts them (constant velocity, reflected at
-  the remembered ends of their walk; a person standing still stays where they are);
+  the remembered ends of their walk and at the arena's walls; a person standing still stays where they are);
 * **the widest paths** (:func:`widest_paths`): ``B[n, c]``, the largest smallest gap of any trip from the
   leader's cell now to cell ``c`` at step ``n``, moving at most ``reach_cells`` cells a step (waiting
-  included), capped at ``required_gap_m`` so that every trip keeping that gap counts the same;
+  included), capped at :data:`REQUIRED_GAP_M` so that every trip keeping that gap counts the same;
 * **the choice**: the earliest step at which a trip keeping the required gap reaches the goal and may stay there
-  ``hold_s``; without one, the cell at the horizon with the best capped gap and then the shortest way to the
+  :data:`HOLD_S`; without one, the cell at the horizon with the best capped gap and then the shortest way to the
   goal (a geodesic distance around the blocked cells); the trip to it is read back step by step
   (:func:`trace_back`).
 
-The leader flies the plan's point ``look_ahead_s`` ahead; the plan is made again every ``replan_s`` from where
-the leader's reference is. Everything but :class:`SpaceTimePlanner` is a pure function of arrays.
+The leader flies the plan's point :data:`LOOK_AHEAD_S` ahead; the plan is made again every :data:`REPLAN_S` from
+where the leader's reference is (:class:`~impedance_diffusion.control.people.stages.LeaderSpaceTime`).
+Everything but :class:`SpaceTimePlanner` is a pure function of arrays.
 """
 
 from __future__ import annotations
@@ -30,73 +31,53 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import grey_dilation
 
-from impedance_diffusion.validation import check_bool, check_fields, check_int, check_positive
+from impedance_diffusion.validation import check_fields, check_int, check_positive
 
 #: Two gaps closer than this are the same level of a widest path (m).
 LEVEL_TOLERANCE_M = 1e-6
 
 
+#: Body gap to every person the plan asks of the leader and of the followers' slots (m): Table I's 0.30 m person
+#: clearance plus what the drones trail their plan by.
+REQUIRED_GAP_M = 0.40
+#: A plan that reaches the goal must be able to stay there this long (s).
+HOLD_S = 1.0
+#: A cell the plan passes at a step must keep the gap this much longer: the drone is there later than its plan (s).
+TRAIL_S = 0.3
+#: Within this of the goal only the leader's own gap counts: the followers fly to their goal slots there (m).
+GOAL_SLOT_RADIUS_M = 1.0
+#: The plan is made again this often (s).
+REPLAN_S = 0.25
+#: The leader flies to the plan's point this far ahead (s).
+LOOK_AHEAD_S = 0.3
+#: A person seen walking this fast hands the leader back to its TTC repulsion and gap acceptance, which are made
+#: for fast walkers (gap acceptance's ``min_walker_speed_m_s``), m/s.
+MAX_WALKER_SPEED_M_S = 1.2
+
+
 @dataclass(frozen=True)
-class SpaceTimeConfig:
-    """Settings of the leader's space-time plan among people.
+class PlanGrid:
+    """The grid a space-time plan sweeps (the controller's defaults; the offline bound of
+    :mod:`~impedance_diffusion.evaluation.crossing_bound` uses a finer one).
 
     Attributes:
-        enabled: plan the leader in space and time whenever people are in the scene and none has been seen
-            walking ``max_walker_speed_m_s`` or faster (the plan replaces the leader's TTC repulsion and gap
-            acceptance; its yield stays as the last check); default False.
-        max_walker_speed_m_s: a person seen walking this fast hands the leader back to its TTC repulsion and
-            gap acceptance (made for fast walkers: gap acceptance's ``min_walker_speed_m_s``), m/s.
         cell_m: grid cell, m.
         reach_cells: cells the plan may move in one step (a disc); a step lasts
             ``reach_cells * cell_m / speed_m_s``.
         speed_m_s: speed the plan assumes, m/s.
         horizon_s: how far ahead the plan looks, s.
-        replan_s: how often it is made again, s.
-        required_gap_m: body gap to every person the plan asks of the leader and the followers' slots, m
-            (Table I's 0.30 m person clearance plus what the drones trail their plan by).
-        hold_s: a plan that reaches the goal must be able to stay there this long, s.
-        look_ahead_s: the leader flies to the plan's point this far ahead, s.
-        trail_s: a cell the plan passes at a step must keep the gap this much longer (the drone is there
-            later than its plan), s.
-        goal_slot_radius_m: within this of the goal only the leader's own gap counts (the followers fly to
-            their goal slots there, not to their formation slots), m.
-        obstacle_clearance_m: the leader's centre keeps this far from an obstacle that is not a person and
-            from the arena's walls, m.
+        obstacle_clearance_m: the leader's centre keeps this far from an obstacle that is not a person and from
+            the arena's walls, m.
     """
 
-    enabled: bool = False
-    max_walker_speed_m_s: float = 1.2
     cell_m: float = 0.05
     reach_cells: int = 2
     speed_m_s: float = 0.9
     horizon_s: float = 8.0
-    replan_s: float = 0.25
-    required_gap_m: float = 0.40
-    hold_s: float = 1.0
-    look_ahead_s: float = 0.3
-    trail_s: float = 0.3
-    goal_slot_radius_m: float = 1.0
     obstacle_clearance_m: float = 0.15
 
     def __post_init__(self) -> None:
-        check_fields(self, check_bool, ("enabled",))
-        check_fields(
-            self,
-            check_positive,
-            (
-                "max_walker_speed_m_s",
-                "cell_m",
-                "speed_m_s",
-                "horizon_s",
-                "replan_s",
-                "required_gap_m",
-                "hold_s",
-                "look_ahead_s",
-                "trail_s",
-                "goal_slot_radius_m",
-                "obstacle_clearance_m",
-            ),
-        )
+        check_fields(self, check_positive, ("cell_m", "speed_m_s", "horizon_s", "obstacle_clearance_m"))
         check_int(type(self).__name__, "reach_cells", self.reach_cells, 1, 10)
 
     @property
@@ -212,8 +193,8 @@ class SpaceTimePlanner:
         static_gap_m: maps (N, 2) points to their (N,) surface distance from the obstacles that are not people
             (None: none).
         goal_m: (2,) the goal.
-        config: settings.
         goal_tolerance_m: cells within this of the goal are the goal.
+        grid: the grid's cell, reach, speed, horizon and clearance.
     """
 
     def __init__(
@@ -221,10 +202,10 @@ class SpaceTimePlanner:
         size_m: tuple[float, float],
         static_gap_m,
         goal_m: np.ndarray,
-        config: SpaceTimeConfig,
         goal_tolerance_m: float,
+        grid: PlanGrid | None = None,
     ) -> None:
-        self.config = cfg = config
+        self.grid = cfg = grid or PlanGrid()
         self.size_m = (float(size_m[0]), float(size_m[1]))
         xs = np.arange(cfg.cell_m / 2, size_m[0], cfg.cell_m)
         ys = np.arange(cfg.cell_m / 2, size_m[1], cfg.cell_m)
@@ -248,13 +229,13 @@ class SpaceTimePlanner:
         if not (self.goal & ~self.blocked).any():  # a goal in a blocked cell: its nearest cell is the goal
             self.goal = d_goal <= d_goal.min() + 1e-9
         self.to_goal = geodesic_steps(self.blocked & ~self.goal, self.goal)
-        self.near_goal = d_goal <= cfg.goal_slot_radius_m
+        self.near_goal = d_goal <= GOAL_SLOT_RADIUS_M
         self.plan_now: SpaceTimePlan | None = None
 
     def cell_of(self, xy_m: np.ndarray) -> tuple[int, int]:
         shape = self.grid_m.shape[:2]
-        i = int(np.clip(np.floor(xy_m[0] / self.config.cell_m), 0, shape[0] - 1))
-        j = int(np.clip(np.floor(xy_m[1] / self.config.cell_m), 0, shape[1] - 1))
+        i = int(np.clip(np.floor(xy_m[0] / self.grid.cell_m), 0, shape[0] - 1))
+        j = int(np.clip(np.floor(xy_m[1] / self.grid.cell_m), 0, shape[1] - 1))
         return i, j
 
     def gaps_m(
@@ -265,10 +246,10 @@ class SpaceTimePlanner:
         from_slot: np.ndarray | None = None,
     ) -> np.ndarray:
         """(N + 1, X, Y) body gaps from (N + 1, Q, 2) person centres (each seen from one slot) of (Q,) radii,
-        each the smallest over the ``trail_s`` after its step; -inf in blocked cells.
+        each the smallest over the ``TRAIL_S`` after its step; -inf in blocked cells.
 
         ``from_slot``: (Q,) bool, the centre is a person as a follower's slot sees them; those count only in
-        cells farther than ``goal_slot_radius_m`` from the goal (near it the followers take their own goal
+        cells farther than :data:`GOAL_SLOT_RADIUS_M` from the goal (near it the followers take their own goal
         slots)."""
         c = np.asarray(centres_m, np.float32)
         steps = c.shape[0]
@@ -286,7 +267,7 @@ class SpaceTimePlanner:
             if slot.any():
                 out = np.minimum(out, np.where(self.near_goal, np.inf, d[:, slot].min(axis=1)))
         out -= drone_radius_m
-        trail = int(np.ceil(self.config.trail_s / self.config.step_s - 1e-9))
+        trail = int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9))
         if trail > 0:  # a cell passed at step n must stay clear until step n + trail
             swept = out.copy()
             for k in range(1, trail + 1):
@@ -297,11 +278,11 @@ class SpaceTimePlanner:
 
     def plan(self, t_s: float, start_m: np.ndarray, gaps_m: np.ndarray) -> SpaceTimePlan:
         """The plan from ``start_m`` at ``t_s`` over the (N + 1, X, Y) gaps of the next steps."""
-        cfg = self.config
+        cfg = self.grid
         start = self.cell_of(np.asarray(start_m, float))
-        best = widest_paths(gaps_m, start, self.reach, cfg.required_gap_m)
-        need = cfg.required_gap_m - LEVEL_TOLERANCE_M
-        hold = max(1, int(np.ceil(cfg.hold_s / cfg.step_s)))
+        best = widest_paths(gaps_m, start, self.reach, REQUIRED_GAP_M)
+        need = REQUIRED_GAP_M - LEVEL_TOLERANCE_M
+        hold = max(1, int(np.ceil(HOLD_S / cfg.step_s)))
         # a goal cell may be stayed in from step n when its gap keeps the requirement for the next hold steps
         safe = gaps_m >= need
         stay = np.zeros_like(safe)
@@ -318,7 +299,7 @@ class SpaceTimePlanner:
             n = best.shape[0] - 1
             last = best[n]
             top = float(last.max())
-            level = min(top, cfg.required_gap_m)
+            level = min(top, REQUIRED_GAP_M)
             ok = last >= level - LEVEL_TOLERANCE_M
             score = np.where(ok, self.to_goal, np.inf)
             if not np.isfinite(score).any():

@@ -20,7 +20,13 @@ from impedance_diffusion.control.leader.stages import LeaderStep
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.control.people.lane_slots import LaneSlots, candidate_slots_m, slot_margin_m
 from impedance_diffusion.control.people.model import PeopleModel
-from impedance_diffusion.control.people.space_time import SpaceTimePlanner, reflected_inside
+from impedance_diffusion.control.people.space_time import (
+    LOOK_AHEAD_S,
+    MAX_WALKER_SPEED_M_S,
+    REPLAN_S,
+    SpaceTimePlanner,
+    reflected_inside,
+)
 from impedance_diffusion.control.people.tracks import ObstacleTracks
 from impedance_diffusion.control.people.yielding import (
     SPEED_CAP_BRAKING_M_S2,
@@ -186,7 +192,7 @@ class LeaderYield:
 
 class LeaderSpaceTime:
     """The leader flies a space-time plan among the people (:mod:`~.space_time`): its velocity command points
-    at the plan's point ``look_ahead_s`` ahead; the plan is made again every ``replan_s`` from the leader's
+    at the plan's point ``LOOK_AHEAD_S`` ahead; the plan is made again every ``REPLAN_S`` from the leader's
     reference, with every person predicted by the tracks and seen from the leader and each follower's slot."""
 
     def __init__(
@@ -207,13 +213,12 @@ class LeaderSpaceTime:
         self.planner.plan_now = None
 
     def active(self) -> bool:
-        """The plan flies the leader: nobody has been seen walking ``max_walker_speed_m_s`` or faster."""
-        top = self.tracks.top_speed_m_s[self.people_index]
-        return bool(top.max() < self.planner.config.max_walker_speed_m_s)
+        """The plan flies the leader: nobody has been seen walking ``MAX_WALKER_SPEED_M_S`` or faster."""
+        return bool(self.tracks.top_speed_m_s[self.people_index].max() < MAX_WALKER_SPEED_M_S)
 
     def _replan(self, view: StepView) -> None:
-        cfg, planner, h = self.planner.config, self.planner, self.people_index
-        times = np.arange(planner.steps + 1) * cfg.step_s
+        planner, h = self.planner, self.people_index
+        times = np.arange(planner.steps + 1) * planner.grid.step_s
         centres = self.tracks.predict_m(
             view.centres_m[h], view.obstacle_velocity_m_s[h], times, h
         )  # (T, H, 2)
@@ -230,11 +235,10 @@ class LeaderSpaceTime:
             self.planner.plan_now = None
             return command
         plan = self.planner.plan_now
-        if plan is None or view.t_s - plan.t0_s >= self.planner.config.replan_s - 1e-9:
+        if plan is None or view.t_s - plan.t0_s >= REPLAN_S - 1e-9:
             self._replan(view)
             plan = self.planner.plan_now
-        look = self.planner.config.look_ahead_s
-        v = (plan.at(view.t_s + look) - view.apf_point_m) / look
+        v = (plan.at(view.t_s + LOOK_AHEAD_S) - view.apf_point_m) / LOOK_AHEAD_S
         speed = float(np.hypot(v[0], v[1]))
         if speed > self.max_speed_m_s:
             v *= self.max_speed_m_s / speed

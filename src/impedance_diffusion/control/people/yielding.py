@@ -41,7 +41,6 @@ from impedance_diffusion.control.approach import approach_speed_m_s, limit_appro
 from impedance_diffusion.control.drone import DroneModel
 from impedance_diffusion.control.people.gap_acceptance import GapAcceptanceConfig
 from impedance_diffusion.control.people.lane_slots import LaneSlotConfig
-from impedance_diffusion.control.people.space_time import SpaceTimeConfig
 from impedance_diffusion.validation import (
     check_bool,
     check_fields,
@@ -97,8 +96,9 @@ class PeopleConfig:
             (:mod:`~impedance_diffusion.control.people.lane_slots`).
         gap_acceptance: a drone that must cross a walker's lane waits outside it and crosses when the
             prediction leaves a gap (:mod:`~impedance_diffusion.control.people.gap_acceptance`).
-        space_time: the leader flies a plan over space and time among the people instead of its TTC
-            repulsion, gap acceptance and yield (:mod:`~impedance_diffusion.control.people.space_time`).
+        space_time: the leader flies a plan over space and time among the people, in place of its TTC
+            repulsion and gap acceptance while nobody walks at 1.2 m/s or faster; its yield stays as the last
+            check (:mod:`~impedance_diffusion.control.people.space_time`); default False.
     """
 
     enabled: bool = True
@@ -107,14 +107,14 @@ class PeopleConfig:
     min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
-    space_time: SpaceTimeConfig = field(default_factory=SpaceTimeConfig)
+    space_time: bool = False
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
 
     def __post_init__(self) -> None:
         check_fields(self, check_bool, ("enabled", "speed_limits"))
         check_fields(self, check_positive, ("horizon_s", "min_separation_m", "yield_speed_m_s"))
         check_fields(self, check_instance, ("lane_slots",), LaneSlotConfig)
-        check_fields(self, check_instance, ("space_time",), SpaceTimeConfig)
+        check_fields(self, check_bool, ("space_time",))
         check_fields(self, check_instance, ("gap_acceptance",), GapAcceptanceConfig)
 
 
@@ -327,9 +327,7 @@ def choose_safe_velocity(
         )
     if static_dist_m is not None and np.asarray(static_dist_m).size:
         d = np.asarray(static_dist_m, float).reshape(-1)
-        ahead = (
-            d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
-        )
+        ahead = d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
         blocked = (ahead < np.minimum(STATIC_CLEARANCE_M, d)[None, :] - 1e-6).any(axis=1)
         blocked[0] = False
         if not (safe & ~blocked).any():  # caught between a walker and a static obstacle: closer to the latter
@@ -419,9 +417,7 @@ def _static_trajectory_choice(
         if ok.any():
             k = int(np.argmin(np.where(ok, cost, np.inf)))
             return cands[k].copy(), True
-    least_bad = np.minimum(
-        walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0)
-    )
+    least_bad = np.minimum(walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0))
     return cands[int(np.argmax(least_bad))].copy(), True
 
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from impedance_diffusion.control.people.space_time import (
-    SpaceTimeConfig,
+    REQUIRED_GAP_M,
+    PlanGrid,
     SpaceTimePlan,
     SpaceTimePlanner,
     geodesic_steps,
@@ -16,19 +17,19 @@ from impedance_diffusion.control.people.space_time import (
 )
 from impedance_diffusion.errors import ConfigError
 
-CFG = SpaceTimeConfig(enabled=True, horizon_s=6.0)
+CFG = PlanGrid(horizon_s=6.0)
 ARENA = (3.0, 2.0)
 DRONE_R = 0.05
 PERSON_R = 0.25
 
 
-def _planner(config: SpaceTimeConfig = CFG, static_gap_m=None, goal=(2.7, 1.0)) -> SpaceTimePlanner:
-    return SpaceTimePlanner(ARENA, static_gap_m, np.array(goal), config, 0.10)
+def _planner(grid: PlanGrid = CFG, static_gap_m=None, goal=(2.7, 1.0)) -> SpaceTimePlanner:
+    return SpaceTimePlanner(ARENA, static_gap_m, np.array(goal), 0.10, grid)
 
 
 def _walker_centres(planner: SpaceTimePlanner, x_m: float, y0_m: float, vy_m_s: float) -> np.ndarray:
     """(N + 1, 1, 2) a person walking along x = ``x_m`` from ``y0_m`` at ``vy_m_s``."""
-    t = np.arange(planner.steps + 1) * planner.config.step_s
+    t = np.arange(planner.steps + 1) * planner.grid.step_s
     return np.stack([np.full_like(t, x_m), y0_m + vy_m_s * t], axis=1)[:, None, :]
 
 
@@ -90,8 +91,8 @@ def test_the_plan_keeps_the_required_gap_from_a_walker_crossing_the_way():
     walker = _walker_centres(planner, 1.5, 0.0, 0.5)  # walks up across y = 1.0 at 0.5 m/s
     plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(walker, np.array([PERSON_R]), DRONE_R))
     assert plan.reaches_goal
-    assert plan.gap_m == pytest.approx(CFG.required_gap_m)
-    assert _gap_along(plan, walker) >= CFG.required_gap_m - CFG.cell_m  # within a cell of the grid
+    assert plan.gap_m == pytest.approx(REQUIRED_GAP_M)
+    assert _gap_along(plan, walker) >= REQUIRED_GAP_M - CFG.cell_m  # within a cell of the grid
     # a straight flight at the same speed would have met the walker
     straight = np.stack([0.3 + CFG.speed_m_s * np.arange(len(walker)) * CFG.step_s, np.ones(len(walker))], 1)
     straight = np.minimum(straight, [[2.7, 1.0]])
@@ -103,7 +104,7 @@ def test_a_goal_a_standing_person_crowds_is_not_reached_but_approached():
     person = np.broadcast_to(np.array([[[2.7, 1.45]]]), (planner.steps + 1, 1, 2))  # 0.15 m from the goal
     plan = planner.plan(0.0, np.array([0.3, 1.0]), planner.gaps_m(person, np.array([PERSON_R]), DRONE_R))
     assert not plan.reaches_goal
-    assert _gap_along(plan, person) >= CFG.required_gap_m - CFG.cell_m
+    assert _gap_along(plan, person) >= REQUIRED_GAP_M - CFG.cell_m
     assert np.hypot(*(plan.xy_m[-1] - [2.7, 1.0])) < 0.5  # as near the goal as the gap allows
 
 
@@ -126,11 +127,11 @@ def test_a_plan_is_read_between_its_steps_and_held_at_its_end():
     np.testing.assert_allclose(plan.at(0.0), [0.0, 0.0])
 
 
-def test_bad_settings_name_their_field():
-    with pytest.raises(ConfigError, match="required_gap_m"):
-        SpaceTimeConfig(required_gap_m=0.0)
+def test_a_bad_grid_names_its_field():
+    with pytest.raises(ConfigError, match="cell_m"):
+        PlanGrid(cell_m=0.0)
     with pytest.raises(ConfigError, match="reach_cells"):
-        SpaceTimeConfig(reach_cells=0)
+        PlanGrid(reach_cells=0)
 
 
 def test_a_plan_from_a_goal_cell_still_ends_on_the_goal_itself():
