@@ -356,9 +356,7 @@ def refuse_diffusion_options(args: argparse.Namespace) -> None:
     """
     from impedance_diffusion.assets import TOPVIEW_CHECKPOINT
 
-    given = [
-        option for dest, option in _DIFFUSION_ONLY_OPTIONS.items() if getattr(args, dest, None) is not None
-    ]
+    given = [option for dest, option in _DIFFUSION_ONLY_OPTIONS.items() if getattr(args, dest, None) is not None]
     if getattr(args, "checkpoint", None) not in (None, str(TOPVIEW_CHECKPOINT)):
         given.insert(0, "--checkpoint")
     if given:
@@ -617,6 +615,4 @@ def _refuse_other_readers_options(args: argparse.Namespace) -> None:
             continue
         given = [option for dest, option in options.items() if getattr(args, dest, None) not in (None, False)]
         if given:
-            raise ConfigError(
-                f"{', '.join(given)}: option(s) of --reader {reader}, unused by --reader {args.reader}"
-            )
+            raise ConfigError(f"{', '.join(given)}: option(s) of --reader {reader}, unused by --reader {args.reader}")

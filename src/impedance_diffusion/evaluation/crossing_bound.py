@@ -93,16 +93,14 @@ def space_time_person_gap_m(
     is within ``goal_tolerance_m`` of the goal before ``time_limit_s``. The answer is the largest, over all such
     trips, of the smallest gap between its body and a person's footprint (standing or walking), found on the
     grid by the widest-path sweep of the leader's space-time plan
-    (:func:`~impedance_diffusion.control.people.space_time.widest_paths`), one step of ``reach_cells *
+    (:func:`~impedance_diffusion.control.people.space_time.widest_step`), one step of ``reach_cells *
     cell_m / speed_m_s`` seconds at a time, with nothing capped.
 
     A drone has an acceleration limit and a formation to keep, and the walkers are sampled once a step, so a
     flown drone does no better than this to within the grid (half a cell): below the 0.30 m the people layer
     asks for, no flight of the scene keeps it, however it is controlled. ``inf`` when nobody is in the scene.
     """
-    from scipy.ndimage import grey_dilation
-
-    from impedance_diffusion.control.people.space_time import PlanGrid, SpaceTimePlanner
+    from impedance_diffusion.control.people.space_time import PlanGrid, SpaceTimePlanner, widest_step
     from impedance_diffusion.world.obstacle_field import ObstacleField
 
     people = [o for o in scenario.obstacles if o.kind == "human"]
@@ -131,7 +129,6 @@ def space_time_person_gap_m(
     best[start] = gaps(0.0)[start]
     answer = float(best[grid.goal].max())
     for n in range(1, int(time_limit_s / config.step_s) + 1):
-        spread = grey_dilation(best, footprint=reach, mode="constant", cval=-np.inf)
-        best = np.minimum(gaps(n * config.step_s), spread)
+        best = widest_step(best, gaps(n * config.step_s), reach)
         answer = max(answer, float(best[grid.goal].max()))
     return answer

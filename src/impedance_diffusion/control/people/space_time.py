@@ -119,8 +119,21 @@ def widest_paths(
     out = np.full(gaps_m.shape, -np.inf)
     out[0][start] = cap_m
     for n in range(1, gaps_m.shape[0]):
-        spread = grey_dilation(out[n - 1], footprint=reach, mode="constant", cval=-np.inf)
-        out[n] = np.minimum(np.minimum(gaps_m[n], cap_m), spread)
+        out[n] = widest_step(out[n - 1], np.minimum(gaps_m[n], cap_m), reach)
+    return out
+
+
+def widest_step(best_m: np.ndarray, gaps_m: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(X, Y) one step of the widest paths: each cell's own (X, Y) gap now or the best gap ``best_m`` of a cell
+    within ``reach`` a step before, whichever is smaller."""
+    return np.minimum(gaps_m, grey_dilation(best_m, footprint=reach, mode="constant", cval=-np.inf))
+
+
+def ahead_min(values: np.ndarray, steps: int) -> np.ndarray:
+    """(N, ...) each step's smallest value over itself and the next ``steps`` steps (fewer at the end)."""
+    out = np.array(values, copy=True)
+    for k in range(1, steps + 1):
+        np.minimum(out[:-k], values[k:], out=out[:-k])
     return out
 
 
@@ -230,7 +243,6 @@ class SpaceTimePlanner:
             self.goal = d_goal <= d_goal.min() + 1e-9
         self.to_goal = geodesic_steps(self.blocked & ~self.goal, self.goal)
         self.near_goal = d_goal <= GOAL_SLOT_RADIUS_M
-        self.plan_now: SpaceTimePlan | None = None
 
     def cell_of(self, xy_m: np.ndarray) -> tuple[int, int]:
         shape = self.grid_m.shape[:2]
@@ -267,12 +279,7 @@ class SpaceTimePlanner:
             if slot.any():
                 out = np.minimum(out, np.where(self.near_goal, np.inf, d[:, slot].min(axis=1)))
         out -= drone_radius_m
-        trail = int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9))
-        if trail > 0:  # a cell passed at step n must stay clear until step n + trail
-            swept = out.copy()
-            for k in range(1, trail + 1):
-                np.minimum(swept[:-k], out[k:], out=swept[:-k])
-            out = swept
+        out = ahead_min(out, int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9)))  # clear until the drone is there
         out[:, self.blocked] = -np.inf
         return out
 
@@ -284,10 +291,7 @@ class SpaceTimePlanner:
         need = REQUIRED_GAP_M - LEVEL_TOLERANCE_M
         hold = max(1, int(np.ceil(HOLD_S / cfg.step_s)))
         # a goal cell may be stayed in from step n when its gap keeps the requirement for the next hold steps
-        safe = gaps_m >= need
-        stay = np.zeros_like(safe)
-        for n in range(safe.shape[0]):
-            stay[n] = safe[n : n + hold + 1].all(axis=0)
+        stay = ahead_min(gaps_m, hold) >= need
         arrive = (best >= need) & stay & self.goal[None]
         steps = np.flatnonzero(arrive.reshape(arrive.shape[0], -1).any(axis=1))
         if steps.size:
@@ -311,5 +315,4 @@ class SpaceTimePlanner:
         xy[0] = np.asarray(start_m, float)[:2]
         if reaches:  # the goal cell stands for the goal itself
             xy = np.vstack([xy, self.goal_m[None]]) if n == 0 else np.vstack([xy[:-1], self.goal_m[None]])
-        self.plan_now = SpaceTimePlan(t_s, cfg.step_s, xy, float(best[n][cell]), reaches)
-        return self.plan_now
+        return SpaceTimePlan(t_s, cfg.step_s, xy, float(best[n][cell]), reaches)

@@ -24,6 +24,7 @@ from impedance_diffusion.control.people.space_time import (
     LOOK_AHEAD_S,
     MAX_WALKER_SPEED_M_S,
     REPLAN_S,
+    SpaceTimePlan,
     SpaceTimePlanner,
     reflected_inside,
 )
@@ -208,15 +209,16 @@ class LeaderSpaceTime:
         self.planner, self.tracks, self.people_index = planner, tracks, np.asarray(people_index, int)
         self.radius_m, self.slot_offsets_m = np.asarray(radius_m, float), slot_offsets_m
         self.drone_radius_m, self.max_speed_m_s = drone_radius_m, max_speed_m_s
+        self.plan: SpaceTimePlan | None = None
 
     def reset(self) -> None:
-        self.planner.plan_now = None
+        self.plan = None
 
     def active(self) -> bool:
         """The plan flies the leader: nobody has been seen walking ``MAX_WALKER_SPEED_M_S`` or faster."""
         return bool(self.tracks.top_speed_m_s[self.people_index].max() < MAX_WALKER_SPEED_M_S)
 
-    def _replan(self, view: StepView) -> None:
+    def _replan(self, view: StepView) -> SpaceTimePlan:
         planner, h = self.planner, self.people_index
         times = np.arange(planner.steps + 1) * planner.grid.step_s
         centres = self.tracks.predict_m(
@@ -228,17 +230,15 @@ class LeaderSpaceTime:
         radius = np.repeat(self.radius_m[h], offsets.shape[0])
         from_slot = np.tile(np.arange(offsets.shape[0]) > 0, len(h))
         gaps = planner.gaps_m(seen.reshape(len(times), -1, 2), radius, self.drone_radius_m, from_slot)
-        planner.plan(view.t_s, view.apf_point_m, gaps)
+        return planner.plan(view.t_s, view.apf_point_m, gaps)
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if not self.active():
-            self.planner.plan_now = None
+            self.plan = None
             return command
-        plan = self.planner.plan_now
-        if plan is None or view.t_s - plan.t0_s >= REPLAN_S - 1e-9:
-            self._replan(view)
-            plan = self.planner.plan_now
-        v = (plan.at(view.t_s + LOOK_AHEAD_S) - view.apf_point_m) / LOOK_AHEAD_S
+        if self.plan is None or view.t_s - self.plan.t0_s >= REPLAN_S - 1e-9:
+            self.plan = self._replan(view)
+        v = (self.plan.at(view.t_s + LOOK_AHEAD_S) - view.apf_point_m) / LOOK_AHEAD_S
         speed = float(np.hypot(v[0], v[1]))
         if speed > self.max_speed_m_s:
             v *= self.max_speed_m_s / speed

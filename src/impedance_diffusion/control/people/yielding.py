@@ -327,7 +327,9 @@ def choose_safe_velocity(
         )
     if static_dist_m is not None and np.asarray(static_dist_m).size:
         d = np.asarray(static_dist_m, float).reshape(-1)
-        ahead = d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
+        ahead = (
+            d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
+        )
         blocked = (ahead < np.minimum(STATIC_CLEARANCE_M, d)[None, :] - 1e-6).any(axis=1)
         blocked[0] = False
         if not (safe & ~blocked).any():  # caught between a walker and a static obstacle: closer to the latter
@@ -417,7 +419,9 @@ def _static_trajectory_choice(
         if ok.any():
             k = int(np.argmin(np.where(ok, cost, np.inf)))
             return cands[k].copy(), True
-    least_bad = np.minimum(walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0))
+    least_bad = np.minimum(
+        walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0)
+    )
     return cands[int(np.argmax(least_bad))].copy(), True
 
 
