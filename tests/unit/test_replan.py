@@ -7,7 +7,8 @@ import pytest
 
 from impedance_diffusion.control.obstacles import ObstacleTable
 from impedance_diffusion.errors import ConfigError
-from impedance_diffusion.flight.replan import BlockageMonitor, ReplanConfig, snapshot_world
+from impedance_diffusion.flight.replan import AHEAD_SPACING_M, BlockageMonitor, ReplanConfig, snapshot_world
+from impedance_diffusion.planning.scenario_planning import replan_on_snapshot
 from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.world.obstacle_field import ObstacleField
 from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings
@@ -85,6 +86,34 @@ def test_the_snapshot_freezes_obstacles_where_they_are_and_enlarges_people():
     assert snap.start_m == (1.3, 1.7) and snap.goal_m == WORLD.goal_m
 
 
+def _walking(vy_m_s: float, horizon_s: float = 2.0) -> np.ndarray:
+    """(T, 2, 2) the predicted centres of WORLD's obstacles: the person walks along x = 1.9 from CENTRES at
+    ``vy_m_s``, the pole stands."""
+    t = np.arange(1, int(round(horizon_s / 0.1)) + 1)[:, None] * 0.1
+    person = np.hstack([np.full_like(t, 1.9), 1.75 + vy_m_s * t])
+    return np.stack([person, np.broadcast_to(CENTRES[1], person.shape)], axis=1)
+
+
+def test_a_walker_also_stands_where_they_are_predicted_and_a_standing_obstacle_does_not():
+    snap = snapshot_world(WORLD, WORLD.obstacles, PEOPLE, CENTRES, np.array([1.0, 1.75]), 0.3, _walking(-0.6))
+    person, pole, *copies = snap.obstacles
+    assert pole == POLE and (person.x_m, person.y_m) == (1.9, 1.75)
+    ys = [person.y_m] + [c.y_m for c in copies]
+    assert len(copies) >= 10 and ys[-1] == pytest.approx(1.75 - 0.6 * 2.0)
+    assert np.all(-np.diff(ys) >= AHEAD_SPACING_M - 1e-9)  # down the walker's way, spaced
+    assert all(c.radius_m == pytest.approx(0.55) and c.x_m == 1.9 and c.motion is None for c in copies)
+    assert len({c.name for c in snap.obstacles}) == len(snap.obstacles)
+
+
+@pytest.mark.parametrize("vy_m_s", [-0.6, 0.6])
+def test_the_new_way_passes_behind_a_walker_where_they_have_been(vy_m_s):
+    start = np.array([1.0, 1.75])
+    snap = snapshot_world(WORLD, WORLD.obstacles, PEOPLE, CENTRES, start, 0.3, _walking(vy_m_s))
+    path = replan_on_snapshot(snap, start, GOAL)
+    k = int(np.argmin(np.abs(path[:, 0] - 1.9)))  # where the way crosses the walker's line
+    assert (path[k, 1] - 1.75) * vy_m_s < -0.5  # on the side the walker comes from, clear of them
+
+
 def test_an_unrecognised_obstacle_is_a_person_because_its_parameters_are_soft():
     # perception could not name it: the most cautious parameter set is soft, so it blocks and is enlarged
     # like a person, while a named pole stays what its class says
@@ -110,7 +139,13 @@ def test_a_person_by_class_name_alone_is_not_one_when_the_table_says_hard():
 
 @pytest.mark.parametrize(
     "field,value",
-    [("blocked_time_s", 0.0), ("min_progress_m", float("nan")), ("max_replans", -1), ("enabled", 1)],
+    [
+        ("blocked_time_s", 0.0),
+        ("min_progress_m", float("nan")),
+        ("max_replans", -1),
+        ("enabled", 1),
+        ("walker_ahead_s", -1.0),
+    ],
 )
 def test_bad_settings_name_the_field(field, value):
     with pytest.raises(ConfigError, match=field):

@@ -385,6 +385,20 @@ class SwarmController:
         self.lane_slots.reset()
         self.shaper.reset(state.pos_m)
 
+    def walkers_ahead_m(
+        self, centres_m: np.ndarray, horizon_s: float, step_s: float = 0.1
+    ) -> np.ndarray | None:
+        """(T, O, 2) where the obstacles walking now are predicted at ``step_s, 2 step_s, ... horizon_s`` from
+        ``centres_m`` ((O, 2) metres: as the people layer predicts them, reflected at the remembered ends of
+        their walk); an obstacle not walking stays where it is. None: no horizon, or nobody walks."""
+        walking = self.tracks.walking
+        if horizon_s <= 0.0 or not walking.any():
+            return None
+        centres = np.asarray(centres_m, float).reshape(-1, 2)
+        times = np.arange(1, int(np.ceil(horizon_s / step_s - 1e-9)) + 1) * step_s
+        ahead = self.tracks.predict_m(centres, self.tracks.velocity_m_s, times)
+        return np.where(walking[None, :, None], ahead, centres[None])
+
     def _lane_distance(self, t_s: float):
         """Map of (S, 2) points to their (S,) surface distance from the nearest walker's lane known at ``t_s``
         (None: people handling is off or no lane is known)."""

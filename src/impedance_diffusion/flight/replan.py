@@ -5,8 +5,10 @@ The global plan is drawn once, on the image at the start; a person who then walk
 :class:`BlockageMonitor` watches the leader's progress: when it has not come ``min_progress_m`` closer to the
 goal for ``blocked_time_s`` while a person is within ``person_radius_m`` of it, the path is blocked. The flight
 loop then takes a snapshot of the world the controller flies (every obstacle where it is seen now, people
-enlarged by ``person_margin_m`` so the new way keeps its distance), asks the injected :class:`Replanner` for a
-path from the leader to the goal on it, and gives the controller the new path. A re-plan that finds no way is
+enlarged by ``person_margin_m`` so the new way keeps its distance; a person seen walking also where the
+controller predicts them over the next ``walker_ahead_s``, so that the new way passes behind them, where they
+have been, and not ahead of them, where they go), asks the injected :class:`Replanner` for a path from the
+leader to the goal on it, and gives the controller the new path. A re-plan that finds no way is
 recorded and tried again after another ``blocked_time_s``; at most ``max_replans`` are made in a flight.
 
 The planner is injected (the flight layer plans nothing itself): the mission passes the A* policy on the
@@ -52,6 +54,8 @@ class ReplanConfig(DictConfigMixin):
         person_radius_m: a person this close to the leader (centre distance) is what blocks it, metres.
         person_margin_m: people are enlarged by this much in the snapshot the new path is planned on, metres.
         max_replans: re-plans per flight at most.
+        walker_ahead_s: a walking person also stands, in the snapshot, where they are predicted over this long,
+            seconds (0: only where they are now).
     """
 
     enabled: bool = True
@@ -60,6 +64,7 @@ class ReplanConfig(DictConfigMixin):
     person_radius_m: float = 1.5
     person_margin_m: float = 0.3
     max_replans: int = 5
+    walker_ahead_s: float = 4.0
 
     def __post_init__(self) -> None:
         src = "replan"
@@ -69,6 +74,7 @@ class ReplanConfig(DictConfigMixin):
         check_range(src, "person_radius_m", self.person_radius_m, 0.1, 10.0)
         check_range(src, "person_margin_m", self.person_margin_m, 0.0, 2.0)
         check_int(src, "max_replans", self.max_replans, 0, 100)
+        check_range(src, "walker_ahead_s", self.walker_ahead_s, 0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,7 @@ def snapshot_world(
     centres_m: np.ndarray,
     start_m: np.ndarray,
     person_margin_m: float,
+    ahead_m: np.ndarray | None = None,
 ) -> Scenario:
     """``world`` frozen now: every obstacle standing at its current centre, people enlarged, start at the leader.
 
@@ -187,13 +194,37 @@ def snapshot_world(
         centres_m: (O, 2) their centres now, metres.
         start_m: (2,) the leader's position, metres (the new path's start).
         person_margin_m: added to every person's radius, metres.
+        ahead_m: (T, O, 2) where each obstacle is predicted at T later times, metres, or None; a person
+            predicted at least ``AHEAD_SPACING_M`` from their last copy also stands there (an enlarged copy
+            named ``{name}_ahead_{k}``, after every obstacle), each copy at least that far from the one before.
     """
     centres = np.asarray(centres_m, float).reshape(-1, 2)
-    frozen = []
-    for obstacle, is_person, (x, y) in zip(obstacles, np.asarray(people, bool), centres, strict=True):
+    frozen, copies = [], []
+    for o, (obstacle, is_person, (x, y)) in enumerate(
+        zip(obstacles, np.asarray(people, bool), centres, strict=True)
+    ):
         moved = replace(obstacle, x_m=float(x), y_m=float(y), motion=None)
         if is_person:
             moved = replace(moved, radius_m=obstacle.radius_m + person_margin_m)
+            if ahead_m is not None:
+                copies.extend(_copies_ahead(moved, np.asarray(ahead_m, float)[:, o]))
         frozen.append(moved)
+    frozen.extend(copies)
     start = np.asarray(start_m, float).reshape(2)
     return replace(world, obstacles=tuple(frozen), start_m=(float(start[0]), float(start[1])))
+
+
+#: Copies of a walker along their prediction are placed at least this far apart, metres.
+AHEAD_SPACING_M = 0.1
+
+
+def _copies_ahead(person: Obstacle, track_m: np.ndarray) -> list[Obstacle]:
+    """Copies of ``person`` (already enlarged, at its centre now) along its (T, 2) predicted centres."""
+    copies, last = [], np.array([person.x_m, person.y_m])
+    for xy in track_m.reshape(-1, 2):
+        if np.hypot(*(xy - last)) >= AHEAD_SPACING_M:
+            copies.append(
+                replace(person, name=f"{person.name}_ahead_{len(copies)}", x_m=float(xy[0]), y_m=float(xy[1]))
+            )
+            last = xy
+    return copies
