@@ -26,12 +26,16 @@ from impedance_diffusion.validation import DictConfigMixin, check_bool, check_in
 from impedance_diffusion.world.scenario import Obstacle, Scenario
 
 __all__ = [
+    "AHEAD_SPACING_M",
     "BlockageMonitor",
     "ReplanConfig",
     "ReplanEvent",
     "Replanner",
     "snapshot_world",
 ]
+
+#: Copies of a walker along their prediction stand at least this far apart in a snapshot, metres.
+AHEAD_SPACING_M = 0.1
 
 
 class Replanner(Protocol):
@@ -212,10 +216,6 @@ def snapshot_world(
     frozen.extend(copies)
     start = np.asarray(start_m, float).reshape(2)
     return replace(world, obstacles=tuple(frozen), start_m=(float(start[0]), float(start[1])))
-
-
-#: Copies of a walker along their prediction are placed at least this far apart, metres.
-AHEAD_SPACING_M = 0.1
 
 
 def _copies_ahead(person: Obstacle, track_m: np.ndarray) -> list[Obstacle]:
