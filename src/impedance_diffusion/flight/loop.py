@@ -612,20 +612,21 @@ def _replan(
     ``soft`` column; the walkers also where they are predicted, and where that leaves no way, only where they
     are) and hand the path to the controller."""
     leader = reading.pos_m[0, :2]
-    goal = np.asarray(scenario.goal_m, float)
     ahead = controller.walkers_ahead_m(centres_m, config.replan.walker_ahead_s)
     margin = config.replan.person_margin_m
-    obstacles = control_field.obstacles
+
+    def plan_on(ahead_m: np.ndarray | None) -> np.ndarray:
+        world = snapshot_world(scenario, control_field.obstacles, people, centres_m, leader, margin, ahead_m)
+        return np.asarray(replanner(world, leader, np.asarray(scenario.goal_m, float)), float)
+
     started = time.perf_counter()
     try:
         try:
-            world = snapshot_world(scenario, obstacles, people, centres_m, leader, margin, ahead)
-            path = np.asarray(replanner(world, leader, goal), float)
+            path = plan_on(ahead)
         except ImpedanceDiffusionError:
             if ahead is None:
                 raise
-            world = snapshot_world(scenario, obstacles, people, centres_m, leader, margin)
-            path = np.asarray(replanner(world, leader, goal), float)
+            path = plan_on(None)
     except ImpedanceDiffusionError as exc:
         ms = (time.perf_counter() - started) * 1e3
         logger.info("t = %.2f s: blocked by %s, no new path (%s)", t_s, blocker, exc)
