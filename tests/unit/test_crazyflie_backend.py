@@ -491,7 +491,7 @@ def _fly_within(swarm: FakeSwarm, event, at_s: float, factory, limit_s: float = 
 def test_a_leaked_cflib_send_lock_marks_one_drone_lost_and_the_others_land(fake_swarm, leaked_by):
     """cflib 0.1.34's ``Crazyflie.send_packet`` never releases ``_send_lock`` when the link's send raises: our
     command raising, or a later command of that drone blocked on the leaked lock, loses that drone only."""
-    from cflib.crtp.crtpstack import CRTPPacket
+    from cflib.crtp.crtpstack import CRTPPacket, CRTPPort
 
     swarm = fake_swarm(_flight_start_xy(2))
     factory = RecordingFactory()
@@ -502,6 +502,8 @@ def test_a_leaked_cflib_send_lock_marks_one_drone_lost_and_the_others_land(fake_
         link, healthy = cf.link, cf.link.send_packet
 
         def fails(packet):
+            if leaked_by == "our_send" and packet.port == CRTPPort.LINKCTRL:
+                return healthy(packet)  # cflib's 10 Hz ping goes through: our command is the send that fails
             raise OSError("radio queue full")
 
         link.send_packet = fails
