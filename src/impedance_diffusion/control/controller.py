@@ -83,6 +83,10 @@ DEFAULT_DEFLECTION_HORIZON_S = 0.30
 DEFAULT_CLASS = "cylinder"
 #: Class whose drone--drone link is the hard set while the active class is soft.
 HARD_CLASS = "cylinder"
+#: The leader's setpoint keeps this gap between its body and every follower's (surface to surface, m; or the gap
+#: they have now where it is smaller): a follower that a wall, an obstacle or a person's separation holds cannot
+#: get out of the leader's way (:class:`~impedance_diffusion.control.leader.stages.KeepOffFollowers`).
+LEADER_FOLLOWER_GAP_M = 0.10
 
 
 @dataclass(frozen=True)
@@ -221,6 +225,10 @@ class SwarmController:
                 (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
+                (
+                    lead.KeepOffFollowers(self.leader, LEADER_FOLLOWER_GAP_M + 2 * drone.radius_m),
+                    f > 0 and LEADER_FOLLOWER_GAP_M > 0.0,
+                ),
                 (ShapeLeaderSetpoint(self.shaper, self.leader), True),
             )
             if wanted

@@ -69,9 +69,7 @@ class ApfCommand:
         cfg, route, table = self.config, self.route, self.table
         radius = np.full(table.num_obstacles, cfg.safety_radius_m)
         if cfg.cap_safety_radius_at_path and table.num_obstacles:
-            radius = path_safety_radius_m(
-                route.waypoint_clearance_m, route.index, WAYPOINT_SPACING_M, cfg
-            )
+            radius = path_safety_radius_m(route.waypoint_clearance_m, route.index, WAYPOINT_SPACING_M, cfg)
         if route.at_final and cfg.cap_safety_radius_at_goal:
             radius = np.minimum(radius, goal_safety_radius_m(view.goal_dist_m, cfg))
         reach = np.where(  # a walker's class without a speed-limit radius: its deflection radius
@@ -114,3 +112,35 @@ class LeaderSetpoint:
             drone_velocity_m_s=view.vel_m_s[0, :2],
         )
         return replace(command, setpoint_xy_m=setpoint)
+
+
+class KeepOffFollowers:
+    """The leader's setpoint is kept ``min_gap_m`` (centre to centre) from every follower's position, or as far
+    as it is now where it is closer: a follower that a wall, an obstacle or a person's separation holds cannot get
+    out of the leader's way, and the followers' own separation from the leader acts on their targets only. A
+    yield to a walker is left as it is (held back, the leader met 1.4 m/s walkers within 3 mm)."""
+
+    def __init__(self, leader: LeaderCommand, min_gap_m: float) -> None:
+        self.leader, self.min_gap_m = leader, float(min_gap_m)
+
+    def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
+        followers = view.followers_xy_m
+        if followers.shape[0] == 0 or command.yielding:  # a yield to a walker goes where it must
+            return command
+        out = np.asarray(command.setpoint_xy_m, float)[:2].copy()
+        now = np.hypot(*(followers - view.leader_xy_m[None, :2]).T)
+        need = np.minimum(self.min_gap_m, now)
+        moved = False
+        for _ in range(3):
+            away = out[None] - followers
+            dist = np.hypot(away[:, 0], away[:, 1])
+            short = need - dist
+            k = int(np.argmax(short))
+            if short[k] <= 1e-9:
+                break
+            out = out + short[k] * away[k] / max(dist[k], 1e-9)
+            moved = True
+        if not moved:
+            return command
+        self.leader.reference_m = out.copy()
+        return replace(command, setpoint_xy_m=out)

@@ -278,8 +278,10 @@ def choose_safe_velocity(
         static_dist_m, static_normal: (S,) surface distances and (S, 2) outward normals of the static
             obstacles at the drone: a yield candidate that would bring it within :data:`STATIC_CLEARANCE_M` of one
             of them in ``static_horizon_s`` is refused (the desired velocity is the planner's business).
-        max_speed_m_s: candidates other than the desired one are scaled down to this speed before the check
-            (the speed they will actually be flown at).
+        max_speed_m_s: every candidate, the desired one included, is checked scaled down to this speed (the
+            speed it will actually be flown at: a desired velocity faster than the drone flies would pass a
+            walker sooner than it can). A safe desired velocity is returned as it was given; the other
+            candidates are returned scaled.
         static_gap_m: maps (N, 2) points to their (N,) smallest surface distance from the static obstacles.
             When given (with ``drone_vel_m_s``), it replaces the tangent-line check: a candidate is refused
             when its stopping trajectory from any of the points (:func:`stopping_trajectories_m`: the drone's
@@ -308,10 +310,9 @@ def choose_safe_velocity(
         cands = yield_candidates(desired, back_dir, away, side)
     else:
         cands = np.asarray(candidates_m_s, float)
-    if max_speed_m_s is not None:
-        speed = np.hypot(cands[1:, 0], cands[1:, 1])
-        cands = cands.copy()
-        cands[1:] *= np.minimum(1.0, max_speed_m_s / np.maximum(speed, 1e-9))[:, None]
+    if max_speed_m_s is not None:  # checked at the speed each is flown at, the desired one too
+        speed = np.hypot(cands[:, 0], cands[:, 1])
+        cands = cands * np.minimum(1.0, max_speed_m_s / np.maximum(speed, 1e-9))[:, None]
     vel = np.broadcast_to(cands[:, None, :], (cands.shape[0], points.shape[0], 2))
     sep = predicted_separation_m(points, vel, person_xy_m, person_vel_m_s, person_radius_m, config.horizon_s)
     now = np.hypot(*(points[:, None, :] - np.asarray(person_xy_m, float)[None]).transpose(2, 0, 1))
@@ -327,9 +328,7 @@ def choose_safe_velocity(
         )
     if static_dist_m is not None and np.asarray(static_dist_m).size:
         d = np.asarray(static_dist_m, float).reshape(-1)
-        ahead = (
-            d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
-        )
+        ahead = d[None, :] + (cands @ np.asarray(static_normal, float).reshape(-1, 2).T) * STATIC_HORIZON_S
         blocked = (ahead < np.minimum(STATIC_CLEARANCE_M, d)[None, :] - 1e-6).any(axis=1)
         blocked[0] = False
         if not (safe & ~blocked).any():  # caught between a walker and a static obstacle: closer to the latter
@@ -419,9 +418,7 @@ def _static_trajectory_choice(
         if ok.any():
             k = int(np.argmin(np.where(ok, cost, np.inf)))
             return cands[k].copy(), True
-    least_bad = np.minimum(
-        walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0)
-    )
+    least_bad = np.minimum(walker_margin_m, (gap - np.minimum(STATIC_CLEARANCE_MIN_M, now)).min(axis=0))
     return cands[int(np.argmax(least_bad))].copy(), True
 
 

@@ -142,7 +142,7 @@ def paper_flight(name: str, followers: int, config: FlightConfig):
     return fly(sc, path, default_parameter_table(), cfg, rng=np.random.default_rng([0, i, 0]))
 
 
-def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal():
+def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal(monkeypatch):
     # E6_B: four poles and a person around the goal; several slots lie behind poles or in their bands
     result = paper_flight("E6_B", 8, QUIET)
     m = result.metrics
@@ -162,6 +162,9 @@ def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal():
             shaping=ShapingConfig(enabled=False),  # shaped setpoints happen to bring all 8 in here too
         ),
     )
+    import impedance_diffusion.control.controller as controller_module
+
+    monkeypatch.setattr(controller_module, "LEADER_FOLLOWER_GAP_M", 0.0)  # the leader presses on, as it used to
     baseline = paper_flight("E6_B", 8, off)
     assert not baseline.success
     assert [d for d in baseline.metrics["drones"] if d["reason"] == "stalled"]

@@ -9,7 +9,13 @@ import pytest
 
 from impedance_diffusion.control.apf import APFConfig, LeaderCommand
 from impedance_diffusion.control.drone import DroneModel
-from impedance_diffusion.control.leader.stages import ApfCommand, FollowWaypoint, LeaderSetpoint, LeaderStep
+from impedance_diffusion.control.leader.stages import (
+    ApfCommand,
+    FollowWaypoint,
+    KeepOffFollowers,
+    LeaderSetpoint,
+    LeaderStep,
+)
 from impedance_diffusion.control.route import Route
 
 from ..views import World, person, pole, state
@@ -85,3 +91,23 @@ def test_a_standing_person_is_never_capped_at_the_paths_clearance():
     clearance = route.waypoint_clearance_m
     assert np.isinf(clearance[:, 0]).all()
     assert np.isfinite(clearance[:, 1]).all() and clearance[:, 1].min() == pytest.approx(0.35 - 0.15, abs=0.06)
+
+
+def test_the_leader_setpoint_stops_short_of_a_follower_that_cannot_move_away():
+    """A follower held 0.25 m ahead of the leader: a setpoint 0.15 m on stops 0.20 m from it (centre to centre);
+    one that moves away, is far from every follower or yields to a walker is left as it was."""
+    world = World((pole(3.3, 3.3),))
+    leader = LeaderCommand(APFConfig(), 1 / 24)
+    stage = KeepOffFollowers(leader, 0.20)
+    view = world.view(state([[1.0, 1.75], [1.25, 1.75], [0.7, 1.5]]))
+    held = stage.apply(view, LeaderStep(setpoint_xy_m=np.array([1.15, 1.75])))
+    np.testing.assert_allclose(held.setpoint_xy_m, [1.05, 1.75], atol=1e-9)
+    np.testing.assert_allclose(leader.reference_m, held.setpoint_xy_m)  # the reference does not run on
+    for free in ([0.9, 1.75], [1.0, 2.3]):
+        command = LeaderStep(setpoint_xy_m=np.array(free))
+        assert stage.apply(view, command) is command
+    yielding = LeaderStep(setpoint_xy_m=np.array([1.15, 1.75]), yielding=True)
+    assert stage.apply(view, yielding) is yielding  # a yield to a walker goes where it must
+    closer = world.view(state([[1.0, 1.75], [1.1, 1.75], [0.7, 1.5]]))  # already 0.10 m apart
+    kept = stage.apply(closer, LeaderStep(setpoint_xy_m=np.array([1.05, 1.75])))
+    np.testing.assert_allclose(kept.setpoint_xy_m, [1.0, 1.75], atol=1e-9)  # not pushed closer than now

@@ -92,6 +92,18 @@ def test_yield_triggers_only_when_the_predicted_separation_falls_below_the_minim
     assert not yielded and np.array_equal(v, desired)
 
 
+def test_the_desired_velocity_is_checked_at_the_speed_it_is_flown():
+    """At 2 m/s the drone would cross ahead of the walker; capped at 1 m/s it meets them, so it yields."""
+    drone, desired = np.zeros(2), np.array([2.0, 0.0])
+    walker, walker_v, radius = np.array([[1.0, -1.6]]), np.array([[0.0, 1.0]]), np.array([0.25])
+    v, yielded = choose_safe_velocity(drone, desired, walker, walker_v, radius, CFG)
+    assert not yielded and np.array_equal(v, desired)  # no cap: the fast crossing is safe
+    v, yielded = choose_safe_velocity(drone, desired, walker, walker_v, radius, CFG, max_speed_m_s=1.0)
+    assert yielded and np.hypot(*v) <= 1.0 + 1e-9
+    sep = predicted_separation_m(drone[None], v[None], walker, walker_v, radius, CFG.horizon_s)
+    assert sep.min() >= CFG.min_separation_m - 1e-9
+
+
 def test_yield_never_steps_into_a_static_obstacle():
     drone, desired = np.zeros(2), np.array([1.0, 0.0])
     walker, walker_v, radius = np.array([[1.0, -1.0]]), np.array([[0.0, 1.0]]), np.array([0.25])

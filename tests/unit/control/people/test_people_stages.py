@@ -123,7 +123,8 @@ def test_a_follower_whose_target_runs_into_a_walker_yields():
     cfg = ControllerConfig()
     project = TargetProjection(cfg.formation, cfg.obstacle_impedance, cfg.clearances.obstacle_m, 2)
     limits = SpeedLimits(world.table, CFG, 1.5)
-    into = np.array([[1.2, 2.0], [0.7, 1.5]])  # follower 0 heads for the walker's way at 1.3 m/s
+    # follower 0 heads for the walker's way (its target asks 1.35 m/s; it is checked at its 1.0 m/s yield cap)
+    into = np.array([[1.2, 1.9], [0.7, 1.5]])
     step = FollowerStep(
         np.array([1.0, 1.75, 1.0]), np.zeros(2, bool), pair_separation_m=np.full((2, 2), 0.3), xy_m=into
     )
