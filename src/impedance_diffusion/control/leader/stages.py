@@ -127,20 +127,17 @@ class KeepOffFollowers:
         followers = view.followers_xy_m
         if followers.shape[0] == 0 or command.yielding:  # a yield to a walker goes where it must
             return command
-        out = np.asarray(command.setpoint_xy_m, float)[:2].copy()
-        now = np.hypot(*(followers - view.leader_xy_m[None, :2]).T)
-        need = np.minimum(self.min_gap_m, now)
-        moved = False
+        wanted = np.asarray(command.setpoint_xy_m, float)[:2]
+        need = np.minimum(self.min_gap_m, np.hypot(*(followers - view.leader_xy_m[None, :2]).T))
+        out = wanted
         for _ in range(3):
             away = out[None] - followers
             dist = np.hypot(away[:, 0], away[:, 1])
-            short = need - dist
-            k = int(np.argmax(short))
-            if short[k] <= 1e-9:
+            k = int(np.argmax(need - dist))
+            if need[k] - dist[k] <= 1e-9:
                 break
-            out = out + short[k] * away[k] / max(dist[k], 1e-9)
-            moved = True
-        if not moved:
+            out = out + (need[k] - dist[k]) * away[k] / max(dist[k], 1e-9)
+        if out is wanted:
             return command
         self.leader.reference_m = out.copy()
         return replace(command, setpoint_xy_m=out)
