@@ -226,7 +226,11 @@ class SwarmController:
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
                 (
-                    lead.KeepOffFollowers(self.leader, LEADER_FOLLOWER_GAP_M + 2 * drone.radius_m),
+                    lead.KeepOffFollowers(
+                        self.leader,
+                        LEADER_FOLLOWER_GAP_M + 2 * drone.radius_m,
+                        drone.tracking_lag_s if planned else 0.0,
+                    ),
                     f > 0 and LEADER_FOLLOWER_GAP_M > 0.0,
                 ),
                 (ShapeLeaderSetpoint(self.shaper, self.leader), True),

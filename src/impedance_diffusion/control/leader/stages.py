@@ -118,15 +118,20 @@ class KeepOffFollowers:
     """The leader's setpoint is kept ``min_gap_m`` (centre to centre) from every follower's position, or as far
     as it is now where it is closer: a follower that a wall, an obstacle or a person's separation holds cannot get
     out of the leader's way, and the followers' own separation from the leader acts on their targets only. A
-    yield to a walker is left as it is (held back, the leader met 1.4 m/s walkers within 3 mm)."""
+    yield to a walker is left as it is (held back, the leader met 1.4 m/s walkers within 3 mm).
 
-    def __init__(self, leader: LeaderCommand, min_gap_m: float) -> None:
-        self.leader, self.min_gap_m = leader, float(min_gap_m)
+    ``look_ahead_s`` > 0: the followers are also kept off where their velocity takes them in that time (a leader
+    on the space-time plan sets off at once, while the followers still fly to their slots across its way)."""
+
+    def __init__(self, leader: LeaderCommand, min_gap_m: float, look_ahead_s: float = 0.0) -> None:
+        self.leader, self.min_gap_m, self.look_ahead_s = leader, float(min_gap_m), float(look_ahead_s)
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         followers = view.followers_xy_m
         if followers.shape[0] == 0 or command.yielding:  # a yield to a walker goes where it must
             return command
+        if self.look_ahead_s > 0.0:
+            followers = np.vstack([followers, followers + self.look_ahead_s * view.vel_m_s[1:, :2]])
         wanted = np.asarray(command.setpoint_xy_m, float)[:2]
         need = np.minimum(self.min_gap_m, np.hypot(*(followers - view.leader_xy_m[None, :2]).T))
         out = wanted

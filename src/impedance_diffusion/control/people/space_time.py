@@ -17,7 +17,12 @@ and crosses when the walkers are elsewhere.
 * **the choice**: the earliest step at which a trip keeping the required gap reaches the goal and may stay there
   :data:`HOLD_S`; without one, the cell at the horizon with the best capped gap and then the shortest way to the
   goal (a geodesic distance around the blocked cells); the trip to it is read back step by step
-  (:func:`trace_back`).
+  (:func:`trace_back`);
+* **the formation inside the arena** (:func:`cheapest_safe_trip`): of the trips that keep the required gap, the
+  cheapest, each step costing one plus what its followers' slots lie beyond the arena's walls
+  (:meth:`SpaceTimePlanner.slot_step_cost`), a trip still under way at the horizon its cheapest way on
+  (:meth:`SpaceTimePlanner.weighted_steps_to_goal`): a plan along a wall would press its outer followers against
+  it and lose the formation. The widest trip above is the plan only where no trip keeps the required gap.
 
 The leader flies the plan's point :data:`LOOK_AHEAD_S` ahead; the plan is made again every :data:`REPLAN_S` from
 where the leader's reference is (:class:`~impedance_diffusion.control.people.stages.LeaderSpaceTime`).
@@ -29,7 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import grey_dilation
+from scipy.ndimage import grey_dilation, grey_erosion
+from skimage.graph import MCP_Geometric
 
 from impedance_diffusion.validation import check_fields, check_int, check_positive
 
@@ -50,6 +56,9 @@ GOAL_SLOT_RADIUS_M = 1.0
 REPLAN_S = 0.25
 #: The leader flies to the plan's point this far ahead (s).
 LOOK_AHEAD_S = 0.3
+#: What a step of a plan costs per metre its formation's deepest slot lies beyond the arena's walls (closer
+#: than ``obstacle_clearance_m`` to them), in steps of time: a slot 0.05 m beyond costs as much as waiting (1/m).
+SLOT_BEYOND_WALL_COST_PER_M = 20.0
 #: A person seen walking this fast hands the leader back to its TTC repulsion and gap acceptance, which are made
 #: for fast walkers (gap acceptance's ``min_walker_speed_m_s``), m/s.
 MAX_WALKER_SPEED_M_S = 1.2
@@ -157,6 +166,61 @@ def trace_back(best: np.ndarray, step: int, cell: tuple[int, int], reach: np.nda
         k = int(good[0]) if good.size else int(np.argmax(values))
         cells.append(cand[k])
     return np.array(cells[::-1])
+
+
+def cheapest_safe_trip(
+    safe: np.ndarray,
+    arrived: np.ndarray,
+    step_cost: np.ndarray,
+    terminal_cost: np.ndarray,
+    start: tuple[int, int],
+    reach: np.ndarray,
+) -> tuple[np.ndarray, bool] | None:
+    """The cheapest trip from ``start`` at step 0 that is in a ``safe`` cell at every later step.
+
+    Args:
+        safe: (N + 1, X, Y) bool, the cells a trip may be in at each step (the start needs not be).
+        arrived: (N + 1, X, Y) bool, the cells where the trip ends at each step (the goal, stayed in).
+        step_cost: (X, Y) what a step in each cell costs (> 0).
+        terminal_cost: (X, Y) what a trip still under way at step N pays for where it is.
+        start: the cell at step 0.
+        reach: the cells one step reaches (:func:`reach_kernel`).
+
+    Returns:
+        ``(cells, arrived)``: (n + 1, 2) the trip's cells from step 0, and whether it ends in ``arrived`` at step
+        n (else n = N); None when no trip stays safe. Of two steps as cheap, the one with the smaller
+        ``terminal_cost`` is taken: a trip goes on early rather than late, which leaves the predictions less
+        time to be wrong.
+    """
+    last = safe.shape[0] - 1
+    cost = np.full(safe.shape, np.inf)
+    cost[last] = np.where(safe[last], terminal_cost, np.inf)
+    cost[last][arrived[last] & safe[last]] = 0.0
+    for n in range(last - 1, -1, -1):
+        ahead = grey_erosion(cost[n + 1], footprint=reach, mode="constant", cval=np.inf)
+        cost[n] = np.where(safe[n], step_cost + ahead, np.inf)
+        if n == 0:
+            cost[0][start] = step_cost[start] + ahead[start]
+        cost[n][arrived[n] & safe[n]] = 0.0
+    if not np.isfinite(cost[0][start]):
+        return None
+    r = (reach.shape[0] - 1) // 2
+    offsets = np.argwhere(reach) - r  # (K, 2), the nearest first
+    offsets = offsets[np.argsort(np.hypot(offsets[:, 0], offsets[:, 1]), kind="stable")]
+    nx, ny = safe.shape[1:]
+    cells = [np.array(start)]
+    if cost[0][start] == 0.0:
+        return np.array(cells), True
+    for n in range(1, last + 1):
+        cand = cells[-1][None] + offsets
+        cand = cand[(cand[:, 0] >= 0) & (cand[:, 0] < nx) & (cand[:, 1] >= 0) & (cand[:, 1] < ny)]
+        values = cost[n][cand[:, 0], cand[:, 1]]
+        ties = np.flatnonzero(values <= values.min() + LEVEL_TOLERANCE_M)
+        k = int(ties[np.argmin(terminal_cost[cand[ties, 0], cand[ties, 1]])])  # as cheap: on towards the goal
+        cells.append(cand[k])
+        if values[k] == 0.0 and arrived[n][tuple(cand[k])]:
+            return np.array(cells), True
+    return np.array(cells), False
 
 
 def geodesic_steps(blocked: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -279,19 +343,65 @@ class SpaceTimePlanner:
             if slot.any():
                 out = np.minimum(out, np.where(self.near_goal, np.inf, d[:, slot].min(axis=1)))
         out -= drone_radius_m
-        out = ahead_min(out, int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9)))  # clear until the drone is there
+        out = ahead_min(
+            out, int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9))
+        )  # clear until the drone is there
         out[:, self.blocked] = -np.inf
         return out
 
-    def plan(self, t_s: float, start_m: np.ndarray, gaps_m: np.ndarray) -> SpaceTimePlan:
-        """The plan from ``start_m`` at ``t_s`` over the (N + 1, X, Y) gaps of the next steps."""
+    def slot_step_cost(self, offsets_m: np.ndarray) -> np.ndarray:
+        """(X, Y) what a step in each cell costs a plan whose followers fly the (F, 2) slot ``offsets_m`` about
+        the leader: one, plus :data:`SLOT_BEYOND_WALL_COST_PER_M` per metre the deepest slot lies beyond the
+        walls (closer than ``obstacle_clearance_m`` to them); one near the goal, where the followers fly to their
+        goal slots."""
+        off = np.asarray(offsets_m, float).reshape(-1, 2)
+        depth = np.zeros(self.grid_m.shape[:2])
+        c = self.grid.obstacle_clearance_m
+        for axis in range(2 if off.size else 0):
+            at = self.grid_m[..., axis]
+            depth = np.maximum(depth, c - (at + off[:, axis].min()))
+            depth = np.maximum(depth, at + off[:, axis].max() - (self.size_m[axis] - c))
+        return 1.0 + SLOT_BEYOND_WALL_COST_PER_M * np.where(self.near_goal, 0.0, depth)
+
+    def weighted_steps_to_goal(self, step_cost: np.ndarray) -> np.ndarray:
+        """(X, Y) each cell's cheapest way to the goal around the blocked cells, in steps each weighed by its
+        (X, Y) ``step_cost`` (inf where no way reaches)."""
+        costs = np.where(self.blocked & ~self.goal, np.inf, step_cost)
+        steps, _ = MCP_Geometric(costs, fully_connected=True).find_costs(starts=np.argwhere(self.goal))
+        return np.asarray(steps, float) / self.grid.reach_cells
+
+    def plan(
+        self, t_s: float, start_m: np.ndarray, gaps_m: np.ndarray, step_cost: np.ndarray | None = None
+    ) -> SpaceTimePlan:
+        """The plan from ``start_m`` at ``t_s`` over the (N + 1, X, Y) gaps of the next steps.
+
+        ``step_cost``: (X, Y) what a step in each cell costs (:meth:`slot_step_cost`); given, the plan is the
+        cheapest trip that keeps the required gap (:func:`cheapest_safe_trip`; one still under way at the
+        horizon pays its :meth:`weighted_steps_to_goal`), where none does the cheapest that keeps the widest
+        trip's gap; None: the widest trip."""
         cfg = self.grid
         start = self.cell_of(np.asarray(start_m, float))
-        best = widest_paths(gaps_m, start, self.reach, REQUIRED_GAP_M)
         need = REQUIRED_GAP_M - LEVEL_TOLERANCE_M
         hold = max(1, int(np.ceil(HOLD_S / cfg.step_s)))
         # a goal cell may be stayed in from step n when its gap keeps the requirement for the next hold steps
         stay = ahead_min(gaps_m, hold) >= need
+        if step_cost is not None:
+            to_goal = self.weighted_steps_to_goal(step_cost)
+            trip = cheapest_safe_trip(
+                gaps_m >= need, stay & self.goal[None], step_cost, to_goal, start, self.reach
+            )
+            if trip is not None:
+                return self._plan_of(t_s, start_m, trip[0], REQUIRED_GAP_M, trip[1])
+        best = widest_paths(gaps_m, start, self.reach, REQUIRED_GAP_M)
+        level = float(
+            best[-1].max()
+        )  # no trip keeps the required gap: the cheapest at the widest trip's level
+        if step_cost is not None and np.isfinite(level):
+            held = ahead_min(gaps_m, hold) >= level - LEVEL_TOLERANCE_M
+            safe = gaps_m >= level - LEVEL_TOLERANCE_M
+            trip = cheapest_safe_trip(safe, held & self.goal[None], step_cost, to_goal, start, self.reach)
+            if trip is not None:
+                return self._plan_of(t_s, start_m, trip[0], level, trip[1])
         arrive = (best >= need) & stay & self.goal[None]
         steps = np.flatnonzero(arrive.reshape(arrive.shape[0], -1).any(axis=1))
         if steps.size:
@@ -311,8 +421,18 @@ class SpaceTimePlanner:
             cell = np.unravel_index(int(np.argmin(score)), last.shape)
             reaches = False
         cells = trace_back(best, n, cell, self.reach)
+        return self._plan_of(t_s, start_m, cells, float(best[n][cell]), reaches)
+
+    def _plan_of(
+        self, t_s: float, start_m: np.ndarray, cells: np.ndarray, gap_m: float, reaches: bool
+    ) -> SpaceTimePlan:
+        """The plan through (S + 1, 2) ``cells`` from ``start_m`` (the goal itself in place of a last goal cell)."""
         xy = self.grid_m[cells[:, 0], cells[:, 1]]
         xy[0] = np.asarray(start_m, float)[:2]
         if reaches:  # the goal cell stands for the goal itself
-            xy = np.vstack([xy, self.goal_m[None]]) if n == 0 else np.vstack([xy[:-1], self.goal_m[None]])
-        return SpaceTimePlan(t_s, cfg.step_s, xy, float(best[n][cell]), reaches)
+            xy = (
+                np.vstack([xy, self.goal_m[None]])
+                if len(xy) == 1
+                else np.vstack([xy[:-1], self.goal_m[None]])
+            )
+        return SpaceTimePlan(t_s, self.grid.step_s, xy, gap_m, reaches)

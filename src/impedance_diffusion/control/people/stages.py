@@ -230,7 +230,7 @@ class LeaderSpaceTime:
         radius = np.repeat(self.radius_m[h], offsets.shape[0])
         from_slot = np.tile(np.arange(offsets.shape[0]) > 0, len(h))
         gaps = planner.gaps_m(seen.reshape(len(times), -1, 2), radius, self.drone_radius_m, from_slot)
-        return planner.plan(view.t_s, view.apf_point_m, gaps)
+        return planner.plan(view.t_s, view.apf_point_m, gaps, planner.slot_step_cost(offsets[1:]))
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if not self.active():

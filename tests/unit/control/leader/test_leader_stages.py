@@ -111,3 +111,15 @@ def test_the_leader_setpoint_stops_short_of_a_follower_that_cannot_move_away():
     closer = world.view(state([[1.0, 1.75], [1.1, 1.75], [0.7, 1.5]]))  # already 0.10 m apart
     kept = stage.apply(closer, LeaderStep(setpoint_xy_m=np.array([1.05, 1.75])))
     np.testing.assert_allclose(kept.setpoint_xy_m, [1.0, 1.75], atol=1e-9)  # not pushed closer than now
+
+
+def test_with_a_look_ahead_the_leader_setpoint_keeps_off_where_a_follower_is_flying():
+    """A follower 0.6 m ahead flying back at 1 m/s towards the leader: without a look-ahead a setpoint 0.15 m on is
+    left as it is; with 0.45 s the setpoint stays where the leader is, as far as it is now from where the follower
+    will be (0.15 m ahead, closer than the 0.20 m gap)."""
+    world = World((pole(3.3, 3.3),))
+    view = world.view(state([[1.0, 1.75], [1.6, 1.75], [0.7, 1.5]], [[0.0, 0.0], [-1.0, 0.0], [0.0, 0.0]]))
+    command = LeaderStep(setpoint_xy_m=np.array([1.15, 1.75]))
+    assert KeepOffFollowers(LeaderCommand(APFConfig(), 1 / 24), 0.20).apply(view, command) is command
+    ahead = KeepOffFollowers(LeaderCommand(APFConfig(), 1 / 24), 0.20, look_ahead_s=0.45).apply(view, command)
+    np.testing.assert_allclose(ahead.setpoint_xy_m, [1.0, 1.75], atol=1e-9)

@@ -7,9 +7,11 @@ import pytest
 
 from impedance_diffusion.control.people.space_time import (
     REQUIRED_GAP_M,
+    SLOT_BEYOND_WALL_COST_PER_M,
     PlanGrid,
     SpaceTimePlan,
     SpaceTimePlanner,
+    cheapest_safe_trip,
     geodesic_steps,
     reach_kernel,
     trace_back,
@@ -97,6 +99,72 @@ def test_the_plan_keeps_the_required_gap_from_a_walker_crossing_the_way():
     straight = np.stack([0.3 + CFG.speed_m_s * np.arange(len(walker)) * CFG.step_s, np.ones(len(walker))], 1)
     straight = np.minimum(straight, [[2.7, 1.0]])
     assert (np.hypot(*(straight - walker[:, 0]).T) - PERSON_R - DRONE_R).min() < 0.2
+
+
+def test_a_step_that_puts_a_slot_beyond_a_wall_costs_more_away_from_the_goal():
+    planner = _planner()  # arena 3 x 2 m, goal (2.7, 1.0)
+    offsets = np.array([[-0.3, 0.45], [-0.3, -0.45]])  # two slots trailing the leader
+    cost = planner.slot_step_cost(offsets)
+    assert cost[planner.cell_of(np.array([1.0, 1.0]))] == 1.0  # every slot inside
+    low = cost[planner.cell_of(np.array([1.0, 0.55]))]  # cell centre y = 0.575: the lower slot at 0.125
+    assert low == pytest.approx(1.0 + SLOT_BEYOND_WALL_COST_PER_M * 0.025)  # 0.025 m into the walls' margin
+    assert cost[planner.cell_of(np.array([2.5, 0.3]))] == 1.0  # near the goal the slots are the goal's
+
+
+def test_the_cheapest_safe_trip_goes_round_what_is_unsafe_and_says_when_none_is_safe():
+    safe = np.ones((30, 5, 9), bool)
+    safe[:, 2, :8] = False  # a wall with a hole at y = 8
+    arrived = np.zeros_like(safe)
+    arrived[:, 4, 0] = True
+    cost = np.ones((5, 9))
+    trip = cheapest_safe_trip(safe, arrived, cost, np.zeros((5, 9)), (0, 0), reach_kernel(1))
+    assert trip is not None
+    cells, reached = trip
+    assert reached and tuple(cells[-1]) == (4, 0)
+    assert all(safe[n][tuple(c)] for n, c in enumerate(cells) if n > 0)
+    assert any(c[1] == 8 for c in cells)  # through the hole
+    safe[:, 2, 8] = False  # no way to the goal: the trip waits where it is safe
+    cells, reached = cheapest_safe_trip(safe, arrived, cost, np.zeros((5, 9)), (0, 0), reach_kernel(1))
+    assert not reached and (cells[:, 0] < 2).all()
+    safe[10:, :2] = False  # and from step 10 nowhere on this side is safe
+    assert cheapest_safe_trip(safe, arrived, cost, np.zeros((5, 9)), (0, 0), reach_kernel(1)) is None
+
+
+def test_the_weighted_way_to_the_goal_goes_round_costly_cells():
+    planner = _planner()
+    cost = np.ones(planner.grid_m.shape[:2])
+    plain = planner.weighted_steps_to_goal(cost)
+    start = planner.cell_of(np.array([0.3, 1.0]))
+    assert plain[start] == pytest.approx(planner.to_goal[start] / CFG.reach_cells, rel=0.1)
+    cost[:, 15:25] = 50.0  # a costly band across the straight way (y 0.75-1.25) ...
+    cost[:, 35:] = 1.0
+    dear = planner.weighted_steps_to_goal(cost)
+    assert (
+        plain[start] < dear[start] < 50.0 * plain[start] / 4
+    )  # ... a way round it is far cheaper than across
+
+
+def test_the_plan_keeps_its_slots_inside_the_arena_when_it_can():
+    def bar_with_two_holes(points_m: np.ndarray) -> np.ndarray:
+        """A wall across x = 1.5 with a hole by the lower wall (y 0.15-0.45) and one in the middle (1.2-1.6)."""
+        x, y = points_m[:, 0], points_m[:, 1]
+        hole = ((y > 0.15) & (y < 0.45)) | ((y > 1.2) & (y < 1.6))
+        return np.where((np.abs(x - 1.5) < 0.3) & ~hole, 0.0, 1.0)
+
+    planner = _planner(static_gap_m=bar_with_two_holes, goal=(2.7, 0.7))
+    offsets = np.array([[-0.3, -0.45]])  # a slot below the leader
+    none = np.zeros((planner.steps + 1, 0, 2))
+    gaps = planner.gaps_m(none, np.zeros(0), DRONE_R)
+
+    def lowest_slot_at_the_wall(plan: SpaceTimePlan) -> float:
+        at = np.abs(plan.xy_m[:, 0] - 1.5) < 0.3
+        return float((plan.xy_m[at, 1] - 0.45).min())
+
+    straight = planner.plan(0.0, np.array([0.6, 0.7]), gaps)
+    assert straight.reaches_goal and lowest_slot_at_the_wall(straight) < 0.0  # the near hole: slot beyond
+    plan = planner.plan(0.0, np.array([0.6, 0.7]), gaps, planner.slot_step_cost(offsets))
+    assert plan.reaches_goal and plan.gap_m == pytest.approx(REQUIRED_GAP_M)
+    assert lowest_slot_at_the_wall(plan) >= CFG.obstacle_clearance_m  # the middle hole: the slot inside
 
 
 def test_a_goal_a_standing_person_crowds_is_not_reached_but_approached():
