@@ -22,7 +22,8 @@ and crosses when the walkers are elsewhere.
   cheapest, each step costing one plus what its followers' slots lie beyond the arena's walls
   (:meth:`SpaceTimePlanner.slot_step_cost`), a trip still under way at the horizon its cheapest way on
   (:meth:`SpaceTimePlanner.weighted_steps_to_goal`): a plan along a wall would press its outer followers against
-  it and lose the formation. The widest trip above is the plan only where no trip keeps the required gap.
+  it and lose the formation. Where no trip keeps the required gap, the plan is the cheapest trip that keeps the
+  widest trip's level. Of two steps as cheap, the one nearer the goal: a trip sets off early, not late.
 
 The leader flies the plan's point :data:`LOOK_AHEAD_S` ahead; the plan is made again every :data:`REPLAN_S` from
 where the leader's reference is (:class:`~impedance_diffusion.control.people.stages.LeaderSpaceTime`).
