@@ -147,21 +147,26 @@ def ahead_min(values: np.ndarray, steps: int) -> np.ndarray:
     return out
 
 
+def reach_offsets(reach: np.ndarray) -> np.ndarray:
+    """(K, 2) the cell offsets one step reaches (:func:`reach_kernel`), the nearest first (waiting first)."""
+    offsets = np.argwhere(reach) - (reach.shape[0] - 1) // 2
+    return offsets[np.argsort(np.hypot(offsets[:, 0], offsets[:, 1]), kind="stable")]
+
+
+def neighbours(cell: np.ndarray, offsets: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(K', 2) the cells ``offsets`` from ``cell`` that lie inside a grid of ``shape``, in the offsets' order."""
+    cand = np.asarray(cell)[None] + offsets
+    return cand[(cand[:, 0] >= 0) & (cand[:, 0] < shape[0]) & (cand[:, 1] >= 0) & (cand[:, 1] < shape[1])]
+
+
 def trace_back(best: np.ndarray, step: int, cell: tuple[int, int], reach: np.ndarray) -> np.ndarray:
     """(step + 1, 2) the cells of a trip that reaches ``cell`` at ``step`` with its widest gap ``best[step,
     cell]``, from step 0 (waiting where it may, else the nearest cell that keeps the level)."""
-    r = (reach.shape[0] - 1) // 2
-    offsets = np.argwhere(reach) - r  # (K, 2)
-    order = np.argsort(np.hypot(offsets[:, 0], offsets[:, 1]), kind="stable")
-    offsets = offsets[order]
+    offsets = reach_offsets(reach)
     cells = [np.array(cell)]
     level = best[step][cell]
-    nx, ny = best.shape[1:]
     for n in range(step, 0, -1):
-        c = cells[-1]
-        cand = c[None] + offsets
-        ok = (cand[:, 0] >= 0) & (cand[:, 0] < nx) & (cand[:, 1] >= 0) & (cand[:, 1] < ny)
-        cand = cand[ok]
+        cand = neighbours(cells[-1], offsets, best.shape[1:])
         values = best[n - 1][cand[:, 0], cand[:, 1]]
         good = np.flatnonzero(values >= level - LEVEL_TOLERANCE_M)
         k = int(good[0]) if good.size else int(np.argmax(values))
@@ -205,16 +210,12 @@ def cheapest_safe_trip(
         cost[n][arrived[n] & safe[n]] = 0.0
     if not np.isfinite(cost[0][start]):
         return None
-    r = (reach.shape[0] - 1) // 2
-    offsets = np.argwhere(reach) - r  # (K, 2), the nearest first
-    offsets = offsets[np.argsort(np.hypot(offsets[:, 0], offsets[:, 1]), kind="stable")]
-    nx, ny = safe.shape[1:]
+    offsets = reach_offsets(reach)
     cells = [np.array(start)]
     if cost[0][start] == 0.0:
         return np.array(cells), True
     for n in range(1, last + 1):
-        cand = cells[-1][None] + offsets
-        cand = cand[(cand[:, 0] >= 0) & (cand[:, 0] < nx) & (cand[:, 1] >= 0) & (cand[:, 1] < ny)]
+        cand = neighbours(cells[-1], offsets, safe.shape[1:])
         values = cost[n][cand[:, 0], cand[:, 1]]
         ties = np.flatnonzero(values <= values.min() + LEVEL_TOLERANCE_M)
         k = int(ties[np.argmin(terminal_cost[cand[ties, 0], cand[ties, 1]])])  # as cheap: on towards the goal
@@ -344,9 +345,8 @@ class SpaceTimePlanner:
             if slot.any():
                 out = np.minimum(out, np.where(self.near_goal, np.inf, d[:, slot].min(axis=1)))
         out -= drone_radius_m
-        out = ahead_min(
-            out, int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9))
-        )  # clear until the drone is there
+        # clear until the drone is there
+        out = ahead_min(out, int(np.ceil(TRAIL_S / self.grid.step_s - 1e-9)))
         out[:, self.blocked] = -np.inf
         return out
 
@@ -385,7 +385,8 @@ class SpaceTimePlanner:
         need = REQUIRED_GAP_M - LEVEL_TOLERANCE_M
         hold = max(1, int(np.ceil(HOLD_S / cfg.step_s)))
         # a goal cell may be stayed in from step n when its gap keeps the requirement for the next hold steps
-        stay = ahead_min(gaps_m, hold) >= need
+        held_m = ahead_min(gaps_m, hold)
+        stay = held_m >= need
         if step_cost is not None:
             to_goal = self.weighted_steps_to_goal(step_cost)
             trip = cheapest_safe_trip(
@@ -394,13 +395,11 @@ class SpaceTimePlanner:
             if trip is not None:
                 return self._plan_of(t_s, start_m, trip[0], REQUIRED_GAP_M, trip[1])
         best = widest_paths(gaps_m, start, self.reach, REQUIRED_GAP_M)
-        level = float(
-            best[-1].max()
-        )  # no trip keeps the required gap: the cheapest at the widest trip's level
-        if step_cost is not None and np.isfinite(level):
-            held = ahead_min(gaps_m, hold) >= level - LEVEL_TOLERANCE_M
-            safe = gaps_m >= level - LEVEL_TOLERANCE_M
-            trip = cheapest_safe_trip(safe, held & self.goal[None], step_cost, to_goal, start, self.reach)
+        level = float(best[-1].max())
+        if step_cost is not None and np.isfinite(level):  # no trip keeps the required gap: keep the widest's
+            floor = level - LEVEL_TOLERANCE_M
+            held = (held_m >= floor) & self.goal[None]
+            trip = cheapest_safe_trip(gaps_m >= floor, held, step_cost, to_goal, start, self.reach)
             if trip is not None:
                 return self._plan_of(t_s, start_m, trip[0], level, trip[1])
         arrive = (best >= need) & stay & self.goal[None]
@@ -430,10 +429,6 @@ class SpaceTimePlanner:
         """The plan through (S + 1, 2) ``cells`` from ``start_m`` (the goal itself in place of a last goal cell)."""
         xy = self.grid_m[cells[:, 0], cells[:, 1]]
         xy[0] = np.asarray(start_m, float)[:2]
-        if reaches:  # the goal cell stands for the goal itself
-            xy = (
-                np.vstack([xy, self.goal_m[None]])
-                if len(xy) == 1
-                else np.vstack([xy[:-1], self.goal_m[None]])
-            )
+        if reaches:  # the goal cell stands for the goal itself (after the start, which stays)
+            xy = np.vstack([xy[: max(len(xy) - 1, 1)], self.goal_m[None]])
         return SpaceTimePlan(t_s, self.grid.step_s, xy, gap_m, reaches)
