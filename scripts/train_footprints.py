@@ -26,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from impedance_diffusion.perception.detector_data import DetectorDataConfig
 from impedance_diffusion.perception.footprint_train import FootprintTrainConfig, train_footprints
 
 REPO = Path(__file__).resolve().parents[1]
@@ -40,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learning-rate", type=float, default=FootprintTrainConfig.learning_rate)
     parser.add_argument("--seed", type=int, default=FootprintTrainConfig.seed)
     parser.add_argument("--floor-weight", type=float, default=FootprintTrainConfig.floor_weight)
+    parser.add_argument(
+        "--image-size-px",
+        type=int,
+        default=DetectorDataConfig.image_size_px,
+        help="side of the top view the segmenter reads (photoreal labels are rasterised at it)",
+    )
     parser.add_argument("--photoreal-dir", default=None, help="photoreal split whose frames join the renders")
     parser.add_argument("--photoreal-fraction", type=float, default=FootprintTrainConfig.photoreal_fraction)
     parser.add_argument("--init-from", default=None, help="footprint checkpoint to start from")
@@ -66,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         eval_frames=args.eval_frames,
         eval_every_steps=args.eval_every_steps,
         max_wall_s=args.max_wall_s,
+        data=DetectorDataConfig(image_size_px=args.image_size_px),
     )
     final = train_footprints(args.out, config, extra={"command": " ".join(sys.argv)})
     meta = json.loads((final / "config.json").read_text())

@@ -4,7 +4,8 @@ Two sources, both in the arena's square top view the segmenter reads:
 
 * photoreal frames (:mod:`impedance_diffusion.data.photoreal_data`), rectified through the camera stored with
   each frame; the target is the frame's stored footprint map (every obstacle's base at ``t = 0``), each
-  obstacle's pixels labelled with its class;
+  obstacle's pixels labelled with its class, or, for a top view of another size than the stored map, the
+  frame's stored scenario rasterised at that size (the same pixel-centre rule the stored map was drawn by);
 * flat-look renders (:func:`~impedance_diffusion.perception.detector_data.render_sample`), whose target is
   rasterised from the scene through the render's own camera (walls are ``unknown``: something stands there).
 
@@ -20,8 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from impedance_diffusion.data.photoreal_data import iter_split
-from impedance_diffusion.errors import InputError
+from impedance_diffusion.data.photoreal_data import iter_split, record_scenario
 from impedance_diffusion.perception.detector_data import DetectorDataConfig, render_sample
 from impedance_diffusion.perception.footprint_model import FOOTPRINT_CLASSES
 from impedance_diffusion.world.rectify import rectify_to_topview
@@ -60,21 +60,25 @@ def load_photoreal_footprints(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The frames of a photoreal split as top views (N, S, S, 3) uint8 and their labels (N, S, S) uint8.
 
+    A frame whose stored footprint map is ``image_size_px`` square is labelled from it; any other size is
+    labelled from the frame's scenario through the top view's camera (:func:`scenario_labels`).
+
     Raises:
-        InputError: a damaged split; a frame whose footprint map is not ``image_size_px`` square.
+        InputError: a damaged split.
+        ConfigError: a stored scenario that does not validate (labels at another size need it).
     """
     views, labels = [], []
     for record in iter_split(split_dir):
-        if record.instance_map.shape != (image_size_px, image_size_px):
-            raise InputError(
-                f"{split_dir}: {record.record['image']}: footprint map is {record.instance_map.shape}, "
-                f"expected ({image_size_px}, {image_size_px})"
-            )
         view = rectify_to_topview(
             record.image, record.camera, record.arena_m, image_size_px, max_missing_fraction=1.0
         )
         views.append(view.image)
-        labels.append(labels_from_instances(record.instance_map, record.classes))
+        if record.instance_map.shape == (image_size_px, image_size_px):
+            labels.append(labels_from_instances(record.instance_map, record.classes))
+        else:
+            source = f"{split_dir}: {record.record['image']}"
+            scenario = record_scenario(record.record, source)
+            labels.append(scenario_labels(scenario, view.camera, image_size_px, image_size_px))
         if limit is not None and len(views) >= limit:
             break
     logger.info("%s: %d photoreal frames loaded", split_dir, len(views))
