@@ -73,7 +73,7 @@ if TYPE_CHECKING:
     from impedance_diffusion.planning.diffusion.config import SamplerConfig
     from impedance_diffusion.retrieval.retriever import Retriever
     from impedance_diffusion.semantics.perceive import Perception
-    from impedance_diffusion.semantics.tracker import PerceivedWorldTracker
+    from impedance_diffusion.semantics.tracker import PerceivedPoseStream, PerceivedWorldTracker
     from impedance_diffusion.semantics.world import PerceivedWorld, PerceptionConfig
 
 logger = logging.getLogger(__name__)
@@ -370,8 +370,10 @@ def _pose_stream(
     parts: tuple[SceneReader, Retriever, PerceptionConfig],
     tracker: PerceivedWorldTracker,
     period_s: float,
-) -> Callable[[float], np.ndarray] | None:
-    """The perceived obstacles' centres over time (``t_s -> (O, 2)`` metres), or None when nothing is tracked."""
+    background: bool,
+) -> PerceivedPoseStream | None:
+    """The perceived obstacles' centres over time (``t_s -> (O, 2)`` metres), or None when nothing is tracked;
+    ``background``: frames perceived on a worker thread (a backend on the wall clock)."""
     from impedance_diffusion.semantics.tracker import PerceivedPoseStream
 
     if not any(item.class_name in tracker.config.tracked_classes for item in world.items):
@@ -385,7 +387,7 @@ def _pose_stream(
     frames, frames_camera = video
     reader, retriever, perception = parts
     return PerceivedPoseStream(
-        world, frames, frames_camera, reader, retriever, arena, tracker, period_s, perception
+        world, frames, frames_camera, reader, retriever, arena, tracker, period_s, perception, background
     )
 
 
@@ -517,7 +519,12 @@ def run_mission(
             # the simulator's own video is drawn in the flat look, whose floor colour model is exact
             video = simulated_ceiling_video(truth_world)
             stream_parts = (*parts[:2], replace(parts[2], footprints="floor-colour"))
-        positions = _pose_stream(perceived, video, arena, stream_parts, tracker, config.pose_stream_period_s)
+        from impedance_diffusion.backends.base import WallClockPaced
+
+        paced = isinstance(backend, WallClockPaced) and backend.paced_by_wall_clock
+        positions = _pose_stream(
+            perceived, video, arena, stream_parts, tracker, config.pose_stream_period_s, paced
+        )
         plan_world = perceived.to_scenario(arena, start, goal, swarm)
         parameters = perceived.parameters
         perception_dict = perceived.to_dict()
@@ -547,19 +554,23 @@ def run_mission(
     if not plan.valid and not config.allow_invalid:
         hint = invalid_plan_hint(plan_world, start, goal)
         raise InvalidPlanError(f"plan invalid, not flown: {plan.failure_reason} ({hint})")
-    result = fly(
-        world,
-        plan.path_m,
-        parameters,
-        config.flight,
-        out_dir,
-        rng,
-        backend,
-        perceived_obstacles=controller_obstacles,
-        perceived_positions=positions,
-        replanner=replan_on_snapshot,
-        perceived_velocities=None if positions is None else positions.velocities_m_s,
-    )
+    try:
+        result = fly(
+            world,
+            plan.path_m,
+            parameters,
+            config.flight,
+            out_dir,
+            rng,
+            backend,
+            perceived_obstacles=controller_obstacles,
+            perceived_positions=positions,
+            replanner=replan_on_snapshot,
+            perceived_velocities=None if positions is None else positions.velocities_m_s,
+        )
+    finally:
+        if positions is not None:
+            positions.close()
     if out_dir is not None:
         write_json_atomic(
             Path(out_dir) / "mission.json",

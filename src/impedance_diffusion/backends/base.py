@@ -125,6 +125,15 @@ class GroundTruthSource(Protocol):
     def true_poses(self) -> SwarmState: ...
 
 
+@runtime_checkable
+class WallClockPaced(Protocol):
+    """A backend that may run on the wall clock (hardware and its dry run): a control step that takes longer
+    than its period costs flight time there, so slow work (perceiving camera frames) must not run inside it."""
+
+    @property
+    def paced_by_wall_clock(self) -> bool: ...
+
+
 class SafetyStopError(BackendError):
     """The safety layer stopped the flight; ``reason`` is one of :data:`SAFETY_STOP_REASONS`."""
 

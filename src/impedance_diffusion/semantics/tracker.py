@@ -16,6 +16,7 @@ perceived_obstacles=...)``) sees it walk on at the estimated velocity from the f
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -197,13 +198,23 @@ class PerceivedPoseStream:
     track (its last position, extrapolated at the track's velocity up to the asked time); the others stay where
     ``world`` has them.
 
+    With ``background``, frames are perceived on a worker thread and a call never waits for one: it feeds the
+    tracker the frame perceived since the last call (at the time the frame was taken, so the track's velocity
+    and its extrapolation over the perception's latency stay right) and starts the next due frame if none is
+    being perceived. That is for a backend on the wall clock, whose control steps must keep their period while
+    a frame takes longer than it to perceive (:class:`~impedance_diffusion.backends.base.WallClockPaced`);
+    without it, every call that finds a frame due perceives it first (the flight is the same whatever the
+    machine's speed). Call :meth:`close` after the flight.
+
     Args:
         world: the perceived world the controller flies, already passed through ``tracker`` (track names).
         frames: ``t_s -> (H, W, 3) uint8`` image of ``camera`` at that time.
         camera, reader, retriever, arena: as for :func:`~impedance_diffusion.semantics.world.perceive_world`.
         tracker: the tracker that named ``world``'s obstacles.
-        frame_period_s: time between perceived frames, s.
+        frame_period_s: time between perceived frames, s (at least a frame's perception time with
+            ``background``).
         config: perception settings of the frames.
+        background: perceive on a worker thread (see above).
     """
 
     def __init__(
@@ -217,6 +228,7 @@ class PerceivedPoseStream:
         tracker: PerceivedWorldTracker,
         frame_period_s: float = 0.25,
         config=None,
+        background: bool = False,
     ) -> None:
         if not (math.isfinite(frame_period_s) and frame_period_s > 0):
             raise ConfigError(
@@ -228,21 +240,23 @@ class PerceivedPoseStream:
         self.base_m = np.array([[o.x_m, o.y_m] for o in world.obstacles], dtype=float).reshape(-1, 2)
         self._last_frame_t = tracker.last_time_s
         self.frames_perceived = 0
+        self._worker = (
+            ThreadPoolExecutor(max_workers=1, thread_name_prefix="perception") if background else None
+        )
+        self._in_flight: tuple[float, Future[PerceivedWorld]] | None = None
 
     def __call__(self, t_s: float) -> np.ndarray:
-        last = self._last_frame_t
-        if last is None or t_s >= last + self.frame_period_s:
-            frame_t = (
-                float(t_s)
-                if last is None
-                else last + self.frame_period_s * math.floor((t_s - last) / self.frame_period_s)
-            )
-            seen = perceive_world(
-                self.frames(frame_t), self.camera, self.reader, self.retriever, self.arena, self.config
-            )
-            self.tracker.update(seen, frame_t)
+        if self._in_flight is not None and self._in_flight[1].done():
+            frame_t, future = self._in_flight
+            self._in_flight = None
+            self._track(future.result(), frame_t)
+        frame_t = self._due_frame_s(float(t_s))
+        if frame_t is not None and self._in_flight is None:
             self._last_frame_t = frame_t
-            self.frames_perceived += 1
+            if self._worker is None:
+                self._track(self._perceive(frame_t), frame_t)
+            else:
+                self._in_flight = (frame_t, self._worker.submit(self._perceive, frame_t))
         out = self.base_m.copy()
         tracks = {tr.name: tr for tr in self.tracker.tracks}
         for i, obstacle in enumerate(self.world.obstacles):
@@ -250,6 +264,30 @@ class PerceivedPoseStream:
             if track is not None:
                 out[i] = track.predict_m(float(t_s), self.tracker.config.window)
         return out
+
+    def close(self) -> None:
+        """Stop the worker thread (a frame being perceived is finished and dropped); harmless twice."""
+        if self._worker is not None:
+            self._worker.shutdown(wait=True, cancel_futures=True)
+        self._in_flight = None
+
+    def _due_frame_s(self, t_s: float) -> float | None:
+        """The time of the frame due at ``t_s`` (on the frame period's grid), or None when none is due."""
+        last = self._last_frame_t
+        if last is None:
+            return t_s
+        if t_s < last + self.frame_period_s:
+            return None
+        return last + self.frame_period_s * math.floor((t_s - last) / self.frame_period_s)
+
+    def _perceive(self, frame_t: float) -> PerceivedWorld:
+        return perceive_world(
+            self.frames(frame_t), self.camera, self.reader, self.retriever, self.arena, self.config
+        )
+
+    def _track(self, seen: PerceivedWorld, frame_t: float) -> None:
+        self.tracker.update(seen, frame_t)
+        self.frames_perceived += 1
 
     def velocities_m_s(self, t_s: float) -> np.ndarray:
         """(O, 2) velocities of the centres :meth:`__call__` gives at ``t_s``: each track's fitted velocity

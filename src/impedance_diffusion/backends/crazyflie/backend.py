@@ -253,6 +253,11 @@ class CrazyflieBackend:
     def read_obstacle_positions(self) -> None:
         return None
 
+    @property
+    def paced_by_wall_clock(self) -> bool:
+        """True on the real clock (:class:`MonotonicClock`), false on a virtual one."""
+        return isinstance(self.clock, MonotonicClock)
+
     def now_s(self) -> float:
         """Seconds since the end of the last :meth:`reset` (negative before it)."""
         return self.clock.now_s() - self._origin_s
