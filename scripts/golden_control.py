@@ -3,7 +3,7 @@
 Usage (P1 / P2 sets: store their plans first with ``plans --planners diffusion fpv``):
     python scripts/golden_control.py plans --planners astar diffusion fpv --out tests/golden/plans
     python scripts/golden_control.py record --sets paper_astar walkers followers --out DIR [--shape-setpoints]
-        [--flown-slot-push] [--space-time]
+        [--flown-slot-push] [--[no-]space-time]
     python scripts/golden_control.py compare --golden DIR [--sets ...] [--only SCENE ...]
 
 Every set flies the paper's scenes (``scenarios/paper/index.yaml``) on STORED plans (``tests/golden/plans/
@@ -65,21 +65,22 @@ logger = logging.getLogger("golden_control")
 
 
 def campaign_flight_config(
-    shape_setpoints: bool = False, flown_slot_push: bool = False, space_time: bool = False
+    shape_setpoints: bool = False, flown_slot_push: bool = False, space_time: bool | None = None
 ):
     """The campaign's flight settings without plots (what every golden set flies with); ``shape_setpoints``:
     with setpoint shaping (``ShapingConfig.enabled``) whatever its default; ``flown_slot_push``: with the
     drone--obstacle push evaluated where the followers fly their targets and its return led
-    (``ObstacleImpedanceConfig.at_flown_slot`` and ``lead_return``); ``space_time``: with the leader's
-    space-time plan among people (``PeopleConfig.space_time``)."""
+    (``ObstacleImpedanceConfig.at_flown_slot`` and ``lead_return``); ``space_time``: with (True) or
+    without (False) the leader's space-time plan among people (``PeopleConfig.space_time``; None: its
+    default)."""
     campaign = CampaignConfig()
     flight = campaign.flight.with_shaped_setpoints() if shape_setpoints else campaign.flight
     if flown_slot_push:
         ctl = flight.controller
         imp = replace(ctl.obstacle_impedance, at_flown_slot=True, lead_return=True)
         flight = replace(flight, controller=replace(ctl, obstacle_impedance=imp))
-    if space_time:
-        flight = flight.with_people_plan()
+    if space_time is not None:
+        flight = flight.with_people_plan(space_time)
     return replace(
         flight,
         start_jitter_m=campaign.start_jitter_m,
@@ -214,7 +215,7 @@ def fly_set(
     select=None,
     shape_setpoints: bool = False,
     flown_slot_push: bool = False,
-    space_time: bool = False,
+    space_time: bool | None = None,
 ) -> list[dict]:
     """Records of the flights of a set (``only``: these scenes; ``select``: runs whose keys it accepts;
     ``shape_setpoints``, ``flown_slot_push``, ``space_time``: as :func:`campaign_flight_config`)."""
@@ -315,7 +316,11 @@ def main(argv: list[str] | None = None) -> int:
             help="fly with the drone--obstacle push evaluated where the followers fly their targets",
         )
         p.add_argument(
-            "--space-time", action="store_true", help="fly with the leader's space-time plan among people"
+            "--space-time",
+            action=argparse.BooleanOptionalAction,
+            default=None,
+            help="fly with (or, --no-space-time, without) the leader's space-time plan among people "
+            "(default: the controller's default, on)",
         )
         if name == "record":
             p.add_argument("--out", type=Path, required=True)

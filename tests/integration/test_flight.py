@@ -19,6 +19,7 @@ from impedance_diffusion.evaluation.campaign import (
 )
 from impedance_diffusion.flight.loop import FlightConfig, fly
 from impedance_diffusion.planning.scenario_planning import ScenarioAStarPlanner, plan_on_scenario
+from impedance_diffusion.retrieval.database import default_parameter_table
 from impedance_diffusion.retrieval.parameters import ImpedanceParameters, LinkImpedance, ParameterTable
 from impedance_diffusion.sim.simulator import SimulatorConfig
 from impedance_diffusion.world.scenario import Arena, Motion, Obstacle, Scenario, SwarmSettings
@@ -155,8 +156,9 @@ def test_planned_narrow_passage_needs_the_path_cap():
 
 def test_a_plan_squeezing_between_a_pole_and_a_person_is_not_flown_through():
     """E6: a hand-drawn path through the 0.33 m gap between a pole and the standing person (no planner draws it:
-    plans keep 0.35 m from people). The cap applies to hard obstacles only, so the person repels in full and the
-    leader holds back instead of squeezing past (through the gap the body would pass within 0.1 m of the person)."""
+    plans keep 0.35 m from people). Without the space-time plan the cap applies to hard obstacles only, so the
+    person repels in full and the leader holds back instead of squeezing past (through the gap the body would
+    pass within 0.1 m of the person); with it (the default) the swarm flies round the person instead."""
     from impedance_diffusion.world.scenario_io import load_scenario
 
     from ..conftest import PAPER_SCENARIOS
@@ -165,10 +167,14 @@ def test_a_plan_squeezing_between_a_pole_and_a_person_is_not_flown_through():
     path = np.array(
         [(0.8, 1.75), (1.2, 1.75), (1.5, 1.9), (1.85, 2.17), (2.2, 1.95), (2.45, 1.75), (2.7, 1.75)]
     )
-    quiet = {"write_plots": False, "write_animation": False, "max_time_s": 20.0}
-    result = fly(sc, path, table(), FlightConfig(**quiet))
-    assert not result.success and result.metrics["collisions"] == 0
-    assert result.metrics["min_clearance_m"]["human"] >= 0.25
+    quiet = FlightConfig(write_plots=False, write_animation=False, max_time_s=20.0)
+    held = fly(sc, path, table(), quiet.with_people_plan(False))
+    assert not held.success and held.metrics["collisions"] == 0
+    assert held.metrics["min_clearance_m"]["human"] >= 0.25
+    # with the shipped parameters: Table I gives no person clearance for the followers to keep
+    round_ = fly(sc, path, default_parameter_table(), quiet)
+    assert round_.success and round_.metrics["collisions"] == 0
+    assert round_.metrics["min_clearance_m"]["human"] >= 0.30
 
 
 def test_timeout():
@@ -186,7 +192,10 @@ def test_paper_literal_obstacle_impedance_gives_millimetre_pushes():
         sc,
         plan_on_scenario(ScenarioAStarPlanner(), sc).path_m,
         table(),
-        FlightConfig(controller=literal, write_plots=False, write_animation=False, stop_on_collision=False),
+        # on the A* path (the space-time plan among people would take the leader its own way past the person)
+        FlightConfig(
+            controller=literal, write_plots=False, write_animation=False, stop_on_collision=False
+        ).with_people_plan(False),
     )
     assert 0.0 < max(result.metrics["max_deflection_m"].values()) < 0.03
 

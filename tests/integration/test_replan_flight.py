@@ -19,7 +19,8 @@ BLOCKER = Obstacle(
 )
 SCENE = Scenario("blocked", Arena(3.5, 3.5, 1.0), (BLOCKER,), (0.6, 1.75), (3.0, 1.75), SwarmSettings(2))
 TABLE = default_parameter_table()
-QUIET = FlightConfig(write_plots=False, write_animation=False, max_time_s=30.0)
+#: Without the leader's space-time plan among people, which flies round the person without a re-plan (below).
+QUIET = FlightConfig(write_plots=False, write_animation=False, max_time_s=30.0).with_people_plan(False)
 
 
 def _plan():
@@ -33,6 +34,13 @@ def test_without_replanning_the_swarm_waits_in_front_of_the_person():
     assert result.metrics["replans"] == 0 and result.metrics["replan_events"] == []
     leader_end = result.log.pos_m[-1, 0, :2]
     assert np.linalg.norm(leader_end - np.array(SCENE.goal_m)) > 1.0  # never got past
+
+
+def test_the_space_time_plan_flies_round_the_standing_person_without_a_replan():
+    result = fly(SCENE, _plan(), TABLE, QUIET.with_people_plan(True))
+    assert result.success, result.failure_reason
+    assert result.collisions == [] and result.metrics["replans"] == 0
+    assert result.metrics["min_clearance_m"]["human"] >= 0.30
 
 
 def test_the_swarm_replans_round_the_person_and_arrives_without_contact():

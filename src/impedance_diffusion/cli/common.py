@@ -128,21 +128,25 @@ def add_flight_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_people_plan_argument(parser: argparse.ArgumentParser) -> None:
-    """``--plan-among-people`` (read back by :func:`with_flight_options`)."""
+    """``--plan-among-people`` / ``--no-plan-among-people`` (read back by :func:`with_flight_options`)."""
     parser.add_argument(
         "--plan-among-people",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=None,
         help="fly the leader on a space-time plan among the people while nobody walks at 1.2 m/s or faster "
-        "(PeopleConfig.space_time; docs/benchmarks.md)",
+        "(PeopleConfig.space_time, on by default; --no-plan-among-people: its TTC repulsion and gap "
+        "acceptance instead; docs/benchmarks.md)",
     )
 
 
 def with_flight_options(args: argparse.Namespace, flight):
-    """``flight`` with ``--shape-setpoints`` (:func:`shapes_setpoints`) and ``--plan-among-people`` applied."""
+    """``flight`` with ``--shape-setpoints`` (:func:`shapes_setpoints`) and ``--[no-]plan-among-people``
+    applied."""
     if shapes_setpoints(args):
         flight = flight.with_shaped_setpoints()
-    if getattr(args, "plan_among_people", False):
-        flight = flight.with_people_plan()
+    plan = getattr(args, "plan_among_people", None)
+    if plan is not None:
+        flight = flight.with_people_plan(plan)
     return flight
 
 

@@ -168,10 +168,10 @@ class FlightConfig:
         shaping = replace(controller.shaping, enabled=True)
         return replace(self, controller=replace(controller, shaping=shaping))
 
-    def with_people_plan(self) -> FlightConfig:
-        """These settings with the leader's space-time plan among people on (``PeopleConfig.space_time``)."""
+    def with_people_plan(self, on: bool = True) -> FlightConfig:
+        """These settings with the leader's space-time plan among people on or off (``PeopleConfig.space_time``)."""
         controller = self.controller
-        people = replace(controller.people, space_time=True)
+        people = replace(controller.people, space_time=bool(on))
         return replace(self, controller=replace(controller, people=people))
 
 
