@@ -203,7 +203,13 @@ class SwarmController:
             limits.caps_m_s if with_limits and table.has_speed_limits else None,
         )
         self.leader = LeaderCommand(cfg.apf, dt, drone)
-        self.shaper = SetpointShaper(1 + f, cfg.shaping, dt)
+        # a person's protective separation, centre to surface: the followers' targets and setpoints keep it
+        person_keep = np.where(
+            table.min_clearance_m > 0.0,
+            table.min_clearance_m + drone.radius_m + cfg.clearances.person_extra_m,
+            0.0,
+        )
+        self.shaper = SetpointShaper(1 + f, cfg.shaping, dt, person_keep)
         gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
         walkers = self.people is not None
         planned = walkers and pcfg.space_time and arena is not None and "human" in table.kinds
@@ -247,11 +253,6 @@ class SwarmController:
             table.default.separation_distance_m, cfg.formation.separation_rate_m_s
         )
         self.lane_slots = LaneSlots(self.angles_rad, pcfg.lane_slots)
-        person_keep = np.where(
-            table.min_clearance_m > 0.0,
-            table.min_clearance_m + drone.radius_m + cfg.clearances.person_extra_m,
-            0.0,
-        )
         project = follow.TargetProjection(
             cfg.formation,
             imp,

@@ -46,13 +46,14 @@ max_step_m`), so two consecutive setpoints of a drone never differ by more.
 
 Shaping lags a target that jumps, and a lagging setpoint may break what the chain's projections kept the
 target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
-least ``min(clearance_m, the target's own distance)`` from every obstacle surface (along the obstacle's
-normal), and the followers' setpoints kept from the leader's and from each other's as far as their targets
-are (:meth:`SetpointShaper.keep_apart`: the targets' own separation constraints, never within
+least ``min(clearance, the target's own distance)`` from every obstacle surface (along the obstacle's
+normal; the clearance is ``clearance_m``, or an obstacle's own where the controller gives a larger one: a
+standing person's protective separation, which the targets keep and a lagging setpoint cut into), and the
+followers' setpoints kept from the leader's and from each other's as far as their targets are
+(:meth:`SetpointShaper.keep_apart`: the targets' own separation constraints, never within
 ``min_drone_gap_m``); each with the step capped at the same bound, the velocity's component into the
-constraint dropped. The state is per drone and reset with the
-controller, from the measured positions at rest. Disabled (the default, see :class:`ShapingConfig`), the
-targets are sent as they are.
+constraint dropped. The state is per drone and reset with the controller, from the measured positions at
+rest. Disabled (the default, see :class:`ShapingConfig`), the targets are sent as they are.
 
 The setpoints go out as position setpoints: they already lead each drone by its tracking lag, and a velocity
 feed-forward on top counts the lag twice (a drone that tracks a full-state setpoint closely then flies
@@ -88,7 +89,8 @@ class ShapingConfig:
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
         max_accel_m_s2: acceleration bound of a setpoint, m/s^2 (4.5, the leader's command limit).
         clearance_m: surface distance from every obstacle a shaped setpoint is kept at (when its target is at
-            least that far), m (0.15, the followers' target clearance; 0 turns the check off).
+            least that far), m (0.15, the followers' target clearance; an obstacle's own clearance where the
+            controller gives a larger one, see :class:`SetpointShaper`; 0 turns the check off).
         min_drone_gap_m: no two shaped setpoints are closer than this, m (0.15: drones of 0.05 m radius
             touch at 0.10 m between centres).
     """
@@ -131,8 +133,20 @@ class SetpointShaper:
     """Per-drone shaped setpoints (``position_m``), shaped points (``point_m``: where each drone is to be, the
     setpoint less its lead), their velocities and accelerations (N drones, leader first; horizontal)."""
 
-    def __init__(self, num_drones: int, config: ShapingConfig, dt_s: float) -> None:
+    def __init__(
+        self,
+        num_drones: int,
+        config: ShapingConfig,
+        dt_s: float,
+        obstacle_clearance_m: np.ndarray | None = None,
+    ) -> None:
+        """``obstacle_clearance_m``: (O,) each obstacle's own setpoint clearance, m, where larger than
+        ``config.clearance_m`` (the controller's obstacles, in its order; None: ``config.clearance_m`` for
+        every one)."""
         self.config, self.dt_s, self.num_drones = config, float(dt_s), int(num_drones)
+        self._own_clearance_m = (
+            None if obstacle_clearance_m is None else np.asarray(obstacle_clearance_m, float).reshape(-1)
+        )
         self.position_m = np.zeros((num_drones, 2))
         self.point_m = np.zeros((num_drones, 2))
         self._before_m = np.zeros((num_drones, 2))  # the setpoints of the step before
@@ -330,7 +344,11 @@ class SetpointShaper:
         step from ``p`` capped at the step bound; ``new_v`` without its component into those obstacles."""
         dist, normal = view.query(np.vstack([new_p, target]))
         s = new_p.shape[0]
-        keep = np.minimum(self.config.clearance_m, dist[s:])  # (S, O)
+        clearance = self.config.clearance_m
+        own = self._own_clearance_m
+        if own is not None and own.shape[0] == dist.shape[1]:  # a walker's yields keep its clearance instead
+            clearance = np.where(view.walking, clearance, np.maximum(clearance, own))[None, :]
+        keep = np.minimum(clearance, dist[s:])  # (S, O)
         short = np.maximum(keep - dist[:s], 0.0)  # (S, O)
         if not short.any():
             return new_p, new_v

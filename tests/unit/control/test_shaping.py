@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from impedance_diffusion.control.shaping import SetpointShaper, ShapingConfig
 from impedance_diffusion.errors import ConfigError
 
-from .views import World, pole, state
+from .views import World, person, pole, state
 
 DT_S = 1.0 / 24.0
 CONFIG = ShapingConfig(enabled=True)
@@ -22,8 +22,10 @@ targets = st.lists(
 )  # anywhere in the arena, each step a jump of up to 4 m
 
 
-def _fly(world: World, sequence, start=(0.5, 0.5), follow_target_velocity=False, lead_s=0.0):
-    shaper = SetpointShaper(1, CONFIG, DT_S)
+def _fly(
+    world: World, sequence, start=(0.5, 0.5), follow_target_velocity=False, lead_s=0.0, obstacle_clearance_m=None
+):
+    shaper = SetpointShaper(1, CONFIG, DT_S, obstacle_clearance_m)
     swarm = state([list(start)])
     shaper.reset(swarm.pos_m)
     view = world.view(swarm)
@@ -70,6 +72,20 @@ def test_a_target_jumping_across_a_pole_is_not_followed_through_it():
     dist, _ = world.field.query(points)
     assert dist.min() >= min(CONFIG.clearance_m, 0.25) - BOUND_M  # at most one step into the band
     assert np.linalg.norm(np.diff(points, axis=0), axis=1).max() <= BOUND_M + TOL
+
+
+def test_a_target_jumping_round_a_person_keeps_the_persons_own_clearance():
+    """A person's protective separation (0.35 m centre to surface, the controller's ``person_keep``) is kept by
+    the setpoints as by the targets: with only the obstacles' 0.15 m, the lagging setpoint cut the corner."""
+    world = World((person(1.75, 1.75),), num_drones=1, people=False)
+    sequence = [(1.75, 1.1)] * 10 + [(2.4, 1.75)] * 60  # both 0.40 m from the surface, a quarter turn apart
+    kept, _, _ = _fly(world, sequence, start=(1.75, 1.1), obstacle_clearance_m=np.array([0.35]))
+    cut, _, _ = _fly(world, sequence, start=(1.75, 1.1))
+    dist_kept, dist_cut = world.field.query(kept)[0].min(), world.field.query(cut)[0].min()
+    assert dist_kept >= 0.35 - BOUND_M  # at most one step into the band
+    assert dist_cut < 0.30
+    assert np.linalg.norm(np.diff(kept, axis=0), axis=1).max() <= BOUND_M + TOL
+    assert np.allclose(kept[-1], (2.4, 1.75), atol=1e-3)
 
 
 def test_disabled_sends_the_targets_as_they_are():
