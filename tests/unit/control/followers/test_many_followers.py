@@ -160,6 +160,8 @@ def test_eight_followers_do_not_stall_behind_the_poles_at_the_goal(monkeypatch):
             drone=DroneModel(max_accel_m_s2=3.0),
             slot_assignment=SlotAssignmentConfig(enabled=False),
             shaping=ShapingConfig(enabled=False),  # shaped setpoints happen to bring all 8 in here too
+            # and the leader on its path: the space-time plan's way past the person happens to bring them in
+            people=replace(ControllerConfig().people, space_time=False),
         ),
     )
     import impedance_diffusion.control.controller as controller_module
