@@ -48,7 +48,8 @@ Shaping lags a target that jumps, and a lagging setpoint may break what the chai
 target out of. Two re-checks follow: a setpoint that cut into an obstacle's clearance band is put back at
 least ``min(clearance, the target's own distance)`` from every obstacle surface (along the obstacle's
 normal; the clearance is ``clearance_m``, or an obstacle's own where the controller gives a larger one: a
-standing person's protective separation, which the targets keep and a lagging setpoint cut into), and the
+person's protective separation, which the targets keep and a lagging setpoint cut into; a walker's only where
+it walks towards the setpoint, its yields keep it otherwise), and the
 followers' setpoints kept from the leader's and from each other's as far as their targets are
 (:meth:`SetpointShaper.keep_apart`: the targets' own separation constraints, never within
 ``min_drone_gap_m``); each with the step capped at the same bound, the velocity's component into the
@@ -346,8 +347,10 @@ class SetpointShaper:
         s = new_p.shape[0]
         clearance = self.config.clearance_m
         own = self._own_clearance_m
-        if own is not None and own.shape[0] == dist.shape[1]:  # a walker's yields keep its clearance instead
-            clearance = np.where(view.walking, clearance, np.maximum(clearance, own))[None, :]
+        if own is not None and own.shape[0] == dist.shape[1]:  # a walker's: where it walks towards the point
+            rel = new_p[:, None, :] - view.centres_m[None, :, :]
+            closing = (rel * view.obstacle_velocity_m_s[None, :, :]).sum(axis=2) > 0.0  # (S, O)
+            clearance = np.where(view.walking[None, :] & ~closing, clearance, np.maximum(clearance, own)[None, :])
         keep = np.minimum(clearance, dist[s:])  # (S, O)
         short = np.maximum(keep - dist[:s], 0.0)  # (S, O)
         if not short.any():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -23,12 +25,23 @@ targets = st.lists(
 
 
 def _fly(
-    world: World, sequence, start=(0.5, 0.5), follow_target_velocity=False, lead_s=0.0, obstacle_clearance_m=None
+    world: World,
+    sequence,
+    start=(0.5, 0.5),
+    follow_target_velocity=False,
+    lead_s=0.0,
+    obstacle_clearance_m=None,
+    walking_m_s=None,
 ):
+    """The shaped setpoints of one drone for ``sequence`` of targets; ``walking_m_s``: (O, 2) the obstacles are
+    walkers at these velocities (where they stand in ``world``)."""
     shaper = SetpointShaper(1, CONFIG, DT_S, obstacle_clearance_m)
     swarm = state([list(start)])
     shaper.reset(swarm.pos_m)
     view = world.view(swarm)
+    if walking_m_s is not None:
+        velocity = np.asarray(walking_m_s, float)
+        view = replace(view, walking=np.ones(len(velocity), bool), obstacle_velocity_m_s=velocity)
     out, vel, acc = [np.array(start)], [], []
     for target in sequence:
         out.append(shaper.shape(slice(0, 1), np.array([target]), view, follow_target_velocity, lead_s=lead_s)[0])
@@ -86,6 +99,17 @@ def test_a_target_jumping_round_a_person_keeps_the_persons_own_clearance():
     assert dist_cut < 0.30
     assert np.linalg.norm(np.diff(kept, axis=0), axis=1).max() <= BOUND_M + TOL
     assert np.allclose(kept[-1], (2.4, 1.75), atol=1e-3)
+
+
+def test_a_walker_closing_on_the_setpoint_is_kept_at_its_clearance_and_one_walking_away_is_not():
+    """A walker's own clearance counts where it walks towards the setpoint (its yields keep it otherwise)."""
+    world = World((person(1.75, 1.75),), num_drones=1, people=False)
+    sequence = [(1.75, 1.1)] * 10 + [(2.4, 1.75)] * 60  # the corner between them lies south-east of the walker
+    args = {"start": (1.75, 1.1), "obstacle_clearance_m": np.array([0.35])}
+    closing, _, _ = _fly(world, sequence, walking_m_s=[[0.5, -0.5]], **args)
+    away, _, _ = _fly(world, sequence, walking_m_s=[[-0.5, 0.5]], **args)
+    assert world.field.query(closing)[0].min() >= 0.35 - BOUND_M
+    assert world.field.query(away)[0].min() < 0.30
 
 
 def test_disabled_sends_the_targets_as_they_are():
