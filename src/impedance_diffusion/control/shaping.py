@@ -49,12 +49,12 @@ target out of. Two re-checks follow: a setpoint that cut into an obstacle's clea
 least ``min(clearance, the target's own distance)`` from every obstacle surface (along the obstacle's
 normal; the clearance is ``clearance_m``, or an obstacle's own where the controller gives a larger one: a
 person's protective separation, which the targets keep and a lagging setpoint cut into; a walker's only where
-it walks towards the setpoint, its yields keep it otherwise), and the
-followers' setpoints kept from the leader's and from each other's as far as their targets are
-(:meth:`SetpointShaper.keep_apart`: the targets' own separation constraints, never within
-``min_drone_gap_m``); each with the step capped at the same bound, the velocity's component into the
-constraint dropped. The state is per drone and reset with the controller, from the measured positions at
-rest. Disabled (the default, see :class:`ShapingConfig`), the targets are sent as they are.
+it walks towards the setpoint, its yields keep it otherwise), and the followers' setpoints kept from the
+leader's and from each other's as far as their targets are (:meth:`SetpointShaper.keep_apart`: the targets'
+own separation constraints, never within ``min_drone_gap_m``); each with the step capped at the same bound,
+the velocity's component into the constraint dropped. The state is per drone and reset with the controller,
+from the measured positions at rest. Disabled (the default, see :class:`ShapingConfig`), the targets are sent
+as they are.
 
 The setpoints go out as position setpoints: they already lead each drone by its tracking lag, and a velocity
 feed-forward on top counts the lag twice (a drone that tracks a full-state setpoint closely then flies

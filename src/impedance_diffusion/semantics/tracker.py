@@ -211,8 +211,8 @@ class PerceivedPoseStream:
         frames: ``t_s -> (H, W, 3) uint8`` image of ``camera`` at that time.
         camera, reader, retriever, arena: as for :func:`~impedance_diffusion.semantics.world.perceive_world`.
         tracker: the tracker that named ``world``'s obstacles.
-        frame_period_s: time between perceived frames, s (at least a frame's perception time with
-            ``background``).
+        frame_period_s: time between perceived frames, s (with ``background``, longer where a frame takes
+            longer to perceive).
         config: perception settings of the frames.
         background: perceive on a worker thread (see above).
     """
