@@ -158,7 +158,8 @@ def test_a_plan_squeezing_between_a_pole_and_a_person_is_not_flown_through():
     """E6: a hand-drawn path through the 0.33 m gap between a pole and the standing person (no planner draws it:
     plans keep 0.35 m from people). Without the space-time plan the cap applies to hard obstacles only, so the
     person repels in full and the leader holds back instead of squeezing past (through the gap the body would
-    pass within 0.1 m of the person); with it (the default) the swarm flies round the person instead."""
+    pass within 0.1 m of the person); with it (`PeopleConfig.space_time`) the swarm flies round the person
+    instead."""
     from impedance_diffusion.world.scenario_io import load_scenario
 
     from ..conftest import PAPER_SCENARIOS
@@ -172,7 +173,7 @@ def test_a_plan_squeezing_between_a_pole_and_a_person_is_not_flown_through():
     assert not held.success and held.metrics["collisions"] == 0
     assert held.metrics["min_clearance_m"]["human"] >= 0.25
     # with the shipped parameters: Table I gives no person clearance for the followers to keep
-    round_ = fly(sc, path, default_parameter_table(), quiet)
+    round_ = fly(sc, path, default_parameter_table(), quiet.with_people_plan(True))
     assert round_.success and round_.metrics["collisions"] == 0
     assert round_.metrics["min_clearance_m"]["human"] >= 0.30
 

@@ -203,16 +203,17 @@ class SwarmController:
             limits.caps_m_s if with_limits and table.has_speed_limits else None,
         )
         self.leader = LeaderCommand(cfg.apf, dt, drone)
-        # a person's protective separation, centre to surface: the followers' targets and setpoints keep it
+        gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
+        walkers = self.people is not None
+        planned = walkers and pcfg.space_time and arena is not None and "human" in table.kinds
+        # a person's protective separation, centre to surface: the followers' targets keep it, and with the
+        # space-time plan their shaped setpoints too (measured there; without it a yield timed out)
         person_keep = np.where(
             table.min_clearance_m > 0.0,
             table.min_clearance_m + drone.radius_m + cfg.clearances.person_extra_m,
             0.0,
         )
-        self.shaper = SetpointShaper(1 + f, cfg.shaping, dt, person_keep)
-        gaps = pcfg.enabled and pcfg.gap_acceptance.enabled
-        walkers = self.people is not None
-        planned = walkers and pcfg.space_time and arena is not None and "human" in table.kinds
+        self.shaper = SetpointShaper(1 + f, cfg.shaping, dt, person_keep if planned else None)
         self.space_time = self._space_time_stage(arena) if planned else None
         self.leader_stages = tuple(
             stage

@@ -98,7 +98,7 @@ class PeopleConfig:
             prediction leaves a gap (:mod:`~impedance_diffusion.control.people.gap_acceptance`).
         space_time: the leader flies a plan over space and time among the people, in place of its TTC
             repulsion and gap acceptance while nobody walks at 1.2 m/s or faster; its yield stays as the last
-            check (:mod:`~impedance_diffusion.control.people.space_time`); default True.
+            check (:mod:`~impedance_diffusion.control.people.space_time`); default False (docs/benchmarks.md says why).
     """
 
     enabled: bool = True
@@ -107,7 +107,7 @@ class PeopleConfig:
     min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
-    space_time: bool = True
+    space_time: bool = False
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
 
     def __post_init__(self) -> None:
