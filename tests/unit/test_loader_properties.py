@@ -432,7 +432,8 @@ def test_export_on_generated_csvs_is_exit_0_or_one_line(text, capsys):
 @FEW
 @given(spec=CAMERA_SPECS)
 def test_perceive_with_a_generated_camera_spec_is_exit_0_or_one_line(spec, capsys, image_64_px):
-    code, lines = _cli(["perceive", "--image", image_64_px, "--camera", spec], capsys)
+    # "--camera=SPEC": a spec that starts with "-" is otherwise read by argparse as an option
+    code, lines = _cli(["perceive", "--image", image_64_px, f"--camera={spec}"], capsys)
     assert code in (0, 2)
     if code == 2:
         assert len(lines) == 1 and lines[0].startswith("impdiff: error: "), lines
