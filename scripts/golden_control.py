@@ -320,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             action=argparse.BooleanOptionalAction,
             default=None,
             help="fly with (or, --no-space-time, without) the leader's space-time plan among people "
-            "(default: the controller's default, off)",
+            "(default: the controller's default, on)",
         )
         if name == "record":
             p.add_argument("--out", type=Path, required=True)

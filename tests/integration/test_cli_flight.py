@@ -117,10 +117,10 @@ def test_eval_planner_needs_one_source(tmp_path, capsys):
 
 
 def test_fly_plan_among_people_keeps_the_swarm_farther_from_the_walkers(tmp_path):
-    """`impdiff fly --plan-among-people` flies the leader on the space-time plan: E8's two walkers are passed
-    farther away, and sooner, than by the yields alone (the default, also `--no-plan-among-people`)."""
+    """`impdiff fly` flies the leader on the space-time plan by default: E8's two walkers are passed farther
+    away, and sooner, than by the yields alone (`--no-plan-among-people`)."""
     outcome = {}
-    for name, extra in (("plan", ["--plan-among-people"]), ("yields", ["--no-plan-among-people"])):
+    for name, extra in (("plan", []), ("yields", ["--no-plan-among-people"])):
         out = tmp_path / name
         args = ["fly", str(PAPER_SCENARIOS / "e8_b.yaml"), "--planner", "astar", "--out", str(out)]
         assert main([*args, "--no-animation", *extra]) == 0

@@ -79,11 +79,16 @@ def _with_people(**changes) -> FlightConfig:
     )
 
 
-def test_the_approach_speed_limit_holds_near_a_person():
+@pytest.mark.parametrize("planned", [True, False], ids=["space_time_plan", "yields"])
+def test_the_approach_speed_limit_holds_near_a_person(planned):
+    """A standing person 0.5 m beside the path: within the 1 m speed-limit radius every drone approaches the
+    person at no more than the class's 0.6 m/s (with the space-time plan, whose command the drone flies
+    late, too: 0.78 m/s before its approach limit), and passing beside the person is not slowed."""
     person = Obstacle("person", "human", 2.4, PATH_Y_M + 0.75, radius_m=0.25)  # 0.5 m beside the path
     sc = _scenario((person,), "standing_person")
     table = default_parameter_table()
-    result = fly(sc, np.array([sc.start_m, sc.goal_m]), table, CONFIG, rng=np.random.default_rng(0))
+    config = CONFIG.with_people_plan(planned)
+    result = fly(sc, np.array([sc.start_m, sc.goal_m]), table, config, rng=np.random.default_rng(0))
     assert result.collisions == []
     human = table.for_class("human")
     field_ = ObstacleField(sc.obstacles)

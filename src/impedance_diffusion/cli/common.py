@@ -134,8 +134,8 @@ def add_people_plan_argument(parser: argparse.ArgumentParser) -> None:
         action=argparse.BooleanOptionalAction,
         default=None,
         help="fly the leader on a space-time plan among the people while nobody walks at 1.2 m/s or faster "
-        "(PeopleConfig.space_time, off by default: its TTC repulsion and gap acceptance; "
-        "docs/benchmarks.md)",
+        "(PeopleConfig.space_time, on by default; --no-plan-among-people: its TTC repulsion and gap "
+        "acceptance instead; docs/benchmarks.md)",
     )
 
 

@@ -229,7 +229,11 @@ class SwarmController:
                     gaps,
                 ),
                 (self.space_time, planned),
-                (people.LeaderYield(self.route, self.leader, limits, pcfg, drone), walkers),
+                (
+                    people.PlannedApproachLimit(limits, self.leader, drone.tracking_lag_s, self.space_time),
+                    planned and with_limits,
+                ),
+                (people.LeaderYield(self.route, self.leader, limits, pcfg, drone, self.space_time), walkers),
                 (lead.LeaderSetpoint(self.leader, table), True),
                 (people.YieldClearance(self.leader, pcfg), walkers),
                 (

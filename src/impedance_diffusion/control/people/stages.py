@@ -43,6 +43,11 @@ from impedance_diffusion.control.route import Route
 from impedance_diffusion.control.view import StepView
 from impedance_diffusion.world.scenario import Arena
 
+#: The braking ramp of :class:`PlannedApproachLimit` starts this many tracking lags early: the lead the drone
+#: is to fly shows up in its velocity late (a standing person 0.5 m beside the path, limit 0.6 m/s: 0.69 m/s at
+#: the radius with 1, 0.62 with 2).
+PLANNED_REACTION_LAGS = 2.0
+
 #: A drone's braking point for the yield check: its position plus its measured velocity times this (s).
 BRAKING_LOOKAHEAD_S = 0.25
 
@@ -65,9 +70,17 @@ class SpeedLimits:
         return min(self.max_speed_m_s, max(cap_m_s, self.config.yield_speed_m_s))
 
     def limit_approach(
-        self, vel: np.ndarray, dist: np.ndarray, normal: np.ndarray, walking: np.ndarray
+        self,
+        vel: np.ndarray,
+        dist: np.ndarray,
+        normal: np.ndarray,
+        walking: np.ndarray,
+        reaction_s: float = 0.0,
+        carried_m_s: np.ndarray | None = None,
     ) -> np.ndarray:
-        """(D, 2) velocities with the approach speed towards each obstacle within its class's limit."""
+        """(D, 2) velocities with the approach speed towards each obstacle within its class's limit (the ramp
+        outside the radius ``reaction_s`` early, less the (D, 2) ``carried_m_s``: see
+        :func:`~.yielding.limit_approach_speed`)."""
         t = self.table
         return limit_approach_speed(
             vel,
@@ -77,6 +90,8 @@ class SpeedLimits:
             t.speed_limit_radius_m,
             SPEED_CAP_BRAKING_M_S2,
             guarded=~walking,
+            reaction_s=reaction_s,
+            carried_m_s=carried_m_s,
         )
 
 
@@ -132,6 +147,38 @@ class ApproachLimit:
         )
 
 
+class PlannedApproachLimit:
+    """The space-time plan's command within each standing obstacle's approach limit, as the drone will fly it
+    (a walker is left to the plan, which times its way past them, and to the yield: limited towards walkers
+    too, 13 of the 100 walker-sweep runs failed, against 5).
+
+    The plan's command replaces the one :class:`ApproachLimit` limited, and the drone flies it late: it goes
+    on at the speed it has for a while, and the reference it tracks can run ahead of it. So the braking ramp
+    outside a limit's radius starts :data:`PLANNED_REACTION_LAGS` tracking lags early, and the velocity the drone
+    carries on top of the command (the reference's lead over the measured leader over the tracking lag) is
+    taken off the approach speed allowed."""
+
+    def __init__(
+        self, limits: SpeedLimits, leader: LeaderCommand, tracking_lag_s: float, plan: LeaderSpaceTime
+    ) -> None:
+        self.limits, self.leader, self.tracking_lag_s, self.plan = limits, leader, float(tracking_lag_s), plan
+
+    def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
+        if not self.plan.active():  # the leader's own stages fly it, and ApproachLimit limited them
+            return command
+        carried = (self.leader.reference_m[:2] - view.leader_xy_m[:2]) / self.tracking_lag_s
+        standing = np.where(view.walking, np.inf, view.dist_m[0])  # a walker is the plan's and the yield's
+        velocity = self.limits.limit_approach(
+            command.velocity_m_s[None],
+            standing[None],
+            view.normal[:1],
+            view.walking,
+            PLANNED_REACTION_LAGS * self.tracking_lag_s,
+            carried[None],
+        )[0]
+        return replace(command, velocity_m_s=velocity)
+
+
 class LeaderGapAcceptance:
     """Before a walker's lane the leader waits, and crosses in a predicted gap (``control.people.gap_acceptance``)."""
 
@@ -157,7 +204,12 @@ class LeaderGapAcceptance:
 
 
 class LeaderYield:
-    """The leader yields to walkers: the safe command nearest to the limited one (``choose_safe_velocity``)."""
+    """The leader yields to walkers: the safe command nearest to the limited one (``choose_safe_velocity``).
+
+    With the space-time ``plan`` given, a command of a plan whose trip keeps clear of every walker
+    (:meth:`LeaderSpaceTime.keeps_clear`) is flown as it is: the yield checks the acceleration-limited command
+    at constant velocity, which while the leader turns onto a new trip points where the trip does not go
+    (E8_A at 0.7 m/s: the yield took the leader between the two lanes to 0.18 m from a walker)."""
 
     def __init__(
         self,
@@ -166,13 +218,17 @@ class LeaderYield:
         limits: SpeedLimits,
         config: PeopleConfig,
         drone: DroneModel,
+        plan: LeaderSpaceTime | None = None,
     ) -> None:
         self.route, self.leader, self.limits, self.config, self.drone = route, leader, limits, config, drone
+        self.plan = plan
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if view.walkers is None:
             return replace(command, yielding=False)
         x, v = view.leader_xy_m, view.vel_m_s[0, :2]
+        if self.plan is not None and self.plan.keeps_clear(view, self.config):
+            return replace(command, yielding=False)
         still = ~view.walking
         velocity, yielded = choose_safe_velocity(
             np.stack([x, view.apf_point_m, x + v * BRAKING_LOOKAHEAD_S]),
@@ -231,6 +287,20 @@ class LeaderSpaceTime:
         from_slot = np.tile(np.arange(offsets.shape[0]) > 0, len(h))
         gaps = planner.gaps_m(seen.reshape(len(times), -1, 2), radius, self.drone_radius_m, from_slot)
         return planner.plan(view.t_s, view.apf_point_m, gaps, planner.slot_step_cost(offsets[1:]))
+
+    def keeps_clear(self, view: StepView, config: PeopleConfig) -> bool:
+        """The plan flies the leader and its trip over the next ``horizon_s`` keeps ``min_separation_m`` (or
+        the separation the leader has now, where less) from every walker at constant velocity."""
+        if self.plan is None or not self.active():
+            return False
+        walkers = view.walkers
+        times = np.linspace(0.0, config.horizon_s, 16)
+        trip = np.stack([self.plan.at(view.t_s + t) for t in times])  # (T, 2)
+        xy, vel, radius = (np.asarray(a, float) for a in walkers.as_tuple())
+        people = xy[None] + vel[None] * times[:, None, None]  # (T, P, 2)
+        gap = np.hypot(*(trip[:, None] - people).transpose(2, 0, 1)) - radius[None]
+        now = np.hypot(*(view.leader_xy_m[None, :2] - xy).T) - radius
+        return bool((gap.min(axis=0) >= np.minimum(config.min_separation_m, now - 1e-3)).all())
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if not self.active():

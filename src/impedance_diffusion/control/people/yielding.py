@@ -98,7 +98,7 @@ class PeopleConfig:
             prediction leaves a gap (:mod:`~impedance_diffusion.control.people.gap_acceptance`).
         space_time: the leader flies a plan over space and time among the people, in place of its TTC
             repulsion and gap acceptance while nobody walks at 1.2 m/s or faster; its yield stays as the last
-            check (:mod:`~impedance_diffusion.control.people.space_time`); default False (docs/benchmarks.md says why).
+            check (:mod:`~impedance_diffusion.control.people.space_time`); default True.
     """
 
     enabled: bool = True
@@ -107,7 +107,7 @@ class PeopleConfig:
     min_separation_m: float = 0.35
     yield_speed_m_s: float = 1.0
     lane_slots: LaneSlotConfig = field(default_factory=LaneSlotConfig)
-    space_time: bool = False
+    space_time: bool = True
     gap_acceptance: GapAcceptanceConfig = field(default_factory=GapAcceptanceConfig)
 
     def __post_init__(self) -> None:
@@ -423,14 +423,23 @@ def _static_trajectory_choice(
 
 
 def class_caps_m_s(
-    dist_m: np.ndarray, limit_m_s: np.ndarray, radius_m: np.ndarray, braking_m_s2: float
+    dist_m: np.ndarray,
+    limit_m_s: np.ndarray,
+    radius_m: np.ndarray,
+    braking_m_s2: float,
+    reaction_s: float = 0.0,
 ) -> np.ndarray:
     """(D, O) speed each class's limit allows at (D, O) surface distances: ``limit`` within its (O,)
-    ``radius_m``, ``sqrt(limit^2 + 2 a (d - radius))`` beyond it (inf where the (O,) ``limit_m_s`` is)."""
+    ``radius_m``, beyond it the speed ``v`` from which a drone that goes on for ``reaction_s`` and then brakes
+    at ``braking_m_s2`` is down to ``limit`` at the radius, ``(v - limit) T + (v^2 - limit^2) / 2a = d - radius``:
+    ``v = sqrt((limit + a T)^2 + 2 a (d - radius)) - a T`` (``sqrt(limit^2 + 2 a (d - radius))`` for T = 0);
+    inf where the (O,) ``limit_m_s`` is."""
     lim = np.asarray(limit_m_s, float).reshape(1, -1)
     beyond = np.maximum(np.asarray(dist_m, float) - np.asarray(radius_m, float).reshape(1, -1), 0.0)
     finite = np.isfinite(lim)
-    return np.where(finite, np.sqrt(np.where(finite, lim, 0.0) ** 2 + 2.0 * braking_m_s2 * beyond), np.inf)
+    lead = braking_m_s2 * float(reaction_s)
+    cap = np.sqrt((np.where(finite, lim, 0.0) + lead) ** 2 + 2.0 * braking_m_s2 * beyond) - lead
+    return np.where(finite, cap, np.inf)
 
 
 def speed_cap_m_s(
@@ -463,12 +472,14 @@ def limit_approach_speed(
     braking_m_s2: float,
     passes: int = 3,
     guarded: np.ndarray | None = None,
+    reaction_s: float = 0.0,
+    carried_m_s: np.ndarray | None = None,
 ) -> np.ndarray:
     """Velocities whose component towards each obstacle stays within the class's limit (speed and separation).
 
     The per-class limit bounds the drone's *approach* speed, ``-v . n`` with ``n`` the obstacle's outward
-    normal at the drone: within the influence radius at most ``limit``, outside it at most
-    ``sqrt(limit^2 + 2 a (d - radius))`` (as :func:`speed_cap_m_s`). Motion along the obstacle's surface and
+    normal at the drone: within the influence radius at most ``limit``, outside it at most the ramp of
+    :func:`class_caps_m_s` (with ``reaction_s``). Motion along the obstacle's surface and
     away from it is not limited. An excess is removed along ``n`` only (``passes`` sweeps over the obstacles),
     unless that would raise the drone's approach speed towards a ``guarded`` obstacle within its influence
     radius (a drone passing between a person and a pole would be pushed onto the pole): that drone's velocity
@@ -479,6 +490,11 @@ def limit_approach_speed(
         dist_m: (D, O) surface distances; normal: (D, O, 2) outward unit normals at the drones.
         limit_m_s: (O,) approach limit of each obstacle (inf: none); radius_m: (O,) influence radii.
         braking_m_s2: deceleration of the ramp outside the radius.
+        reaction_s: how long the drone goes on at its speed before it brakes (the ramp starts that much
+            earlier; 0: the plain braking ramp).
+        carried_m_s: (D, 2) velocity each drone flies on top of its command (a reference that ran ahead of
+            the drone); its approach speed, where positive, is taken off each cap, down to 0 (None:
+            nothing carried).
         guarded: (O,) bool, the obstacles a removal must not push a drone towards (None: all); the
             controller guards the standing ones (walkers are watched by the yield check).
 
@@ -490,8 +506,11 @@ def limit_approach_speed(
     if d.ndim != 2 or d.shape[1] == 0:
         return v
     lim = np.asarray(limit_m_s, float).reshape(1, -1)
-    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2)
+    cap = class_caps_m_s(d, limit_m_s, radius_m, braking_m_s2, reaction_s)
     n = np.asarray(normal, float)[..., :2]
+    if carried_m_s is not None:
+        carried = approach_speed_m_s(np.asarray(carried_m_s, float)[:, None, :2], n)
+        cap = np.maximum(cap - np.maximum(carried, 0.0), 0.0)
     before = approach_speed_m_s(v[:, None, :], n)  # (D, O) approach speeds
     original = v.copy()
     for _ in range(passes):

@@ -115,6 +115,36 @@ def test_the_approach_speed_is_limited_and_the_rest_of_the_motion_kept():
     np.testing.assert_allclose(none, vel)
 
 
+def test_the_ramp_with_a_reaction_time_brakes_down_to_the_limit_at_the_radius():
+    """A drone at the reaction ramp's speed that goes on for T and then brakes at a is at the limit at the
+    radius; T = 0 is the plain braking ramp; the ramp is lower the longer T."""
+    from impedance_diffusion.control.people.yielding import class_caps_m_s
+
+    lim, radius, a = np.array([0.6]), np.array([1.0]), 1.5
+    dist = np.array([[0.4], [1.0], [1.3], [2.5]])
+    plain = class_caps_m_s(dist, lim, radius, a)
+    np.testing.assert_allclose(plain[:, 0], np.sqrt(0.6**2 + 2 * a * np.maximum(dist[:, 0] - 1.0, 0)))
+    for reaction_s in (0.45, 0.9):
+        v = class_caps_m_s(dist, lim, radius, a, reaction_s)[:, 0]
+        np.testing.assert_allclose(v[:2], 0.6)  # within the radius: the limit
+        travelled = (v - 0.6) * reaction_s + (v**2 - 0.6**2) / (2 * a)
+        np.testing.assert_allclose(travelled, np.maximum(dist[:, 0] - 1.0, 0.0), atol=1e-12)
+        assert (v[2:] < plain[2:, 0]).all()
+    assert np.isinf(class_caps_m_s(dist, np.array([np.inf]), radius, a, 0.9)).all()
+
+
+def test_a_carried_velocity_is_taken_off_the_approach_allowed():
+    """A drone that flies 0.3 m/s towards the person on top of its command may command 0.3 m/s less approach;
+    carried away from the person allows no more than the cap; never a command to back off."""
+    normal = np.array([[[-1.0, 0.0]]] * 3)  # the person lies in +x
+    dist = np.full((3, 1), 0.5)
+    vel = np.array([[1.2, 0.5], [1.2, 0.5], [1.2, 0.0]])
+    carried = np.array([[0.3, 0.0], [-0.3, 0.0], [0.9, 0.0]])
+    lim, radius = np.array([0.6]), np.array([1.0])
+    out = limit_approach_speed(vel, dist, normal, lim, radius, braking_m_s2=1.5, carried_m_s=carried)
+    np.testing.assert_allclose(out, [[0.3, 0.5], [0.6, 0.5], [0.0, 0.0]])
+
+
 def test_a_drone_caught_between_a_walker_and_a_chair_comes_closer_to_the_chair():
     from impedance_diffusion.control.people import choose_safe_velocity, predicted_separation_m
 

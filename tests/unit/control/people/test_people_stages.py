@@ -15,6 +15,7 @@ from impedance_diffusion.control.people.stages import (
     ApproachLimit,
     FollowerYield,
     LeaderYield,
+    PlannedApproachLimit,
     SpeedLimits,
     TtcRepulsion,
 )
@@ -84,6 +85,48 @@ def test_the_approach_limit_bounds_the_speed_towards_a_person():
     assert out.max_speed_m_s == limits.yield_cap_m_s(float(view.speed_caps_m_s[0]))
 
 
+class _PlanFlying:
+    """Whether the space-time plan flies the leader (what the stages ask of :class:`LeaderSpaceTime`)."""
+
+    def __init__(self, on: bool) -> None:
+        self.on = on
+
+    def active(self) -> bool:
+        return self.on
+
+
+def test_the_planned_approach_limit_brakes_earlier_and_counts_the_reference_ahead():
+    """Outside a person's speed-limit radius the plan's command is held to the ramp that starts two tracking
+    lags early (lower than :class:`ApproachLimit`'s); a reference that ran ahead of the drone towards the
+    person takes its share off the command; motion along the person is kept."""
+    from impedance_diffusion.control.people.stages import PLANNED_REACTION_LAGS
+    from impedance_diffusion.control.people.yielding import class_caps_m_s
+
+    world = World((person(2.6, 1.75),))
+    view = world.view(state(SWARM))
+    limits = SpeedLimits(world.table, CFG, APFConfig().max_speed_m_s)
+    drone = DroneModel()
+    leader = LeaderCommand(APFConfig(), 1 / 24, drone)
+    leader.reset(np.array(SWARM[0]))
+    flying = _PlanFlying(True)
+    stage = PlannedApproachLimit(limits, leader, drone.tracking_lag_s, flying)
+    command = LeaderStep(velocity_m_s=np.array([1.5, 0.4]))
+    d = view.dist_m[0, :1]
+    assert d[0] > world.table.speed_limit_radius_m[0]  # beyond the radius: the ramp
+    lim, radius = world.table.speed_limit_m_s[:1], world.table.speed_limit_radius_m[:1]
+    ramp = class_caps_m_s(d[None], lim, radius, SPEED_CAP_BRAKING_M_S2, PLANNED_REACTION_LAGS * 0.45)[0, 0]
+    out = stage.apply(view, command)
+    assert out.velocity_m_s[0] == pytest.approx(ramp)
+    assert out.velocity_m_s[1] == pytest.approx(0.4)
+    plain = ApproachLimit(limits).apply(view, command)
+    assert out.velocity_m_s[0] < plain.velocity_m_s[0]
+    leader.reference_m = np.array(SWARM[0]) + [0.09, 0.0]  # 0.2 m/s carried towards the person
+    ahead = stage.apply(view, command)
+    assert ahead.velocity_m_s[0] == pytest.approx(ramp - 0.09 / drone.tracking_lag_s)
+    flying.on = False  # handed back to the leader's own stages: left as ApproachLimit made it
+    np.testing.assert_array_equal(stage.apply(view, command).velocity_m_s, command.velocity_m_s)
+
+
 def test_the_leader_yields_before_a_walker_crossing_its_way():
     world, view = _walking_world(y_now=2.05)
     route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1, world.table.soft)
@@ -101,6 +144,33 @@ def test_the_leader_yields_before_a_walker_crossing_its_way():
         .apply(free, LeaderStep(velocity_m_s=np.ones(2)))
         .yielding
     )
+
+
+def test_the_yield_leaves_a_plan_whose_trip_keeps_clear_of_the_walkers():
+    """The person of ``_walking_world`` walks down onto the path 0.8 m ahead. A plan that waits keeps clear of
+    them, and the yield flies its command as it is; a plan that flies on into their way does not."""
+    from impedance_diffusion.control.people.space_time import SpaceTimePlan
+    from impedance_diffusion.control.people.stages import LeaderSpaceTime
+
+    world, view = _walking_world(y_now=2.3)
+    plan = LeaderSpaceTime(
+        None, world.tracks, np.array([0]), world.table.radius_m, lambda: np.zeros((0, 2)), 0.05, 1.0
+    )
+    here = np.array(SWARM[0])
+    plan.plan = SpaceTimePlan(0.1, 0.5, np.repeat(here[None], 4, axis=0), 0.4, False)  # waits where it is
+    assert plan.keeps_clear(view, CFG)
+    on = here[None] + np.outer(np.arange(4), [0.5, 0.0])  # on along the path at 1 m/s, into the person's way
+    plan.plan = SpaceTimePlan(0.1, 0.5, on, 0.4, False)
+    assert not plan.keeps_clear(view, CFG)
+    route = Route(np.array([[0.5, 1.75], [3.0, 1.75]]), world.field, 0.1, world.table.soft)
+    leader = LeaderCommand(APFConfig(), 1 / 24)
+    leader.reset(here)
+    limits = SpeedLimits(world.table, CFG, APFConfig().max_speed_m_s)
+    plan.plan = SpaceTimePlan(0.1, 0.5, np.repeat(here[None], 4, axis=0), 0.4, False)
+    command = LeaderStep(velocity_m_s=np.array([0.05, 0.0]))
+    out = LeaderYield(route, leader, limits, CFG, DroneModel(), plan).apply(view, command)
+    assert not out.yielding
+    np.testing.assert_array_equal(out.velocity_m_s, command.velocity_m_s)
 
 
 def test_without_walkers_slow_targets_pass_and_the_last_yield_flags_stay():
