@@ -6,9 +6,11 @@ each :meth:`SwarmController.step` reads (the names are the stage classes):
 1. **view** (:class:`~impedance_diffusion.control.view.StepView`): one batched obstacle query of the APF
    point, the goal, the followers and the leader; the active obstacle; the people model's walkers;
 2. **leader**: FollowWaypoint, ApfCommand, [TtcRepulsion, ApproachLimit, LeaderGapAcceptance, LeaderYield],
-   LeaderSetpoint, [YieldClearance], ShapeLeaderSetpoint; with ``PeopleConfig.space_time`` on and people in the
-   scene, LeaderSpaceTime (:mod:`~impedance_diffusion.control.people.space_time`) takes the place of TtcRepulsion
-   and LeaderGapAcceptance (until someone walks fast) before the yield, which stays as the last check;
+   LeaderSetpoint, [YieldClearance], ShapeLeaderSetpoint; with ``PeopleConfig.space_time`` on (the default) and
+   people in the scene, LeaderSpaceTime (:mod:`~impedance_diffusion.control.people.space_time`) takes the place of
+   TtcRepulsion and LeaderGapAcceptance (until someone walks fast), and PlannedApproachLimit holds its command to
+   the standing obstacles' approach limits, before the yield, which stays as the last check (it lets a plan
+   whose trip keeps clear of the walkers fly as it is);
 3. **followers**: FormationLinks, FormationDynamics, [LaneSlotTurn], FormationTargets, ObstacleDeflection,
    [GoalSlots], [FollowerGapAcceptance], SafetyProjection, [Escape], [FollowerYield], ShapeFollowerSetpoints
    (the shaping stages: :mod:`~impedance_diffusion.control.shaping`);

@@ -1,7 +1,8 @@
 """The people stages of the leader's and the followers' chains (walkers from :class:`~.model.PeopleModel`).
 
 Leader: :class:`TtcRepulsion`, :class:`ApproachLimit`, :class:`LeaderGapAcceptance` or
-:class:`LeaderSpaceTime`, :class:`LeaderYield` (before its setpoint) and :class:`YieldClearance` (after it).
+:class:`LeaderSpaceTime` and :class:`PlannedApproachLimit`, :class:`LeaderYield` (before its setpoint) and
+:class:`YieldClearance` (after it).
 Followers: :class:`LaneSlotTurn` (the formation's orientation near the goal), :class:`FollowerGapAcceptance`
 (before the safety projections) and :class:`FollowerYield` (after the escape).
 """
@@ -226,9 +227,9 @@ class LeaderYield:
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if view.walkers is None:
             return replace(command, yielding=False)
-        x, v = view.leader_xy_m, view.vel_m_s[0, :2]
         if self.plan is not None and self.plan.keeps_clear(view, self.config):
             return replace(command, yielding=False)
+        x, v = view.leader_xy_m, view.vel_m_s[0, :2]
         still = ~view.walking
         velocity, yielded = choose_safe_velocity(
             np.stack([x, view.apf_point_m, x + v * BRAKING_LOOKAHEAD_S]),
@@ -291,12 +292,11 @@ class LeaderSpaceTime:
     def keeps_clear(self, view: StepView, config: PeopleConfig) -> bool:
         """The plan flies the leader and its trip over the next ``horizon_s`` keeps ``min_separation_m`` (or
         the separation the leader has now, where less) from every walker at constant velocity."""
-        if self.plan is None or not self.active():
+        if self.plan is None or view.walkers is None or not self.active():
             return False
-        walkers = view.walkers
         times = np.linspace(0.0, config.horizon_s, 16)
         trip = np.stack([self.plan.at(view.t_s + t) for t in times])  # (T, 2)
-        xy, vel, radius = (np.asarray(a, float) for a in walkers.as_tuple())
+        xy, vel, radius = (np.asarray(a, float) for a in view.walkers.as_tuple())
         people = xy[None] + vel[None] * times[:, None, None]  # (T, P, 2)
         gap = np.hypot(*(trip[:, None] - people).transpose(2, 0, 1)) - radius[None]
         now = np.hypot(*(view.leader_xy_m[None, :2] - xy).T) - radius
