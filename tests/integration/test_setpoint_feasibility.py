@@ -19,7 +19,10 @@ from tests.golden_script import golden_control as golden
 
 CONTROL = ControllerConfig(shaping=ShapingConfig(enabled=True))
 BOUND_M = CONTROL.shaping.max_step_m(CONTROL.dt_s)  # v_max dt + a_max dt^2 / 2
-TOL_M = 1e-6  # float and CSV rounding
+TOL_M = 1e-6  # float rounding
+#: setpoints.csv keeps 6 decimals: each coordinate of a step read back is off by up to 1e-6 m, its length by up
+#: to sqrt(3) e-6 m (a step at the bound read back 1.06e-6 m over it)
+CSV_TOL_M = np.sqrt(3.0) * 1e-6 + TOL_M
 
 
 def random_scene(seed: int) -> Scenario:
@@ -104,7 +107,7 @@ def test_the_crazyflie_dry_run_streams_feasible_setpoints_unless_told_not_to_sha
     common += ["--backend", "crazyflie", "--dry-run", "--swarm", str(data_file("swarm_example.yaml"))]
     assert main(["fly", *common, "--out", str(tmp_path / "shaped")]) == 0
     shaped = _largest_steps_m(tmp_path / "shaped" / "setpoints.csv")
-    assert max(shaped.values()) <= BOUND_M + TOL_M, shaped
+    assert max(shaped.values()) <= BOUND_M + CSV_TOL_M, shaped
     assert main(["fly", *common, "--out", str(tmp_path / "unshaped"), "--no-shape-setpoints"]) == 0
     assert max(_largest_steps_m(tmp_path / "unshaped" / "setpoints.csv").values()) > 2 * BOUND_M
 
@@ -124,4 +127,4 @@ def test_the_demo_dry_run_streams_feasible_setpoints(tmp_path, monkeypatch):
     for drone in drones:
         xyz = rows[rows[:, 1] == drone, 2:5]
         step = np.linalg.norm(np.diff(xyz, axis=0), axis=1).max()
-        assert step <= BOUND_M + TOL_M, f"drone {drone}: a {step:.3f} m step > {BOUND_M:.4f} m"
+        assert step <= BOUND_M + CSV_TOL_M, f"drone {drone}: a {step:.3f} m step > {BOUND_M:.4f} m"
