@@ -151,7 +151,7 @@ class ApproachLimit:
 class PlannedApproachLimit:
     """The space-time plan's command within each standing obstacle's approach limit, as the drone will fly it
     (a walker is left to the plan, which times its way past them, and to the yield: limited towards walkers
-    too, 13 of the 100 walker-sweep runs failed, against 5).
+    too, 3 more of the walker sweep's runs at up to 1.0 m/s timed out).
 
     The plan's command replaces the one :class:`ApproachLimit` limited, and the drone flies it late: it goes
     on at the speed it has for a while, and the reference it tracks can run ahead of it. So the braking ramp
