@@ -37,6 +37,7 @@ from impedance_diffusion.control.people.yielding import (
     choose_safe_velocity,
     clamp_steps,
     limit_approach_speed,
+    required_separation_m,
     speed_cap_m_s,
     ttc_repulsion,
 )
@@ -300,7 +301,7 @@ class LeaderSpaceTime:
         people = xy[None] + vel[None] * times[:, None, None]  # (T, P, 2)
         gap = np.hypot(*(trip[:, None] - people).transpose(2, 0, 1)) - radius[None]
         now = np.hypot(*(view.leader_xy_m[None, :2] - xy).T) - radius
-        return bool((gap.min(axis=0) >= np.minimum(config.min_separation_m, now - 1e-3)).all())
+        return bool((gap.min(axis=0) >= required_separation_m(now, config)).all())
 
     def apply(self, view: StepView, command: LeaderStep) -> LeaderStep:
         if not self.active():

@@ -245,6 +245,12 @@ def yield_candidates(
     return np.array(out)
 
 
+def required_separation_m(now_m: np.ndarray, config: PeopleConfig) -> np.ndarray:
+    """The separation a velocity must keep from each walker (centre to surface, same shape as ``now_m``):
+    ``min_separation_m``, or the separation ``now_m`` the drone has, where already less."""
+    return np.minimum(config.min_separation_m, np.asarray(now_m, float) - 1e-3)
+
+
 def choose_safe_velocity(
     drone_xy_m: np.ndarray,
     desired_m_s: np.ndarray,
@@ -317,7 +323,7 @@ def choose_safe_velocity(
     sep = predicted_separation_m(points, vel, person_xy_m, person_vel_m_s, person_radius_m, config.horizon_s)
     now = np.hypot(*(points[:, None, :] - np.asarray(person_xy_m, float)[None]).transpose(2, 0, 1))
     now = now - np.asarray(person_radius_m, float)[None]  # (E, P)
-    required = np.minimum(config.min_separation_m, now - 1e-3)[None]  # (1, E, P)
+    required = required_separation_m(now, config)[None]  # (1, E, P)
     margin = (sep - required).min(axis=(1, 2))  # (K,)
     safe = margin >= 0.0
     if safe[0]:
