@@ -29,7 +29,11 @@ times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCo
   pulled faster than the command's speed. While yielding the setpoint goes straight at the yield's setpoint,
   by the step bound each step (:meth:`SetpointShaper.step_towards`): shaped like a target, it stayed
   0.3-0.5 m ahead of the drone while the yield's setpoint lay behind it, and the leader touched walkers at
-  1.0-1.4 m/s;
+  1.0-1.4 m/s. The first shaped step after a yield starts from the leader's measured velocity: the straight
+  steps' own rate (up to ``max_speed_m_s`` where the setpoint was pulled back) is no velocity the drone flies,
+  and taken as the shaped point's it put the leader's reference ``lead`` times it away from the setpoint (0.8 m
+  into a walker's path, where the APF's repulsion turned the leader back: the walker sweep's flights took
+  14 s where unshaped ones took 6);
 - a follower's target is its slot around the leader's setpoint, which moves with ``v_L + lead a_L``: its
   shaped point is carried at the leader's shaped velocity ``v_L`` towards the slot less ``lead v_L`` (the slot
   around the leader's shaped point) and its setpoint is ``p + lead v_L``. A follower on its slot then moves
@@ -81,10 +85,10 @@ class ShapingConfig:
 
     Attributes:
         enabled: shape the setpoints (False, the default: the chains' targets are sent as they are). Off by
-            default still: shaped, every step is within the bound and the paper sets fly 100 / 100 without
-            contact, but the walker sweep arrives in 84 of 100 runs (97 unshaped) with 4 contact runs at
-            1.4 m/s, and five closed-loop tests fail (``docs/benchmarks.md``, "followers' yields at the step
-            bound").
+            default still in the embedded simulator: shaped, every step is within the bound and the paper
+            sets fly 100 / 100 without contact, but the walker sweep arrives in 83 of 100 runs (95 unshaped)
+            with a contact run at 1.4 m/s, and 43 of its runs keep 0.30 m from every person (58 unshaped;
+            ``docs/benchmarks.md``, "Out of a yield, the shaped leader from its own velocity").
         feed_forward: send the shaped velocity and acceleration with the setpoints (full-state setpoints;
             False, the default: position setpoints, which lead each drone by its tracking lag already).
         max_speed_m_s: speed bound of a setpoint, m/s (2.0; a Crazyflie flies it with margin).
@@ -156,6 +160,7 @@ class SetpointShaper:
         self._led_m = np.zeros((num_drones, 2))  # each setpoint's lead over its shaped point
         self._prev_target_m = np.zeros((num_drones, 2))
         self._target_velocity_m_s = np.zeros((num_drones, 2))
+        self._stepped = np.zeros(num_drones, bool)  # the last step was a yield's straight step
         self._started = False
 
     def reset(self, pos_m: np.ndarray) -> None:
@@ -169,6 +174,7 @@ class SetpointShaper:
         self.velocity_m_s[:] = 0.0
         self.accel_m_s2[:] = 0.0
         self._led_m[:] = 0.0
+        self._stepped[:] = False
         self._started = True
 
     def shape(
@@ -209,6 +215,11 @@ class SetpointShaper:
         if not self._started:
             self.reset(view.pos_m)
         sp, p, v = self.position_m[drones], self.point_m[drones], self.velocity_m_s[drones]
+        stepped = self._stepped[drones].copy()
+        self._stepped[drones] = False
+        if lead_s > 0.0 and not lead_carrier and stepped.any():
+            # out of a yield and led by the point's velocity: from the drone's own, not the straight steps' rate
+            v = np.where(stepped[:, None], _clip_norm(view.vel_m_s[drones, :2], cfg.max_speed_m_s), v)
         self._before_m[drones] = sp
         raw = _clip_norm((target - self._prev_target_m[drones]) / dt, cfg.max_speed_m_s)
         ff = self._target_velocity_m_s[drones] + _clip_norm(
@@ -257,7 +268,8 @@ class SetpointShaper:
         """(S, 2) setpoints moved straight towards the (S, 2) targets by at most the step bound (a yield's
         setpoint: reached as fast as a drone may be sent); the shaped points are the setpoints, at the
         velocity of that step (its speed within ``max_speed_m_s``; the acceleration bound is not kept, the
-        acceleration reported is capped at it)."""
+        acceleration reported is capped at it). The next :meth:`shape` of a drone led by its shaped point's
+        velocity (the leader) starts from its measured velocity."""
         target = np.asarray(target_xy_m, float).reshape(-1, 2)
         if not self.config.enabled:
             self.position_m[drones] = target
@@ -272,6 +284,7 @@ class SetpointShaper:
         self.position_m[drones] = self.point_m[drones] = new_sp
         self.velocity_m_s[drones], self._led_m[drones] = v, 0.0
         self._prev_target_m[drones] = target
+        self._stepped[drones] = True
         return new_sp.copy()
 
     def keep_apart(

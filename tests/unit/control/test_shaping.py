@@ -210,3 +210,21 @@ def test_a_yields_setpoint_is_reached_at_the_step_bound():
     assert steps[:5] == pytest.approx([BOUND_M] * 5) and steps.max() <= BOUND_M + TOL
     assert np.allclose(points[-1], (1.5, 1.0)) and np.allclose(np.array(points)[:, 1], 1.0)
     assert np.linalg.norm(shaper.velocity_m_s[0]) <= CONFIG.max_speed_m_s + TOL
+
+
+def test_out_of_a_yield_the_shaped_point_starts_at_the_drones_own_velocity():
+    """A yield pulls the setpoint back by the step bound a step (2 m/s of setpoint motion); the shaped step
+    after it starts from the drone's measured velocity, so the shaped point (the leader's reference: the
+    setpoint less ``lead v``) stays by the setpoint and is not thrown ``lead`` x 2 m/s ahead of it."""
+    world = World((), num_drones=1, people=False)
+    shaper = SetpointShaper(1, CONFIG, DT_S)
+    swarm = state([[1.0, 1.0]], vel_xy=[[0.4, 0.0]])
+    shaper.reset(swarm.pos_m)
+    view = world.view(swarm)
+    for _ in range(3):  # led 0.2 m ahead of the drone
+        shaper.shape(slice(0, 1), np.array([[1.2, 1.0]]), view, lead_s=0.45)
+    shaper.step_towards(slice(0, 1), np.array([[0.8, 1.0]]), view)  # the yield: straight back
+    assert np.linalg.norm(shaper.velocity_m_s[0]) == pytest.approx(CONFIG.max_speed_m_s)
+    setpoint = shaper.shape(slice(0, 1), np.array([[1.2, 1.0]]), view, lead_s=0.45)[0]
+    assert np.linalg.norm(shaper.velocity_m_s[0] - (0.4, 0.0)) <= CONFIG.max_accel_m_s2 * DT_S + TOL
+    assert np.linalg.norm(shaper.point_m[0] - setpoint) <= 0.45 * (0.4 + CONFIG.max_accel_m_s2 * DT_S) + TOL
