@@ -31,9 +31,9 @@ times the feed-forward's share, :meth:`~impedance_diffusion.control.apf.LeaderCo
   0.3-0.5 m ahead of the drone while the yield's setpoint lay behind it, and the leader touched walkers at
   1.0-1.4 m/s. The first shaped step after a yield starts from the leader's measured velocity: the straight
   steps' own rate (up to ``max_speed_m_s`` where the setpoint was pulled back) is no velocity the drone flies,
-  and taken as the shaped point's it put the leader's reference ``lead`` times it away from the setpoint (0.8 m
-  into a walker's path, where the APF's repulsion turned the leader back: the walker sweep's flights took
-  14 s where unshaped ones took 6);
+  and taken as the shaped point's it put the leader's reference ``lead`` times it (up to 0.8 m) ahead of the
+  setpoint (in one walker-sweep run 0.74 m in one step, to 0.33 m from a walker, where the APF's repulsion
+  turned the leader back: 14.0 s to the goal where the unshaped flight took 5.9 s);
 - a follower's target is its slot around the leader's setpoint, which moves with ``v_L + lead a_L``: its
   shaped point is carried at the leader's shaped velocity ``v_L`` towards the slot less ``lead v_L`` (the slot
   around the leader's shaped point) and its setpoint is ``p + lead v_L``. A follower on its slot then moves

@@ -221,7 +221,7 @@ def test_out_of_a_yield_the_shaped_point_starts_at_the_drones_own_velocity():
     swarm = state([[1.0, 1.0]], vel_xy=[[0.4, 0.0]])
     shaper.reset(swarm.pos_m)
     view = world.view(swarm)
-    for _ in range(3):  # led 0.2 m ahead of the drone
+    for _ in range(3):  # towards a target 0.2 m ahead, led by 0.45 s of the shaped velocity
         shaper.shape(slice(0, 1), np.array([[1.2, 1.0]]), view, lead_s=0.45)
     shaper.step_towards(slice(0, 1), np.array([[0.8, 1.0]]), view)  # the yield: straight back
     assert np.linalg.norm(shaper.velocity_m_s[0]) == pytest.approx(CONFIG.max_speed_m_s)
